@@ -1,0 +1,38 @@
+//! Embeds the demo drive folder (assets/demo) into the binary as a table of files.
+
+use std::fs;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+fn collect(dir: &Path, root: &Path, out: &mut Vec<(String, PathBuf)>) {
+    let Ok(entries) = fs::read_dir(dir) else { return };
+    let mut entries: Vec<_> = entries.filter_map(Result::ok).map(|e| e.path()).collect();
+    entries.sort();
+    for path in entries {
+        if path.is_dir() {
+            collect(&path, root, out);
+        } else if let Ok(rel) = path.strip_prefix(root) {
+            let name = rel.to_string_lossy().replace('\\', "/");
+            if !name.starts_with('.') && name != "README.md" {
+                out.push((name, path.clone()));
+            }
+        }
+    }
+}
+
+fn main() {
+    let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
+    let demo = manifest.join("../assets/demo");
+    println!("cargo:rerun-if-changed={}", demo.display());
+    let mut files = Vec::new();
+    collect(&demo, &demo, &mut files);
+    let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("demo_files.rs");
+    let mut f = fs::File::create(&out).expect("OUT_DIR is writable");
+    writeln!(f, "/// (relative path, content) of every file of the demo drive.").unwrap();
+    writeln!(f, "pub static DEMO_FILES: &[(&str, &[u8])] = &[").unwrap();
+    for (name, path) in &files {
+        println!("cargo:rerun-if-changed={}", path.display());
+        writeln!(f, "    ({name:?}, include_bytes!({:?})),", path.display().to_string()).unwrap();
+    }
+    writeln!(f, "];").unwrap();
+}

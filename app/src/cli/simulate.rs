@@ -1,0 +1,95 @@
+//! `deepgoal simulate`: drives from a road map.
+
+use anyhow::{Context, bail};
+use clap::Args;
+use deepgoal_core::map::layout::{GridSpec, grid_layout};
+use deepgoal_core::map::osm::{MapOptions, read_osm};
+use deepgoal_core::map::RoadMap;
+use deepgoal_core::sim::illumination::Preset;
+use deepgoal_core::sim::world::World;
+use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+/// Arguments of `deepgoal simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// Road map: an OSM extract (.osm, .osm.pbf) or `builtin:grid`.
+    #[arg(long, default_value = "builtin:grid")]
+    pub map: String,
+    /// Number of drives (scenario `random`).
+    #[arg(long, default_value_t = 1)]
+    pub drives: usize,
+    /// Seed of everything random.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Output folder; each drive becomes a sub-folder named after it.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Stop each drive after this many frames.
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Lighting preset for every drive (default: cycle through all).
+    #[arg(long)]
+    pub preset: Option<Preset>,
+    /// random | demo | paper
+    #[arg(long, default_value = "random")]
+    pub scenario: Scenario,
+    /// Simulator configuration (TOML, fields of SimConfig; missing fields take defaults).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+/// Loads a map argument: a file or `builtin:grid`.
+pub fn load_map(spec: &str) -> anyhow::Result<RoadMap> {
+    if spec == "builtin:grid" {
+        return Ok(grid_layout(&GridSpec::default()));
+    }
+    if let Some(other) = spec.strip_prefix("builtin:") {
+        bail!("unknown built-in map {other:?}; the built-in map is builtin:grid");
+    }
+    Ok(read_osm(Path::new(spec), &MapOptions::default())?)
+}
+
+fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
+    let Some(path) = path else { return Ok(SimConfig::default()) };
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    toml::from_str(&text).with_context(|| format!("{}: not a valid simulator configuration", path.display()))
+}
+
+/// Runs `deepgoal simulate`.
+pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
+    let config = load_config(args.config.as_deref())?;
+    config.sensors().context("simulator configuration")?;
+    let map = load_map(&args.map)?;
+    let drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
+    for spec in &drives {
+        let target = args.out.join(&spec.name);
+        if target.exists() {
+            bail!("{} already exists; choose another --out or remove it", target.display());
+        }
+    }
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
+    let world = World::build(&map, &config.world, args.seed);
+    eprintln!(
+        "world: {} road segments, {} buildings ({} from the map), {} trees, {} moving agents",
+        world.segments.len(),
+        world.prisms.iter().filter(|p| p.kind == deepgoal_core::sim::world::ObjectKind::Building).count(),
+        world.map_buildings,
+        world.crowns.len(),
+        world.agents.len()
+    );
+    for spec in &drives {
+        let bar = ProgressBar::new(0);
+        bar.set_style(ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} frames {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+        bar.set_message(spec.name.clone());
+        let dir = args.out.join(&spec.name);
+        let written = simulate_drive(&world, &map, &config, spec, &dir, &mut |done, total| {
+            bar.set_length(total as u64);
+            bar.set_position(done as u64);
+        })?;
+        bar.finish();
+        eprintln!("{}: {:.0} m route, preset {}, seed {} -> {}", spec.name, spec.route.length_m, spec.preset, spec.seed, written.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,160 @@
+//! The desktop GUI. For now a drive player: the camera frames of a drive with play/pause, step
+//! and scrub, decoded on a worker thread so the UI never waits for a JPEG.
+
+use anyhow::Context;
+use deepgoal_core::drive::Drive;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::mpsc::{Receiver, Sender, channel};
+
+/// Opens the GUI on `drive` (a folder) or on the embedded demo drive.
+pub fn run(drive: Option<PathBuf>) -> anyhow::Result<()> {
+    let drive = match drive {
+        Some(path) => Drive::open(&path)?,
+        None => crate::demo::demo_drive().context("the embedded demo drive")?,
+    };
+    let options = eframe::NativeOptions {
+        viewport: egui::ViewportBuilder::default().with_inner_size([1000.0, 640.0]).with_title("DeepGoal"),
+        ..Default::default()
+    };
+    eframe::run_native("DeepGoal", options, Box::new(move |cc| Ok(Box::new(Player::new(cc, drive)))))
+        .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))
+}
+
+type Decoded = (usize, Result<egui::ColorImage, String>);
+
+/// Plays a drive's frames.
+struct Player {
+    drive: Arc<Drive>,
+    frame: usize,
+    playing: bool,
+    speed: f32,
+    elapsed_s: f64,
+    texture: Option<(usize, egui::TextureHandle)>,
+    requested: Option<usize>,
+    error: Option<String>,
+    to_worker: Sender<usize>,
+    from_worker: Receiver<Decoded>,
+}
+
+impl Player {
+    fn new(cc: &eframe::CreationContext<'_>, drive: Drive) -> Self {
+        let drive = Arc::new(drive);
+        let (to_worker, jobs) = channel::<usize>();
+        let (results, from_worker) = channel::<Decoded>();
+        let worker_drive = drive.clone();
+        let ctx = cc.egui_ctx.clone();
+        std::thread::spawn(move || {
+            while let Ok(mut i) = jobs.recv() {
+                // Only the newest request matters when scrubbing fast.
+                while let Ok(newer) = jobs.try_recv() {
+                    i = newer;
+                }
+                let decoded = worker_drive.frame_image(i).map_err(|e| e.to_string()).map(|img| {
+                    egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw())
+                });
+                if results.send((i, decoded)).is_err() {
+                    break;
+                }
+                ctx.request_repaint();
+            }
+        });
+        Self { drive, frame: 0, playing: true, speed: 1.0, elapsed_s: 0.0, texture: None, requested: None, error: None, to_worker, from_worker }
+    }
+
+    fn step(&mut self, delta: i64) {
+        let last = self.drive.len().saturating_sub(1) as i64;
+        self.frame = (self.frame as i64 + delta).clamp(0, last) as usize;
+    }
+
+    fn handle_keys(&mut self, ctx: &egui::Context) {
+        ctx.input(|i| {
+            if i.key_pressed(egui::Key::Space) {
+                self.playing = !self.playing;
+            }
+            if i.key_pressed(egui::Key::ArrowRight) {
+                self.playing = false;
+                self.step(1);
+            }
+            if i.key_pressed(egui::Key::ArrowLeft) {
+                self.playing = false;
+                self.step(-1);
+            }
+            if i.key_pressed(egui::Key::Home) {
+                self.frame = 0;
+            }
+            if i.key_pressed(egui::Key::End) {
+                self.frame = self.drive.len().saturating_sub(1);
+            }
+        });
+    }
+
+    fn advance(&mut self, ctx: &egui::Context) {
+        if !self.playing {
+            return;
+        }
+        let dt = ctx.input(|i| f64::from(i.stable_dt)).min(0.1);
+        self.elapsed_s += dt * f64::from(self.speed);
+        let period = self.drive.meta().frame_period_s.max(1e-3);
+        while self.elapsed_s >= period {
+            self.elapsed_s -= period;
+            if self.frame + 1 < self.drive.len() {
+                self.frame += 1;
+            } else {
+                self.playing = false;
+            }
+        }
+        ctx.request_repaint();
+    }
+
+    fn sync_texture(&mut self, ctx: &egui::Context) {
+        while let Ok((i, decoded)) = self.from_worker.try_recv() {
+            match decoded {
+                Ok(image) => {
+                    let handle = ctx.load_texture("frame", image, egui::TextureOptions::LINEAR);
+                    self.texture = Some((i, handle));
+                    self.error = None;
+                }
+                Err(e) => self.error = Some(e),
+            }
+            self.requested = None;
+        }
+        let shown = self.texture.as_ref().map(|(i, _)| *i);
+        if shown != Some(self.frame) && self.requested != Some(self.frame) && self.to_worker.send(self.frame).is_ok() {
+            self.requested = Some(self.frame);
+        }
+    }
+}
+
+impl eframe::App for Player {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        let ctx = ui.ctx().clone();
+        self.handle_keys(&ctx);
+        self.advance(&ctx);
+        self.sync_texture(&ctx);
+        egui::Panel::bottom("timeline").show(ui, |ui| {
+            ui.horizontal(|ui| {
+                if ui.button(if self.playing { "⏸ Pause" } else { "▶ Play" }).clicked() {
+                    self.playing = !self.playing;
+                }
+                let last = self.drive.len().saturating_sub(1);
+                ui.add(egui::Slider::new(&mut self.frame, 0..=last).text("frame"));
+                ui.add(egui::Slider::new(&mut self.speed, 0.25..=4.0).logarithmic(true).text("speed"));
+                let t = self.drive.poses().get(self.frame).map_or(0.0, |p| p.t_s);
+                ui.label(format!("t = {t:.1} s  ·  {}", self.drive.source_name()));
+            });
+        });
+        egui::CentralPanel::default().show(ui, |ui| {
+            if let Some(error) = &self.error {
+                ui.colored_label(egui::Color32::RED, error);
+            }
+            if let Some((_, texture)) = &self.texture {
+                let size = texture.size_vec2();
+                let scale = (ui.available_width() / size.x).min(ui.available_height() / size.y);
+                ui.image((texture.id(), size * scale));
+            } else {
+                ui.spinner();
+            }
+        });
+    }
+}

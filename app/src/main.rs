@@ -1,0 +1,15 @@
+//! `deepgoal`: the DeepGoal GUI when run without a subcommand, the research pipeline with one.
+
+mod cli;
+mod demo;
+mod gui;
+
+use clap::Parser;
+
+fn main() -> anyhow::Result<()> {
+    let args = cli::Cli::parse();
+    match args.command {
+        None => gui::run(args.drive),
+        Some(command) => cli::run(command),
+    }
+}

@@ -1,0 +1,117 @@
+//! The renderer and the laser agree with `Camera::project` and with the world: lane markings,
+//! kerbs and a placed obstacle appear where the camera model says, and the laser measures the
+//! obstacle at its true range. Labels drawn later from the same camera then line up.
+
+use deepgoal_core::geometry::{Camera, Laser, Pose2, Pose3};
+use deepgoal_core::map::{GeoOrigin, Oneway, RoadClass, RoadMap, Way};
+use deepgoal_core::sim::FrameRenderer;
+use deepgoal_core::sim::illumination::Preset;
+use deepgoal_core::sim::world::{ObjectKind, Prism, World, WorldConfig};
+use deepgoal_core::drive::LaserScan;
+use image::RgbImage;
+use nalgebra::{Point2, Point3};
+
+const HALF_WIDTH_M: f64 = 3.5;
+
+/// One straight two-way road along +x, nothing else but a red box at (25, 1.75).
+fn straight_road_world() -> World {
+    let nodes = vec![Point2::new(-60.0, 0.0), Point2::new(250.0, 0.0)];
+    let way = Way { osm_id: 1, class: RoadClass::Residential, oneway: Oneway::No, lanes: 2, width_m: 2.0 * HALF_WIDTH_M, nodes: vec![0, 1] };
+    let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
+    let config = WorldConfig {
+        tree_spacing_m: 0.0,
+        pole_spacing_m: 0.0,
+        parked_cars_per_km: 0.0,
+        moving_cars_per_km: 0.0,
+        pedestrians_per_km: 0.0,
+        cyclists_per_km: 0.0,
+        procedural_buildings: false,
+        ..WorldConfig::default()
+    };
+    let mut world = World::build(&map, &config, 1);
+    world.prisms.push(Prism::oriented_box(Pose2::new(25.0, 1.75, 0.0), 1.0, 1.0, 0.0, 1.5, [0.8, 0.05, 0.05], ObjectKind::Car));
+    world.rebuild_object_index();
+    world
+}
+
+fn luma(img: &RgbImage, u: u32, v: u32) -> f64 {
+    let p = img.get_pixel(u, v).0;
+    0.299 * f64::from(p[0]) + 0.587 * f64::from(p[1]) + 0.114 * f64::from(p[2])
+}
+
+fn render() -> (RgbImage, LaserScan, Camera, Laser) {
+    let world = straight_road_world();
+    let camera = Camera::default_front();
+    let laser = Laser::vlp16();
+    let mut renderer = FrameRenderer::new(&world, camera.clone(), laser.clone());
+    let frame = renderer.render(&Pose3::planar(Pose2::new(0.0, 0.0, 0.0)), 0.0, &Preset::Noon.illumination(), 1);
+    (frame.image, frame.scan, camera, laser)
+}
+
+#[test]
+fn lane_markings_and_kerbs_appear_where_the_camera_projects_them() {
+    let (img, _, camera, _) = render();
+    let edge_line_y = -(HALF_WIDTH_M - 0.35);
+    for x_m in [8.0, 12.0, 16.0] {
+        let expected = camera.project(&Point3::new(x_m, edge_line_y, 0.0)).expect("in front");
+        let v = expected.y.floor() as u32;
+        // The brightest column near the projected line is the painted line's centre.
+        let (lo, hi) = ((expected.x - 8.0) as u32, (expected.x + 8.0) as u32);
+        let brightest = (lo..=hi).max_by(|&a, &b| luma(&img, a, v).total_cmp(&luma(&img, b, v))).unwrap();
+        assert!((f64::from(brightest) + 0.5 - expected.x).abs() <= 1.0, "edge line at {x_m} m: column {brightest}, projected {:.2}", expected.x);
+
+        // Asphalt → kerb: the first bright column right of the edge line.
+        let kerb = camera.project(&Point3::new(x_m, -HALF_WIDTH_M, 0.0)).unwrap();
+        let asphalt = luma(&img, (kerb.x - 6.0) as u32, v);
+        let kerb_luma = luma(&img, (kerb.x + 2.0) as u32, v);
+        assert!(kerb_luma > asphalt + 30.0, "the kerb is lighter than asphalt ({kerb_luma} vs {asphalt})");
+        let threshold = (asphalt + kerb_luma) / 2.0;
+        let first = ((kerb.x - 5.0) as u32..(kerb.x + 5.0) as u32).find(|&u| luma(&img, u, v) > threshold).unwrap();
+        assert!((f64::from(first) + 0.5 - kerb.x).abs() <= 1.0, "kerb at {x_m} m: column {first}, projected {:.2}", kerb.x);
+    }
+}
+
+#[test]
+fn a_placed_obstacle_covers_exactly_its_projected_outline() {
+    let (img, _, camera, _) = render();
+    let red = |u: f64, v: f64| {
+        let p = img.get_pixel(u as u32, v as u32).0;
+        p[0] > 120 && p[1] < 80 && p[2] < 80
+    };
+    // Near face of the box: x = 24.5, y from 1.25 to 2.25, z from 0 to 1.5.
+    let top_left = camera.project(&Point3::new(24.5, 2.25, 1.5)).unwrap();
+    let bottom_right = camera.project(&Point3::new(24.5, 1.25, 0.0)).unwrap();
+    let (mid_u, mid_v) = ((top_left.x + bottom_right.x) / 2.0, (top_left.y + bottom_right.y) / 2.0);
+    assert!(red(mid_u, mid_v), "the box centre is red");
+    assert!(red(top_left.x + 1.0, mid_v) && !red(top_left.x - 1.5, mid_v), "left edge within 1 px of {:.2}", top_left.x);
+    assert!(red(bottom_right.x - 1.0, mid_v) && !red(bottom_right.x + 1.5, mid_v), "right edge within 1 px of {:.2}", bottom_right.x);
+    assert!(red(mid_u, top_left.y + 1.0) && !red(mid_u, top_left.y - 1.5), "top edge within 1 px of {:.2}", top_left.y);
+}
+
+#[test]
+fn laser_returns_hit_the_obstacle_at_its_true_range() {
+    let (_, scan, _, laser) = render();
+    let LaserScan::RangeImage { bins, range_mm, .. } = &scan else { panic!("simulated scans are range images") };
+    let azimuth = (1.75f64 / 24.5).atan();
+    let bin = laser.bin_of_azimuth(azimuth);
+    let beam_azimuth = laser.azimuth_rad(bin);
+    let mount_z = laser.vehicle_from_laser().translation.z;
+    let mut hits = 0;
+    for (beam, &elevation) in laser.beam_elevations_rad().iter().enumerate() {
+        let horizontal = 24.5 / beam_azimuth.cos();
+        let z = mount_z + horizontal * elevation.tan();
+        if !(0.05..1.45).contains(&z) {
+            continue;
+        }
+        let expected = horizontal / elevation.cos();
+        let measured = f64::from(range_mm[beam * bins + bin]) / 1000.0;
+        assert!((measured - expected).abs() < 0.1, "beam {beam}: {measured:.3} m vs {expected:.3} m");
+        hits += 1;
+    }
+    assert!(hits >= 2, "only {hits} beams reach the box face");
+    // A downward beam straight behind hits the ground at mount height / tan(depression).
+    let behind = laser.bin_of_azimuth(std::f64::consts::PI - 0.001);
+    let measured = f64::from(range_mm[behind]) / 1000.0;
+    let expected = mount_z / (-laser.beam_elevations_rad()[0]).sin();
+    assert!((measured - expected).abs() < 0.1, "ground return {measured} vs {expected}");
+}
