@@ -14,7 +14,9 @@ fn bench_frame(c: &mut Criterion) {
     let map = grid_layout(&GridSpec::default());
     let config = SimConfig::default();
     let world = World::build(&map, &config.world, 1);
-    let spec = plan_drives(&map, Scenario::Random, 1, 1, Some(300), Some(Preset::Noon)).expect("a route on the grid").remove(0);
+    let spec = plan_drives(&map, Scenario::Random, 1, 1, Some(300), Some(Preset::Noon))
+        .expect("a route on the grid")
+        .remove(0);
     let trajectory = plan_trajectory(&world, &map, &config, &spec);
     let poses: Vec<Pose3> = trajectory.poses.iter().map(|p| Pose3::planar(*p)).collect();
     let illumination = Preset::Noon.illumination();

@@ -32,19 +32,11 @@ pub enum GeometryError {
 }
 
 fn finite(field: &'static str, value: f64) -> Result<f64, GeometryError> {
-    if value.is_finite() {
-        Ok(value)
-    } else {
-        Err(GeometryError::NotFinite { field, value })
-    }
+    if value.is_finite() { Ok(value) } else { Err(GeometryError::NotFinite { field, value }) }
 }
 
 fn positive(field: &'static str, value: f64) -> Result<f64, GeometryError> {
-    if value.is_finite() && value > 0.0 {
-        Ok(value)
-    } else {
-        Err(GeometryError::NotPositive { field, value })
-    }
+    if value.is_finite() && value > 0.0 { Ok(value) } else { Err(GeometryError::NotPositive { field, value }) }
 }
 
 /// A planar pose: position in metres and yaw counter-clockwise from the x axis.
@@ -72,10 +64,7 @@ impl Pose2 {
     /// Maps a point from this pose's local frame into the parent frame.
     pub fn transform_point(&self, local: Point2<f64>) -> Point2<f64> {
         let (s, c) = self.yaw_rad.sin_cos();
-        Point2::new(
-            self.x_m + c * local.x - s * local.y,
-            self.y_m + s * local.x + c * local.y,
-        )
+        Point2::new(self.x_m + c * local.x - s * local.y, self.y_m + s * local.x + c * local.y)
     }
 
     /// Maps a point from the parent frame into this pose's local frame.
@@ -107,12 +96,7 @@ pub struct Pose3 {
 impl Pose3 {
     /// A pose on the ground plane (z, pitch and roll zero).
     pub fn planar(pose: Pose2) -> Self {
-        Self {
-            x_m: pose.x_m,
-            y_m: pose.y_m,
-            yaw_rad: pose.yaw_rad,
-            ..Self::default()
-        }
+        Self { x_m: pose.x_m, y_m: pose.y_m, yaw_rad: pose.yaw_rad, ..Self::default() }
     }
 
     /// The planar part of this pose.
@@ -133,8 +117,7 @@ impl Pose3 {
 
     /// parent←this transform (e.g. map←vehicle).
     pub fn to_isometry(&self) -> Isometry3<f64> {
-        let rotation =
-            UnitQuaternion::from_euler_angles(self.roll_rad, self.pitch_rad, self.yaw_rad);
+        let rotation = UnitQuaternion::from_euler_angles(self.roll_rad, self.pitch_rad, self.yaw_rad);
         Isometry3::from_parts(Translation3::new(self.x_m, self.y_m, self.z_m), rotation)
     }
 }
@@ -154,10 +137,7 @@ impl Extrinsic {
     pub fn from_isometry(iso: &Isometry3<f64>) -> Self {
         let q = iso.rotation.quaternion();
         let t = iso.translation.vector;
-        Self {
-            translation_m: [t.x, t.y, t.z],
-            rotation_wxyz: [q.w, q.i, q.j, q.k],
-        }
+        Self { translation_m: [t.x, t.y, t.z], rotation_wxyz: [q.w, q.i, q.j, q.k] }
     }
 
     /// The vehicle←sensor isometry, normalising the quaternion.
@@ -167,9 +147,7 @@ impl Extrinsic {
         if !norm.is_finite() || norm < 1e-9 {
             return Err(GeometryError::BadRotation(self.rotation_wxyz));
         }
-        for (field, v) in ["translation_m.x", "translation_m.y", "translation_m.z"]
-            .into_iter()
-            .zip(self.translation_m)
+        for (field, v) in ["translation_m.x", "translation_m.y", "translation_m.z"].into_iter().zip(self.translation_m)
         {
             finite(field, v)?;
         }
@@ -222,10 +200,7 @@ pub struct Camera {
 
 impl Camera {
     /// Validates intrinsics and mounting; the camera must see some ground.
-    pub fn new(
-        intrinsics: Intrinsics,
-        vehicle_from_camera: Isometry3<f64>,
-    ) -> Result<Self, GeometryError> {
+    pub fn new(intrinsics: Intrinsics, vehicle_from_camera: Isometry3<f64>) -> Result<Self, GeometryError> {
         positive("fx", intrinsics.fx)?;
         positive("fy", intrinsics.fy)?;
         finite("cx", intrinsics.cx)?;
@@ -233,19 +208,9 @@ impl Camera {
         positive("width", f64::from(intrinsics.width))?;
         positive("height", f64::from(intrinsics.height))?;
         positive("camera height above ground", vehicle_from_camera.translation.z)?;
-        let camera = Self {
-            intrinsics,
-            vehicle_from_camera,
-            camera_from_vehicle: vehicle_from_camera.inverse(),
-        };
-        let bottom_centre = (
-            f64::from(intrinsics.width) / 2.0,
-            f64::from(intrinsics.height) - 0.5,
-        );
-        if camera
-            .back_project_ground(bottom_centre.0, bottom_centre.1)
-            .is_none()
-        {
+        let camera = Self { intrinsics, vehicle_from_camera, camera_from_vehicle: vehicle_from_camera.inverse() };
+        let bottom_centre = (f64::from(intrinsics.width) / 2.0, f64::from(intrinsics.height) - 0.5);
+        if camera.back_project_ground(bottom_centre.0, bottom_centre.1).is_none() {
             return Err(GeometryError::NoGroundInView);
         }
         Ok(camera)
@@ -254,18 +219,8 @@ impl Camera {
     /// The default front camera: ZED left image size (648 × 314), ≈ 87° horizontal field of
     /// view, 1.5 m high, 1.2 m ahead of the rear axle, pitched 5° down.
     pub fn default_front() -> Self {
-        let intrinsics = Intrinsics {
-            fx: 340.0,
-            fy: 340.0,
-            cx: 324.0,
-            cy: 157.0,
-            width: 648,
-            height: 314,
-        };
-        let mount = Isometry3::from_parts(
-            Translation3::new(1.2, 0.0, 1.5),
-            forward_camera_rotation(5f64.to_radians()),
-        );
+        let intrinsics = Intrinsics { fx: 340.0, fy: 340.0, cx: 324.0, cy: 157.0, width: 648, height: 314 };
+        let mount = Isometry3::from_parts(Translation3::new(1.2, 0.0, 1.5), forward_camera_rotation(5f64.to_radians()));
         Self::new(intrinsics, mount).expect("the built-in camera is valid")
     }
 
@@ -295,14 +250,7 @@ impl Camera {
         let sy = f64::from(height) / f64::from(self.intrinsics.height);
         let i = self.intrinsics;
         Self::new(
-            Intrinsics {
-                fx: i.fx * sx,
-                fy: i.fy * sy,
-                cx: i.cx * sx,
-                cy: i.cy * sy,
-                width,
-                height,
-            },
+            Intrinsics { fx: i.fx * sx, fy: i.fy * sy, cx: i.cx * sx, cy: i.cy * sy, width, height },
             self.vehicle_from_camera,
         )
     }
@@ -315,7 +263,7 @@ impl Camera {
 
     /// Projects a point already in the camera optical frame.
     pub fn project_camera(&self, p: &Point3<f64>) -> Option<Point2<f64>> {
-        if !(p.z > MIN_DEPTH_M) {
+        if p.z.is_nan() || p.z <= MIN_DEPTH_M {
             return None;
         }
         let i = &self.intrinsics;
@@ -357,7 +305,7 @@ impl Camera {
     pub fn back_project_ground(&self, u: f64, v: f64) -> Option<Point3<f64>> {
         let origin = self.centre();
         let dir = self.ray_direction(u, v);
-        if !(dir.z < -1e-9) {
+        if dir.z.is_nan() || dir.z >= -1e-9 {
             return None;
         }
         let t = -origin.z / dir.z;
@@ -408,20 +356,13 @@ impl Laser {
             finite("beam elevation", e)?;
         }
         positive("max_range_m", max_range_m)?;
-        Ok(Self {
-            vehicle_from_laser,
-            beam_elevations_rad,
-            azimuth_bins,
-            max_range_m,
-        })
+        Ok(Self { vehicle_from_laser, beam_elevations_rad, azimuth_bins, max_range_m })
     }
 
     /// A VLP-16: 16 beams from −15° to +15° every 2°, 1800 azimuth bins (0.2°), 100 m, mounted
     /// 1.9 m high above the rear axle.
     pub fn vlp16() -> Self {
-        let elevations = (0..16)
-            .map(|i| (-15.0 + 2.0 * f64::from(i)).to_radians())
-            .collect();
+        let elevations = (0..16).map(|i| (-15.0 + 2.0 * f64::from(i)).to_radians()).collect();
         let mount = Isometry3::translation(0.0, 0.0, 1.9);
         Self::new(mount, elevations, 1800, 100.0).expect("the built-in laser is valid")
     }
@@ -449,14 +390,12 @@ impl Laser {
     /// Azimuth of a column's centre, radians counter-clockwise from the laser's x axis, in
     /// [−π, π): column 0 starts at −π (behind the vehicle).
     pub fn azimuth_rad(&self, bin: usize) -> f64 {
-        -std::f64::consts::PI
-            + std::f64::consts::TAU * (bin as f64 + 0.5) / self.azimuth_bins as f64
+        -std::f64::consts::PI + std::f64::consts::TAU * (bin as f64 + 0.5) / self.azimuth_bins as f64
     }
 
     /// The column whose bin contains `azimuth_rad`.
     pub fn bin_of_azimuth(&self, azimuth_rad: f64) -> usize {
-        let t = (azimuth_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU)
-            / std::f64::consts::TAU;
+        let t = (azimuth_rad + std::f64::consts::PI).rem_euclid(std::f64::consts::TAU) / std::f64::consts::TAU;
         ((t * self.azimuth_bins as f64) as usize).min(self.azimuth_bins - 1)
     }
 
@@ -511,10 +450,7 @@ mod tests {
     #[test]
     fn a_camera_looking_up_is_refused() {
         let intr = *Camera::default_front().intrinsics();
-        let up = Isometry3::from_parts(
-            Translation3::new(0.0, 0.0, 1.5),
-            forward_camera_rotation(-60f64.to_radians()),
-        );
+        let up = Isometry3::from_parts(Translation3::new(0.0, 0.0, 1.5), forward_camera_rotation(-60f64.to_radians()));
         assert_eq!(Camera::new(intr, up), Err(GeometryError::NoGroundInView));
         let mut bad = intr;
         bad.fx = f64::NAN;
@@ -527,10 +463,7 @@ mod tests {
         let e = Extrinsic::from_isometry(cam.vehicle_from_camera());
         let back = e.to_isometry().unwrap();
         assert!((back.to_homogeneous() - cam.vehicle_from_camera().to_homogeneous()).norm() < 1e-12);
-        let zero = Extrinsic {
-            translation_m: [0.0; 3],
-            rotation_wxyz: [0.0; 4],
-        };
+        let zero = Extrinsic { translation_m: [0.0; 3], rotation_wxyz: [0.0; 4] };
         assert!(zero.to_isometry().is_err());
     }
 

@@ -2,21 +2,28 @@
 //! kerbs and a placed obstacle appear where the camera model says, and the laser measures the
 //! obstacle at its true range. Labels drawn later from the same camera then line up.
 
+use deepgoal_core::drive::LaserScan;
 use deepgoal_core::geometry::{Camera, Laser, Pose2, Pose3};
 use deepgoal_core::map::{GeoOrigin, Oneway, RoadClass, RoadMap, Way};
 use deepgoal_core::sim::FrameRenderer;
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::{ObjectKind, Prism, World, WorldConfig};
-use deepgoal_core::drive::LaserScan;
 use image::RgbImage;
 use nalgebra::{Point2, Point3};
 
 const HALF_WIDTH_M: f64 = 3.5;
 
-/// One straight two-way road along +x, nothing else but a red box at (25, 1.75).
+/// One straight two-way road along +x, nothing else but a red box at (15, 1.75).
 fn straight_road_world() -> World {
     let nodes = vec![Point2::new(-60.0, 0.0), Point2::new(250.0, 0.0)];
-    let way = Way { osm_id: 1, class: RoadClass::Residential, oneway: Oneway::No, lanes: 2, width_m: 2.0 * HALF_WIDTH_M, nodes: vec![0, 1] };
+    let way = Way {
+        osm_id: 1,
+        class: RoadClass::Residential,
+        oneway: Oneway::No,
+        lanes: 2,
+        width_m: 2.0 * HALF_WIDTH_M,
+        nodes: vec![0, 1],
+    };
     let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
     let config = WorldConfig {
         tree_spacing_m: 0.0,
@@ -29,7 +36,15 @@ fn straight_road_world() -> World {
         ..WorldConfig::default()
     };
     let mut world = World::build(&map, &config, 1);
-    world.prisms.push(Prism::oriented_box(Pose2::new(25.0, 1.75, 0.0), 1.0, 1.0, 0.0, 1.5, [0.8, 0.05, 0.05], ObjectKind::Car));
+    world.prisms.push(Prism::oriented_box(
+        Pose2::new(15.0, 1.75, 0.0),
+        1.0,
+        1.0,
+        0.0,
+        1.5,
+        [0.8, 0.05, 0.05],
+        ObjectKind::Car,
+    ));
     world.rebuild_object_index();
     world
 }
@@ -48,26 +63,49 @@ fn render() -> (RgbImage, LaserScan, Camera, Laser) {
     (frame.image, frame.scan, camera, laser)
 }
 
+/// Sub-pixel column where the luma along row `v` first rises above `threshold` in `lo..hi`,
+/// linearly interpolated between pixel centres (exact for a box-filtered step edge).
+fn rising_edge(img: &RgbImage, v: u32, lo: u32, hi: u32, threshold: f64) -> Option<f64> {
+    (lo + 1..hi).find_map(|u| {
+        let (a, b) = (luma(img, u - 1, v), luma(img, u, v));
+        (a <= threshold && b > threshold).then(|| f64::from(u) - 0.5 + (threshold - a) / (b - a))
+    })
+}
+
 #[test]
 fn lane_markings_and_kerbs_appear_where_the_camera_projects_them() {
     let (img, _, camera, _) = render();
     let edge_line_y = -(HALF_WIDTH_M - 0.35);
     for x_m in [8.0, 12.0, 16.0] {
-        let expected = camera.project(&Point3::new(x_m, edge_line_y, 0.0)).expect("in front");
-        let v = expected.y.floor() as u32;
+        // The row whose centre sees the ground near x_m, and the exact ground distance it sees
+        // (with no camera roll a row maps to one forward distance).
+        let v = camera.project(&Point3::new(x_m, 0.0, 0.0)).expect("in front").y.floor() as u32;
+        let ground_x =
+            camera.back_project_ground(camera.intrinsics().cx, f64::from(v) + 0.5).expect("below the horizon").x;
+
+        let expected = camera.project(&Point3::new(ground_x, edge_line_y, 0.0)).unwrap();
         // The brightest column near the projected line is the painted line's centre.
         let (lo, hi) = ((expected.x - 8.0) as u32, (expected.x + 8.0) as u32);
         let brightest = (lo..=hi).max_by(|&a, &b| luma(&img, a, v).total_cmp(&luma(&img, b, v))).unwrap();
-        assert!((f64::from(brightest) + 0.5 - expected.x).abs() <= 1.0, "edge line at {x_m} m: column {brightest}, projected {:.2}", expected.x);
+        assert!(
+            (f64::from(brightest) + 0.5 - expected.x).abs() <= 1.0,
+            "edge line at {x_m} m: column {brightest}, projected {:.2}",
+            expected.x
+        );
 
-        // Asphalt → kerb: the first bright column right of the edge line.
-        let kerb = camera.project(&Point3::new(x_m, -HALF_WIDTH_M, 0.0)).unwrap();
-        let asphalt = luma(&img, (kerb.x - 6.0) as u32, v);
-        let kerb_luma = luma(&img, (kerb.x + 2.0) as u32, v);
+        // Asphalt → kerb: where the luma steps up right of the edge line.
+        let kerb = camera.project(&Point3::new(ground_x, -HALF_WIDTH_M, 0.0)).unwrap();
+        let sidewalk = camera.project(&Point3::new(ground_x, -HALF_WIDTH_M - 0.25, 0.0)).unwrap();
+        // Asphalt level: the darkest pixel between the edge line and the kerb; kerb level: the
+        // brightest on the kerb stone (both blurred a little by the texture filter).
+        let darkest =
+            (expected.x as u32..kerb.x as u32).min_by(|&a, &b| luma(&img, a, v).total_cmp(&luma(&img, b, v))).unwrap();
+        let (asphalt, kerb_luma) =
+            (luma(&img, darkest, v), (kerb.x as u32..=sidewalk.x as u32).map(|u| luma(&img, u, v)).fold(0.0, f64::max));
         assert!(kerb_luma > asphalt + 30.0, "the kerb is lighter than asphalt ({kerb_luma} vs {asphalt})");
         let threshold = (asphalt + kerb_luma) / 2.0;
-        let first = ((kerb.x - 5.0) as u32..(kerb.x + 5.0) as u32).find(|&u| luma(&img, u, v) > threshold).unwrap();
-        assert!((f64::from(first) + 0.5 - kerb.x).abs() <= 1.0, "kerb at {x_m} m: column {first}, projected {:.2}", kerb.x);
+        let edge = rising_edge(&img, v, darkest, sidewalk.x as u32, threshold).expect("a kerb edge");
+        assert!((edge - kerb.x).abs() <= 1.0, "kerb at {x_m} m: column {edge:.2}, projected {:.2}", kerb.x);
     }
 }
 
@@ -78,13 +116,25 @@ fn a_placed_obstacle_covers_exactly_its_projected_outline() {
         let p = img.get_pixel(u as u32, v as u32).0;
         p[0] > 120 && p[1] < 80 && p[2] < 80
     };
-    // Near face of the box: x = 24.5, y from 1.25 to 2.25, z from 0 to 1.5.
-    let top_left = camera.project(&Point3::new(24.5, 2.25, 1.5)).unwrap();
-    let bottom_right = camera.project(&Point3::new(24.5, 1.25, 0.0)).unwrap();
+    // Near face of the box: x = 14.5, y from 1.25 to 2.25, z from 0 to 1.5 (camera at y = 0).
+    let top_left = camera.project(&Point3::new(14.5, 2.25, 1.5)).unwrap();
+    let bottom_right = camera.project(&Point3::new(14.5, 1.25, 0.0)).unwrap();
     let (mid_u, mid_v) = ((top_left.x + bottom_right.x) / 2.0, (top_left.y + bottom_right.y) / 2.0);
     assert!(red(mid_u, mid_v), "the box centre is red");
-    assert!(red(top_left.x + 1.0, mid_v) && !red(top_left.x - 1.5, mid_v), "left edge within 1 px of {:.2}", top_left.x);
-    assert!(red(bottom_right.x - 1.0, mid_v) && !red(bottom_right.x + 1.5, mid_v), "right edge within 1 px of {:.2}", bottom_right.x);
+    assert!(
+        red(top_left.x + 1.0, mid_v) && !red(top_left.x - 1.5, mid_v),
+        "left edge within 1 px of {:.2}",
+        top_left.x
+    );
+    // Seen from the left of the road's centre the box also shows its side face (y = 1.25), so
+    // the silhouette's right edge is the far vertical edge of that face.
+    let far_right = camera.project(&Point3::new(15.5, 1.25, 0.75)).unwrap();
+    assert!(red(bottom_right.x + 0.5 * (far_right.x - bottom_right.x), mid_v), "the side face is red too");
+    assert!(
+        red(far_right.x - 1.0, mid_v) && !red(far_right.x + 1.5, mid_v),
+        "right edge within 1 px of {:.2}",
+        far_right.x
+    );
     assert!(red(mid_u, top_left.y + 1.0) && !red(mid_u, top_left.y - 1.5), "top edge within 1 px of {:.2}", top_left.y);
 }
 
@@ -92,13 +142,13 @@ fn a_placed_obstacle_covers_exactly_its_projected_outline() {
 fn laser_returns_hit_the_obstacle_at_its_true_range() {
     let (_, scan, _, laser) = render();
     let LaserScan::RangeImage { bins, range_mm, .. } = &scan else { panic!("simulated scans are range images") };
-    let azimuth = (1.75f64 / 24.5).atan();
+    let azimuth = (1.75f64 / 14.5).atan();
     let bin = laser.bin_of_azimuth(azimuth);
     let beam_azimuth = laser.azimuth_rad(bin);
     let mount_z = laser.vehicle_from_laser().translation.z;
     let mut hits = 0;
     for (beam, &elevation) in laser.beam_elevations_rad().iter().enumerate() {
-        let horizontal = 24.5 / beam_azimuth.cos();
+        let horizontal = 14.5 / beam_azimuth.cos();
         let z = mount_z + horizontal * elevation.tan();
         if !(0.05..1.45).contains(&z) {
             continue;

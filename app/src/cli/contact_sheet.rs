@@ -37,15 +37,17 @@ pub fn run(args: &ContactSheetArgs) -> anyhow::Result<()> {
         let n = drive.len();
         for k in 0..args.per_drive {
             let i = ((k as f64 + 0.5) / args.per_drive as f64 * n as f64) as usize;
-            let mut image = drive.frame_image(i.min(n - 1))?;
-            if d == 0 && k == 0 {
-                if let Some(scan) = drive.laser_scan(i)? {
-                    let camera = drive.camera();
-                    for p in scan.points_vehicle(drive.laser()) {
-                        if let Some(uv) = camera.project_in_image(&p) {
-                            let range = (p - camera.centre()).norm();
-                            image.put_pixel(uv.x as u32, uv.y as u32, range_colour(range));
-                        }
+            let i = i.min(n - 1);
+            let mut image = drive.frame_image(i)?;
+            if d == 0
+                && k == 0
+                && let Some(scan) = drive.laser_scan(i)?
+            {
+                let camera = drive.camera();
+                for p in scan.points_vehicle(drive.laser()) {
+                    if let Some(uv) = camera.project_in_image(&p) {
+                        let range = (p - camera.centre()).norm();
+                        image.put_pixel(uv.x as u32, uv.y as u32, range_colour(range));
                     }
                 }
             }
@@ -55,7 +57,8 @@ pub fn run(args: &ContactSheetArgs) -> anyhow::Result<()> {
     let Some(first) = tiles.first() else { bail!("no frames") };
     let (tw, th) = (first.width() / 2, first.height() / 2);
     let rows = (tiles.len() as u32).div_ceil(args.columns);
-    let mut sheet = RgbImage::from_pixel(tw * args.columns + 2 * (args.columns + 1), th * rows + 2 * (rows + 1), Rgb([20, 20, 20]));
+    let mut sheet =
+        RgbImage::from_pixel(tw * args.columns + 2 * (args.columns + 1), th * rows + 2 * (rows + 1), Rgb([20, 20, 20]));
     for (i, tile) in tiles.iter().enumerate() {
         let small = imageops::resize(tile, tw, th, imageops::FilterType::Triangle);
         let (c, r) = (i as u32 % args.columns, i as u32 / args.columns);

@@ -2,9 +2,9 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
+use deepgoal_core::map::RoadMap;
 use deepgoal_core::map::layout::{GridSpec, grid_layout};
 use deepgoal_core::map::osm::{MapOptions, read_osm};
-use deepgoal_core::map::RoadMap;
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::World;
 use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive};
@@ -81,7 +81,10 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     );
     for spec in &drives {
         let bar = ProgressBar::new(0);
-        bar.set_style(ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} frames {elapsed}").unwrap_or_else(|_| ProgressStyle::default_bar()));
+        bar.set_style(
+            ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} frames {elapsed}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
         bar.set_message(spec.name.clone());
         let dir = args.out.join(&spec.name);
         let written = simulate_drive(&world, &map, &config, spec, &dir, &mut |done, total| {
@@ -89,7 +92,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
             bar.set_position(done as u64);
         })?;
         bar.finish();
-        eprintln!("{}: {:.0} m route, preset {}, seed {} -> {}", spec.name, spec.route.length_m, spec.preset, spec.seed, written.display());
+        eprintln!(
+            "{}: {:.0} m route, preset {}, seed {} -> {}",
+            spec.name,
+            spec.route.length_m,
+            spec.preset,
+            spec.seed,
+            written.display()
+        );
     }
     Ok(())
 }

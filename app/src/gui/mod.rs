@@ -50,16 +50,28 @@ impl Player {
                 while let Ok(newer) = jobs.try_recv() {
                     i = newer;
                 }
-                let decoded = worker_drive.frame_image(i).map_err(|e| e.to_string()).map(|img| {
-                    egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw())
-                });
+                let decoded = worker_drive
+                    .frame_image(i)
+                    .map_err(|e| e.to_string())
+                    .map(|img| egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw()));
                 if results.send((i, decoded)).is_err() {
                     break;
                 }
                 ctx.request_repaint();
             }
         });
-        Self { drive, frame: 0, playing: true, speed: 1.0, elapsed_s: 0.0, texture: None, requested: None, error: None, to_worker, from_worker }
+        Self {
+            drive,
+            frame: 0,
+            playing: true,
+            speed: 1.0,
+            elapsed_s: 0.0,
+            texture: None,
+            requested: None,
+            error: None,
+            to_worker,
+            from_worker,
+        }
     }
 
     fn step(&mut self, delta: i64) {

@@ -20,31 +20,15 @@ pub(super) const BINS: usize = 8;
 /// A 32 × 16 camera, 1.5 m high, pitched 5° down.
 pub(super) fn camera() -> Camera {
     Camera::new(
-        Intrinsics {
-            fx: 20.0,
-            fy: 20.0,
-            cx: 16.0,
-            cy: 8.0,
-            width: 32,
-            height: 16,
-        },
-        Isometry3::from_parts(
-            Translation3::new(1.0, 0.0, 1.5),
-            forward_camera_rotation(5f64.to_radians()),
-        ),
+        Intrinsics { fx: 20.0, fy: 20.0, cx: 16.0, cy: 8.0, width: 32, height: 16 },
+        Isometry3::from_parts(Translation3::new(1.0, 0.0, 1.5), forward_camera_rotation(5f64.to_radians())),
     )
     .unwrap()
 }
 
 /// A 4-beam, 8-bin laser 1.8 m high.
 pub(super) fn laser() -> Laser {
-    Laser::new(
-        Isometry3::translation(0.0, 0.0, 1.8),
-        vec![-0.2, -0.1, 0.0, 0.1],
-        BINS,
-        50.0,
-    )
-    .unwrap()
+    Laser::new(Isometry3::translation(0.0, 0.0, 1.8), vec![-0.2, -0.1, 0.0, 0.1], BINS, 50.0).unwrap()
 }
 
 /// Metadata of the fixture drive.
@@ -54,14 +38,8 @@ pub(super) fn meta() -> DriveMeta {
         0.3,
         &camera(),
         &laser(),
-        VehicleMeta {
-            width_m: 1.8,
-            length_m: 4.5,
-        },
-        GeoOrigin {
-            lat_deg: 48.15,
-            lon_deg: 11.58,
-        },
+        VehicleMeta { width_m: 1.8, length_m: 4.5 },
+        GeoOrigin { lat_deg: 48.15, lon_deg: 11.58 },
     );
     meta.seed = Some(42);
     meta
@@ -69,9 +47,7 @@ pub(super) fn meta() -> DriveMeta {
 
 /// A smooth image (JPEG keeps it within a few grey levels).
 pub(super) fn image(i: usize) -> RgbImage {
-    RgbImage::from_fn(32, 16, |x, y| {
-        image::Rgb([(x * 6) as u8, (y * 12) as u8, (60 + 40 * i) as u8])
-    })
+    RgbImage::from_fn(32, 16, |x, y| image::Rgb([(x * 6) as u8, (y * 12) as u8, (60 + 40 * i) as u8]))
 }
 
 /// A range image with some empty cells.
@@ -79,15 +55,7 @@ pub(super) fn scan(i: usize) -> LaserScan {
     LaserScan::RangeImage {
         beams: BEAMS,
         bins: BINS,
-        range_mm: (0..BEAMS * BINS)
-            .map(|k| {
-                if k % 5 == 0 {
-                    0
-                } else {
-                    (1000 * (k + i) + 7) as u16
-                }
-            })
-            .collect(),
+        range_mm: (0..BEAMS * BINS).map(|k| if k % 5 == 0 { 0 } else { (1000 * (k + i) + 7) as u16 }).collect(),
     }
 }
 
@@ -109,29 +77,18 @@ pub(super) fn pose(i: usize) -> TimedPose {
 
 /// The fixture route.
 pub(super) fn route() -> Vec<Point2<f64>> {
-    vec![
-        Point2::new(0.0, 0.0),
-        Point2::new(10.0, 0.5),
-        Point2::new(30.0, -1.0),
-    ]
+    vec![Point2::new(0.0, 0.0), Point2::new(10.0, 0.5), Point2::new(30.0, -1.0)]
 }
 
 /// Writes the fixture drive to `dir` and returns `dir`.
 pub(super) fn write_drive(dir: &Path) -> PathBuf {
     let mut writer = DriveWriter::create(dir, &meta()).unwrap();
     for i in 0..FRAMES {
-        writer
-            .push_frame(pose(i), &image(i), Some(&scan(i)))
-            .unwrap();
+        writer.push_frame(pose(i), &image(i), Some(&scan(i))).unwrap();
     }
     for i in 0..2 {
         writer
-            .push_gps(GpsFix {
-                t_s: 0.5 * i as f64,
-                lat_deg: 48.15 + 1e-5 * i as f64,
-                lon_deg: 11.58,
-                fix_quality: 4,
-            })
+            .push_gps(GpsFix { t_s: 0.5 * i as f64, lat_deg: 48.15 + 1e-5 * i as f64, lon_deg: 11.58, fix_quality: 4 })
             .unwrap();
     }
     writer.finish(&route()).unwrap()
@@ -145,11 +102,7 @@ pub(super) fn files_of(dir: &Path) -> BTreeMap<String, Vec<u8>> {
             if path.is_dir() {
                 walk(root, &path, out);
             } else {
-                let key = path
-                    .strip_prefix(root)
-                    .unwrap()
-                    .to_string_lossy()
-                    .replace('\\', "/");
+                let key = path.strip_prefix(root).unwrap().to_string_lossy().replace('\\', "/");
                 out.insert(key, fs::read(&path).unwrap());
             }
         }

@@ -12,34 +12,21 @@ const JPEG_EOI: [u8; 2] = [0xFF, 0xD9];
 const JPEG_SOS: u8 = 0xDA;
 
 /// Decodes an image file to RGB and checks it is `expected` (width, height) pixels.
-pub(super) fn decode_rgb(
-    bytes: &[u8],
-    path: &Path,
-    expected: (u32, u32),
-) -> Result<RgbImage, DriveError> {
-    let corrupt = |message: String| DriveError::Image {
-        path: path.to_path_buf(),
-        message,
-    };
+pub(super) fn decode_rgb(bytes: &[u8], path: &Path, expected: (u32, u32)) -> Result<RgbImage, DriveError> {
+    let corrupt = |message: String| DriveError::Image { path: path.to_path_buf(), message };
     // The JPEG decoder fills a truncated image with grey instead of failing, so a missing
     // end-of-image marker is caught here.
     if bytes.starts_with(&JPEG_SOI) && !jpeg_is_complete(bytes) {
-        return Err(corrupt(
-            "truncated or corrupt JPEG (no end-of-image marker after the image data)".into(),
-        ));
+        return Err(corrupt("truncated or corrupt JPEG (no end-of-image marker after the image data)".into()));
     }
-    let image =
-        image::load_from_memory(bytes).map_err(|e| corrupt(format!("cannot decode image: {e}")))?;
+    let image = image::load_from_memory(bytes).map_err(|e| corrupt(format!("cannot decode image: {e}")))?;
     check_size(path, (image.width(), image.height()), expected)?;
     Ok(image.into_rgb8())
 }
 
 /// Reads only an image's header for its (width, height).
 pub(super) fn dimensions(bytes: &[u8], path: &Path) -> Result<(u32, u32), DriveError> {
-    let corrupt = |message: String| DriveError::Image {
-        path: path.to_path_buf(),
-        message,
-    };
+    let corrupt = |message: String| DriveError::Image { path: path.to_path_buf(), message };
     ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
         .map_err(|e| corrupt(format!("cannot read image header: {e}")))?
@@ -48,11 +35,7 @@ pub(super) fn dimensions(bytes: &[u8], path: &Path) -> Result<(u32, u32), DriveE
 }
 
 /// Errors unless `found` equals the calibrated `expected` (width, height).
-pub(super) fn check_size(
-    path: &Path,
-    found: (u32, u32),
-    expected: (u32, u32),
-) -> Result<(), DriveError> {
+pub(super) fn check_size(path: &Path, found: (u32, u32), expected: (u32, u32)) -> Result<(), DriveError> {
     if found == expected {
         Ok(())
     } else {
@@ -94,9 +77,7 @@ mod tests {
     fn jpeg() -> Vec<u8> {
         let mut bytes = Vec::new();
         let image = RgbImage::from_fn(32, 16, |x, y| image::Rgb([x as u8 * 8, y as u8 * 16, 90]));
-        JpegEncoder::new_with_quality(&mut bytes, 90)
-            .encode_image(&image)
-            .unwrap();
+        JpegEncoder::new_with_quality(&mut bytes, 90).encode_image(&image).unwrap();
         bytes
     }
 

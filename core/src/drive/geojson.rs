@@ -58,11 +58,7 @@ impl Reader<'_> {
     }
 
     fn expect(&mut self, literal: &[u8]) -> Result<(), (usize, String)> {
-        if self
-            .bytes
-            .get(self.at..)
-            .is_some_and(|rest| rest.starts_with(literal))
-        {
+        if self.bytes.get(self.at..).is_some_and(|rest| rest.starts_with(literal)) {
             self.at += literal.len();
             Ok(())
         } else {
@@ -141,10 +137,7 @@ impl Reader<'_> {
 
     fn number(&mut self) -> Result<Json, (usize, String)> {
         let start = self.at;
-        while matches!(
-            self.bytes.get(self.at),
-            Some(b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9')
-        ) {
+        while matches!(self.bytes.get(self.at), Some(b'-' | b'+' | b'.' | b'e' | b'E' | b'0'..=b'9')) {
             self.at += 1;
         }
         let text = std::str::from_utf8(&self.bytes[start..self.at]).unwrap_or("");
@@ -215,9 +208,8 @@ fn parse_json(bytes: &[u8]) -> Result<Json, (usize, String)> {
 
 /// Reads the route from `route.geojson`; `path` names the file in errors.
 pub(super) fn parse_route(bytes: &[u8], path: &Path) -> Result<Vec<Point2<f64>>, DriveError> {
-    let json = parse_json(bytes).map_err(|(at, message)| {
-        DriveError::at_line(path.to_path_buf(), line_of(bytes, at), message)
-    })?;
+    let json = parse_json(bytes)
+        .map_err(|(at, message)| DriveError::at_line(path.to_path_buf(), line_of(bytes, at), message))?;
     let bad = |message: String| DriveError::in_file(path.to_path_buf(), message);
     let mut lines = Vec::new();
     match json.kind() {
@@ -225,29 +217,16 @@ pub(super) fn parse_route(bytes: &[u8], path: &Path) -> Result<Vec<Point2<f64>>,
             let Some(Json::Array(features)) = json.get("features") else {
                 return Err(bad("FeatureCollection has no `features` array".into()));
             };
-            lines.extend(
-                features
-                    .iter()
-                    .filter_map(|f| f.get("geometry"))
-                    .filter(|g| g.kind() == Some("LineString")),
-            );
+            lines.extend(features.iter().filter_map(|f| f.get("geometry")).filter(|g| g.kind() == Some("LineString")));
         }
-        Some("Feature") => lines.extend(
-            json.get("geometry")
-                .filter(|g| g.kind() == Some("LineString")),
-        ),
+        Some("Feature") => lines.extend(json.get("geometry").filter(|g| g.kind() == Some("LineString"))),
         Some("LineString") => lines.push(&json),
         other => {
-            return Err(bad(format!(
-                "expected a LineString, Feature or FeatureCollection, found type {other:?}"
-            )));
+            return Err(bad(format!("expected a LineString, Feature or FeatureCollection, found type {other:?}")));
         }
     }
     let [line] = lines.as_slice() else {
-        return Err(bad(format!(
-            "expected exactly one LineString route, found {}",
-            lines.len()
-        )));
+        return Err(bad(format!("expected exactly one LineString route, found {}", lines.len())));
     };
     let Some(Json::Array(coordinates)) = line.get("coordinates") else {
         return Err(bad("the LineString has no `coordinates` array".into()));
@@ -278,35 +257,18 @@ mod tests {
                 {"type": "LineString", "coordinates": [[0, 0], [10.5, -2e1, 0], [20, 3]]}}
         ]}"#;
         let route = parse_route(text.as_bytes(), Path::new("route.geojson")).unwrap();
-        assert_eq!(
-            route,
-            [
-                Point2::new(0.0, 0.0),
-                Point2::new(10.5, -20.0),
-                Point2::new(20.0, 3.0)
-            ]
-        );
+        assert_eq!(route, [Point2::new(0.0, 0.0), Point2::new(10.5, -20.0), Point2::new(20.0, 3.0)]);
         let bare = r#"{"type":"LineString","coordinates":[[1,2],[3,4]]}"#;
-        assert_eq!(
-            parse_route(bare.as_bytes(), Path::new("r")).unwrap().len(),
-            2
-        );
+        assert_eq!(parse_route(bare.as_bytes(), Path::new("r")).unwrap().len(), 2);
     }
 
     #[test]
     fn syntax_errors_name_the_line_and_shape_errors_the_file() {
         let text = "{\"type\": \"LineString\",\n \"coordinates\": [[1, 2], [3, oops]]}";
-        let msg = parse_route(text.as_bytes(), Path::new("route.geojson"))
-            .unwrap_err()
-            .to_string();
-        assert!(
-            msg.starts_with("route.geojson line 2: unexpected character 'o'"),
-            "{msg}"
-        );
+        let msg = parse_route(text.as_bytes(), Path::new("route.geojson")).unwrap_err().to_string();
+        assert!(msg.starts_with("route.geojson line 2: unexpected character 'o'"), "{msg}");
         let one = r#"{"type":"Feature","geometry":{"type":"LineString","coordinates":[[1,2]]}}"#;
-        let msg = parse_route(one.as_bytes(), Path::new("route.geojson"))
-            .unwrap_err()
-            .to_string();
+        let msg = parse_route(one.as_bytes(), Path::new("route.geojson")).unwrap_err().to_string();
         assert!(msg.contains("at least 2 points, found 1"), "{msg}");
         let deep = "[".repeat(10_000);
         assert!(parse_route(deep.as_bytes(), Path::new("r")).is_err());

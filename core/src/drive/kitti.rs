@@ -40,10 +40,7 @@ const OXTS_POSMODE: usize = 27;
 /// Frame period when a drive has a single frame (KITTI records at 10 Hz).
 const NOMINAL_PERIOD_S: f64 = 0.1;
 /// The recording car, a VW Passat B6.
-const VEHICLE: VehicleMeta = VehicleMeta {
-    width_m: 1.82,
-    length_m: 4.77,
-};
+const VEHICLE: VehicleMeta = VehicleMeta { width_m: 1.82, length_m: 4.77 };
 /// Velodyne HDL-64E: 64 beams from −24.9° to +2°, about 0.18° azimuth steps, 100 m.
 const HDL64_BEAMS: usize = 64;
 const HDL64_LOWEST_DEG: f64 = -24.9;
@@ -82,58 +79,26 @@ pub(super) fn load(dir: &Path) -> Result<Drive, DriveError> {
         "images in image_02/data",
     )?;
     let oxts = required_sequence(&store, "oxts/data", "txt", "OXTS poses")?;
-    check_count(
-        &store,
-        "oxts/data",
-        oxts.len(),
-        "OXTS files",
-        frames.len(),
-        "images in image_02/data",
-    )?;
+    check_count(&store, "oxts/data", oxts.len(), "OXTS files", frames.len(), "images in image_02/data")?;
     let oxts_times = timestamps(&store, "oxts/timestamps.txt")?;
-    check_count(
-        &store,
-        "oxts/timestamps.txt",
-        oxts_times.len(),
-        "timestamps",
-        oxts.len(),
-        "files in oxts/data",
-    )?;
+    check_count(&store, "oxts/timestamps.txt", oxts_times.len(), "timestamps", oxts.len(), "files in oxts/data")?;
     let scans = numbered_files(&store, "velodyne_points/data", KITTI_DIGITS, &["bin"])?;
     if let Some(scans) = &scans {
-        check_count(
-            &store,
-            "velodyne_points/data",
-            scans.len(),
-            "scans",
-            frames.len(),
-            "images in image_02/data",
-        )?;
+        check_count(&store, "velodyne_points/data", scans.len(), "scans", frames.len(), "images in image_02/data")?;
     }
 
-    let records = oxts
-        .iter()
-        .map(|key| oxts_record(&store, key))
-        .collect::<Result<Vec<_>, _>>()?;
+    let records = oxts.iter().map(|key| oxts_record(&store, key)).collect::<Result<Vec<_>, _>>()?;
     let start_ns = image_times[0];
     let seconds = |ns: i64| (ns - start_ns) as f64 * 1e-9;
     let poses: Vec<TimedPose> = vehicle_poses(&records)
         .into_iter()
         .zip(&image_times)
-        .map(|(pose, &ns)| TimedPose {
-            t_s: seconds(ns),
-            pose,
-        })
+        .map(|(pose, &ns)| TimedPose { t_s: seconds(ns), pose })
         .collect();
     let gps = records
         .iter()
         .zip(&oxts_times)
-        .map(|(r, &ns)| GpsFix {
-            t_s: seconds(ns),
-            lat_deg: r.lat_deg,
-            lon_deg: r.lon_deg,
-            fix_quality: r.posmode,
-        })
+        .map(|(r, &ns)| GpsFix { t_s: seconds(ns), lat_deg: r.lat_deg, lon_deg: r.lon_deg, fix_quality: r.posmode })
         .collect();
     let mut route: Vec<Point2<f64>> = poses.iter().map(|p| p.pose.to_pose2().position()).collect();
     if route.len() == 1 {
@@ -141,16 +106,10 @@ pub(super) fn load(dir: &Path) -> Result<Drive, DriveError> {
     }
 
     let first_path = store.path(&frames[0]);
-    let size = frame::dimensions(
-        &store.read_required(&frames[0], "camera image")?,
-        &first_path,
-    )?;
+    let size = frame::dimensions(&store.read_required(&frames[0], "camera image")?, &first_path)?;
     frame::check_size(&first_path, size, (camera.width(), camera.height()))?;
 
-    let name = dir.file_name().map_or_else(
-        || dir.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
+    let name = dir.file_name().map_or_else(|| dir.display().to_string(), |n| n.to_string_lossy().into_owned());
     let frame_period_s = match poses.as_slice() {
         [first, .., last] => (last.t_s - first.t_s) / (poses.len() - 1) as f64,
         _ => NOMINAL_PERIOD_S,
@@ -161,35 +120,15 @@ pub(super) fn load(dir: &Path) -> Result<Drive, DriveError> {
         &camera,
         &laser,
         VEHICLE,
-        GeoOrigin {
-            lat_deg: records[0].lat_deg,
-            lon_deg: records[0].lon_deg,
-        },
+        GeoOrigin { lat_deg: records[0].lat_deg, lon_deg: records[0].lon_deg },
     );
-    Ok(Drive {
-        store,
-        meta,
-        camera,
-        laser,
-        poses,
-        gps,
-        route,
-        frames,
-        scans,
-    })
+    Ok(Drive { store, meta, camera, laser, poses, gps, route, frames, scans })
 }
 
 /// A numbered KITTI folder that must exist.
-fn required_sequence(
-    store: &Store,
-    dir: &str,
-    extension: &str,
-    what: &str,
-) -> Result<Vec<String>, DriveError> {
-    numbered_files(store, dir, KITTI_DIGITS, &[extension])?.ok_or_else(|| DriveError::Missing {
-        path: store.path(dir),
-        what: what.to_string(),
-    })
+fn required_sequence(store: &Store, dir: &str, extension: &str, what: &str) -> Result<Vec<String>, DriveError> {
+    numbered_files(store, dir, KITTI_DIGITS, &[extension])?
+        .ok_or_else(|| DriveError::Missing { path: store.path(dir), what: what.to_string() })
 }
 
 /// The fields of an OXTS line the drive uses.
@@ -218,10 +157,7 @@ fn oxts_record(store: &Store, key: &str) -> Result<OxtsRecord, DriveError> {
         return Err(DriveError::at_line(
             path,
             line,
-            format!(
-                "expected {OXTS_FIELDS} numbers (lat lon alt roll pitch yaw …), found {}",
-                fields.len()
-            ),
+            format!("expected {OXTS_FIELDS} numbers (lat lon alt roll pitch yaw …), found {}", fields.len()),
         ));
     }
     let names = ["lat", "lon", "alt", "roll", "pitch", "yaw"];
@@ -234,10 +170,7 @@ fn oxts_record(store: &Store, key: &str) -> Result<OxtsRecord, DriveError> {
         return Err(DriveError::at_line(
             path,
             line,
-            format!(
-                "({}, {}) is not a latitude/longitude in degrees",
-                fields[0], fields[1]
-            ),
+            format!("({}, {}) is not a latitude/longitude in degrees", fields[0], fields[1]),
         ));
     }
     let posmode = fields[OXTS_POSMODE];
@@ -248,11 +181,7 @@ fn oxts_record(store: &Store, key: &str) -> Result<OxtsRecord, DriveError> {
         roll_rad: fields[3],
         pitch_rad: fields[4],
         yaw_rad: fields[5],
-        posmode: if (0.0..=255.0).contains(&posmode) {
-            posmode as u8
-        } else {
-            0
-        },
+        posmode: if (0.0..=255.0).contains(&posmode) { posmode as u8 } else { 0 },
     })
 }
 
@@ -265,11 +194,7 @@ fn vehicle_poses(records: &[OxtsRecord]) -> Vec<Pose3> {
     let mercator = |r: &OxtsRecord| {
         Vector3::new(
             scale * EARTH_RADIUS_M * r.lon_deg.to_radians(),
-            scale
-                * EARTH_RADIUS_M
-                * (std::f64::consts::PI * (90.0 + r.lat_deg) / 360.0)
-                    .tan()
-                    .ln(),
+            scale * EARTH_RADIUS_M * (std::f64::consts::PI * (90.0 + r.lat_deg) / 360.0).tan().ln(),
             r.alt_m,
         )
     };
@@ -316,9 +241,7 @@ fn timestamps(store: &Store, key: &str) -> Result<Vec<i64>, DriveError> {
             return Err(DriveError::at_line(
                 path,
                 i + 1,
-                format!(
-                    "timestamp {line} is not after the previous line's (times must strictly increase)"
-                ),
+                format!("timestamp {line} is not after the previous line's (times must strictly increase)"),
             ));
         }
         times.push(ns);
@@ -337,11 +260,7 @@ fn parse_timestamp(text: &str) -> Option<i64> {
         return None;
     }
     let (whole, fraction) = second.split_once('.').unwrap_or((second, ""));
-    let (hour, minute, whole): (i64, i64, i64) = (
-        hour.parse().ok()?,
-        minute.parse().ok()?,
-        whole.parse().ok()?,
-    );
+    let (hour, minute, whole): (i64, i64, i64) = (hour.parse().ok()?, minute.parse().ok()?, whole.parse().ok()?);
     if !(1..=12).contains(&month)
         || !(1..=31).contains(&day)
         || !(0..24).contains(&hour)
@@ -372,13 +291,8 @@ fn days_from_civil(year: i64, month: i64, day: i64) -> i64 {
 fn numbers(text: &str, path: &Path, line: usize, what: &str) -> Result<Vec<f64>, DriveError> {
     text.split_whitespace()
         .map(|t| {
-            t.parse().map_err(|_| {
-                DriveError::at_line(
-                    path.to_path_buf(),
-                    line,
-                    format!("{what}: {t:?} is not a number"),
-                )
-            })
+            t.parse()
+                .map_err(|_| DriveError::at_line(path.to_path_buf(), line, format!("{what}: {t:?} is not a number")))
         })
         .collect()
 }
@@ -403,9 +317,7 @@ impl CalibFile {
                 _ => {
                     return Err(DriveError::Missing {
                         path: parent.unwrap_or(here),
-                        what: format!(
-                            "KITTI calibration {name}, looked for in the drive folder and its parent"
-                        ),
+                        what: format!("KITTI calibration {name}, looked for in the drive folder and its parent"),
                     });
                 }
             }
@@ -414,29 +326,21 @@ impl CalibFile {
         let entries = String::from_utf8_lossy(&bytes)
             .lines()
             .enumerate()
-            .filter_map(|(i, l)| {
-                l.split_once(':')
-                    .map(|(k, v)| (k.trim().to_string(), (i + 1, v.to_string())))
-            })
+            .filter_map(|(i, l)| l.split_once(':').map(|(k, v)| (k.trim().to_string(), (i + 1, v.to_string()))))
             .collect();
         Ok(Self { path, entries })
     }
 
     /// The `n` numbers under `key`.
     fn values(&self, key: &str, n: usize) -> Result<Vec<f64>, DriveError> {
-        let (line, text) = self
-            .entries
-            .get(key)
-            .ok_or_else(|| DriveError::in_file(self.path.clone(), format!("no {key} entry")))?;
+        let (line, text) =
+            self.entries.get(key).ok_or_else(|| DriveError::in_file(self.path.clone(), format!("no {key} entry")))?;
         let values = numbers(text, &self.path, *line, key)?;
         if values.len() != n || values.iter().any(|v| !v.is_finite()) {
             return Err(DriveError::at_line(
                 self.path.clone(),
                 *line,
-                format!(
-                    "{key} needs {n} finite numbers, found {}",
-                    text.split_whitespace().count()
-                ),
+                format!("{key} needs {n} finite numbers, found {}", text.split_whitespace().count()),
             ));
         }
         Ok(values)
@@ -454,18 +358,13 @@ impl CalibFile {
                 message: format!("{key} is not a rotation matrix"),
             });
         }
-        Ok(UnitQuaternion::from_rotation_matrix(
-            &Rotation3::from_matrix(&m),
-        ))
+        Ok(UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix(&m)))
     }
 
     /// The rigid transform of the `R` and `T` entries.
     fn rigid(&self) -> Result<Isometry3<f64>, DriveError> {
         let t = self.values("T", 3)?;
-        Ok(Isometry3::from_parts(
-            Translation3::new(t[0], t[1], t[2]),
-            self.rotation("R")?,
-        ))
+        Ok(Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), self.rotation("R")?))
     }
 }
 
@@ -477,29 +376,17 @@ fn calibration(dir: &Path) -> Result<(Camera, Laser), DriveError> {
 
     let p = cam_to_cam.values("P_rect_02", 12)?;
     let size = cam_to_cam.values("S_rect_02", 2)?;
-    let pixels =
-        |v: f64| (v.is_finite() && v >= 1.0 && v <= f64::from(u32::MAX)).then(|| v.round() as u32);
+    let pixels = |v: f64| (v.is_finite() && v >= 1.0 && v <= f64::from(u32::MAX)).then(|| v.round() as u32);
     let (Some(width), Some(height)) = (pixels(size[0]), pixels(size[1])) else {
-        return Err(DriveError::in_file(
-            cam_to_cam.path.clone(),
-            "S_rect_02 is not an image size",
-        ));
+        return Err(DriveError::in_file(cam_to_cam.path.clone(), "S_rect_02 is not an image size"));
     };
-    let intrinsics = Intrinsics {
-        fx: p[0],
-        fy: p[5],
-        cx: p[2],
-        cy: p[6],
-        width,
-        height,
-    };
+    let intrinsics = Intrinsics { fx: p[0], fy: p[5], cx: p[2], cy: p[6], width, height };
     // P_rect_02 = K [I | t]: t is camera 2's offset from the rectified camera 0 (the baseline).
     let tz = p[11];
     let ty = (p[7] - intrinsics.cy * tz) / intrinsics.fy;
     let tx = (p[3] - intrinsics.cx * tz) / intrinsics.fx;
     let cam2_from_rect0 = Isometry3::translation(tx, ty, tz);
-    let rect0_from_cam0 =
-        Isometry3::from_parts(Translation3::identity(), cam_to_cam.rotation("R_rect_00")?);
+    let rect0_from_cam0 = Isometry3::from_parts(Translation3::identity(), cam_to_cam.rotation("R_rect_00")?);
     let cam0_from_velo = velo_to_cam.rigid()?;
     let velo_from_imu = imu_to_velo.rigid()?;
     let vehicle_from_imu = Isometry3::translation(0.0, 0.0, IMU_HEIGHT_M);
@@ -508,27 +395,15 @@ fn calibration(dir: &Path) -> Result<(Camera, Laser), DriveError> {
     let vehicle_from_cam2 = vehicle_from_imu * cam2_from_imu.inverse();
     let vehicle_from_velo = vehicle_from_imu * velo_from_imu.inverse();
 
-    let camera =
-        Camera::new(intrinsics, vehicle_from_cam2).map_err(|source| DriveError::Calibration {
-            path: cam_to_cam.path.clone(),
-            what: "image_02 camera",
-            source,
-        })?;
-    let step = (HDL64_HIGHEST_DEG - HDL64_LOWEST_DEG) / (HDL64_BEAMS - 1) as f64;
-    let elevations = (0..HDL64_BEAMS)
-        .map(|i| (HDL64_LOWEST_DEG + step * i as f64).to_radians())
-        .collect();
-    let laser = Laser::new(
-        vehicle_from_velo,
-        elevations,
-        HDL64_AZIMUTH_BINS,
-        HDL64_MAX_RANGE_M,
-    )
-    .map_err(|source| DriveError::Calibration {
-        path: imu_to_velo.path.clone(),
-        what: "velodyne",
+    let camera = Camera::new(intrinsics, vehicle_from_cam2).map_err(|source| DriveError::Calibration {
+        path: cam_to_cam.path.clone(),
+        what: "image_02 camera",
         source,
     })?;
+    let step = (HDL64_HIGHEST_DEG - HDL64_LOWEST_DEG) / (HDL64_BEAMS - 1) as f64;
+    let elevations = (0..HDL64_BEAMS).map(|i| (HDL64_LOWEST_DEG + step * i as f64).to_radians()).collect();
+    let laser = Laser::new(vehicle_from_velo, elevations, HDL64_AZIMUTH_BINS, HDL64_MAX_RANGE_M)
+        .map_err(|source| DriveError::Calibration { path: imu_to_velo.path.clone(), what: "velodyne", source })?;
     Ok((camera, laser))
 }
 
@@ -576,62 +451,31 @@ mod tests {
         // Second fix 10 m north and 5 m east of the first (sphere of the devkit's radius).
         let dlat = (10.0 / EARTH_RADIUS_M).to_degrees();
         let dlon = (5.0 / (EARTH_RADIUS_M * LAT0.to_radians().cos())).to_degrees();
-        for (i, (lat, lon, alt)) in [(LAT0, LON0, ALT0), (LAT0 + dlat, LON0 + dlon, ALT0 + 0.5)]
-            .into_iter()
-            .enumerate()
+        for (i, (lat, lon, alt)) in [(LAT0, LON0, ALT0), (LAT0 + dlat, LON0 + dlon, ALT0 + 0.5)].into_iter().enumerate()
         {
             let mut fields = vec![format!("{lat}"), format!("{lon}"), format!("{alt}")];
             fields.extend(["0.01", "0.02", "1.2"].map(String::from));
-            fields.extend((6..OXTS_FIELDS).map(|k| {
-                if k == OXTS_POSMODE {
-                    "4".into()
-                } else {
-                    "0.5".into()
-                }
-            }));
-            fs::write(
-                dir.join(format!("oxts/data/{i:010}.txt")),
-                fields.join(" ") + "\n",
-            )
-            .unwrap();
+            fields.extend((6..OXTS_FIELDS).map(|k| if k == OXTS_POSMODE { "4".into() } else { "0.5".into() }));
+            fs::write(dir.join(format!("oxts/data/{i:010}.txt")), fields.join(" ") + "\n").unwrap();
             image::RgbImage::from_pixel(48, 16, image::Rgb([10, 20, 30 + i as u8]))
                 .save(dir.join(format!("image_02/data/{i:010}.png")))
                 .unwrap();
             let scan = LaserScan::Points(vec![Default::default(); 2 + i]);
-            fs::write(
-                dir.join(format!("velodyne_points/data/{i:010}.bin")),
-                scan.encode_kitti_bin().unwrap(),
-            )
-            .unwrap();
+            fs::write(dir.join(format!("velodyne_points/data/{i:010}.bin")), scan.encode_kitti_bin().unwrap()).unwrap();
         }
         let times = "2011-09-26 13:02:25.964389445\n2011-09-26 13:02:26.068700000\n";
         fs::write(dir.join("image_02/timestamps.txt"), times).unwrap();
-        fs::write(
-            dir.join("oxts/timestamps.txt"),
-            "2011-09-26 13:02:25.951199337\n2011-09-26 13:02:26.051230389\n",
-        )
-        .unwrap();
+        fs::write(dir.join("oxts/timestamps.txt"), "2011-09-26 13:02:25.951199337\n2011-09-26 13:02:26.051230389\n")
+            .unwrap();
         dir
     }
 
     #[test]
     fn timestamps_become_nanoseconds_since_1970() {
         assert_eq!(parse_timestamp("1970-01-01 00:00:00.000000001"), Some(1));
-        assert_eq!(
-            parse_timestamp("2000-03-01 00:00:00"),
-            Some(951_868_800_000_000_000)
-        );
-        assert_eq!(
-            parse_timestamp("2011-09-26 13:02:25.964389445"),
-            Some(1_317_042_145_964_389_445)
-        );
-        for bad in [
-            "",
-            "2011-09-26",
-            "2011-13-26 13:02:25.9",
-            "2011-09-26 13:02:25.9643894451",
-            "x y",
-        ] {
+        assert_eq!(parse_timestamp("2000-03-01 00:00:00"), Some(951_868_800_000_000_000));
+        assert_eq!(parse_timestamp("2011-09-26 13:02:25.964389445"), Some(1_317_042_145_964_389_445));
+        for bad in ["", "2011-09-26", "2011-13-26 13:02:25.9", "2011-09-26 13:02:25.9643894451", "x y"] {
             assert_eq!(parse_timestamp(bad), None, "{bad}");
         }
     }
@@ -643,45 +487,20 @@ mod tests {
         let drive = Drive::open(&dir).unwrap();
         assert_eq!(drive.len(), 2);
         assert_eq!(drive.meta().name, "2011_09_26_drive_0001_sync");
-        assert_eq!(
-            drive.meta().map_origin,
-            GeoOrigin {
-                lat_deg: LAT0,
-                lon_deg: LON0
-            }
-        );
+        assert_eq!(drive.meta().map_origin, GeoOrigin { lat_deg: LAT0, lon_deg: LON0 });
 
-        let [a, b] = drive.poses() else {
-            panic!("two poses")
-        };
+        let [a, b] = drive.poses() else { panic!("two poses") };
         assert_eq!(a.t_s, 0.0);
         assert!((b.t_s - 0.104310555).abs() < 1e-9, "{}", b.t_s);
-        assert!(
-            a.pose.x_m.abs() < 0.05 && a.pose.y_m.abs() < 0.05 && a.pose.z_m.abs() < 0.01,
-            "{:?}",
-            a.pose
-        );
-        let (dx, dy, dz) = (
-            b.pose.x_m - a.pose.x_m,
-            b.pose.y_m - a.pose.y_m,
-            b.pose.z_m - a.pose.z_m,
-        );
-        assert!(
-            (dx - 5.0).abs() < 1e-3 && (dy - 10.0).abs() < 2e-3 && (dz - 0.5).abs() < 1e-6,
-            "{dx} {dy} {dz}"
-        );
-        assert_eq!(
-            (b.pose.yaw_rad, b.pose.pitch_rad, b.pose.roll_rad),
-            (1.2, 0.02, 0.01)
-        );
+        assert!(a.pose.x_m.abs() < 0.05 && a.pose.y_m.abs() < 0.05 && a.pose.z_m.abs() < 0.01, "{:?}", a.pose);
+        let (dx, dy, dz) = (b.pose.x_m - a.pose.x_m, b.pose.y_m - a.pose.y_m, b.pose.z_m - a.pose.z_m);
+        assert!((dx - 5.0).abs() < 1e-3 && (dy - 10.0).abs() < 2e-3 && (dz - 0.5).abs() < 1e-6, "{dx} {dy} {dz}");
+        assert_eq!((b.pose.yaw_rad, b.pose.pitch_rad, b.pose.roll_rad), (1.2, 0.02, 0.01));
         assert_eq!(drive.route().len(), 2);
         assert!(drive.gps()[0].t_s < 0.0 && drive.gps()[1].fix_quality == 4);
 
         let i = drive.camera().intrinsics();
-        assert_eq!(
-            (i.fx, i.fy, i.cx, i.cy, i.width, i.height),
-            (30.0, 30.0, 24.0, 6.0, 48, 16)
-        );
+        assert_eq!((i.fx, i.fy, i.cx, i.cy, i.width, i.height), (30.0, 30.0, 24.0, 6.0, 48, 16));
         // The camera sits ~1.65 m above the ground looking forward; the HDL-64 at ~1.73 m.
         let c = drive.camera().centre();
         assert!((c.z - 1.65).abs() < 0.02 && c.x > 0.0, "{c}");
@@ -691,20 +510,11 @@ mod tests {
         let cam0 = drive.camera().vehicle_from_camera() * Point3::new(0.06, 0.0, 0.0);
         assert!((cam0.y - (c.y - 0.06)).abs() < 0.005, "{cam0} {c}");
         let v = drive.laser().vehicle_from_laser().translation.vector;
-        assert!(
-            (v.z - 1.73).abs() < 0.01 && (v.x - 0.81).abs() < 0.02,
-            "{v}"
-        );
+        assert!((v.z - 1.73).abs() < 0.01 && (v.x - 0.81).abs() < 0.02, "{v}");
         assert_eq!(drive.laser().beam_elevations_rad().len(), 64);
 
-        assert_eq!(
-            drive.frame_image(1).unwrap().get_pixel(0, 0).0,
-            [10, 20, 31]
-        );
-        assert_eq!(
-            drive.laser_scan(1).unwrap(),
-            Some(LaserScan::Points(vec![Default::default(); 3]))
-        );
+        assert_eq!(drive.frame_image(1).unwrap().get_pixel(0, 0).0, [10, 20, 31]);
+        assert_eq!(drive.laser_scan(1).unwrap(), Some(LaserScan::Points(vec![Default::default(); 3])));
     }
 
     #[test]
@@ -733,41 +543,23 @@ mod tests {
         let oxts = dir.join("oxts/data/0000000001.txt");
         fs::write(&oxts, "49.0 8.4 112 0 0 0\n").unwrap();
         let msg = Drive::open(&dir).unwrap_err().to_string();
-        assert!(
-            msg.contains("0000000001.txt line 1: expected 30 numbers"),
-            "{msg}"
-        );
+        assert!(msg.contains("0000000001.txt line 1: expected 30 numbers"), "{msg}");
 
         let dir = write_kitti(&tmp.path().join("b"));
-        fs::write(
-            dir.join("image_02/timestamps.txt"),
-            "2011-09-26 13:02:25.9\n2011-09-26 13:02:25.1\n",
-        )
-        .unwrap();
+        fs::write(dir.join("image_02/timestamps.txt"), "2011-09-26 13:02:25.9\n2011-09-26 13:02:25.1\n").unwrap();
         let msg = Drive::open(&dir).unwrap_err().to_string();
-        assert!(
-            msg.contains("image_02/timestamps.txt line 2: timestamp"),
-            "{msg}"
-        );
+        assert!(msg.contains("image_02/timestamps.txt line 2: timestamp"), "{msg}");
 
         let dir = write_kitti(&tmp.path().join("c"));
         let calib = dir.parent().unwrap().join(CAM_TO_CAM);
-        let text = fs::read_to_string(&calib)
-            .unwrap()
-            .replace("S_rect_02: 4.800000e+01 ", "S_rect_02: ");
+        let text = fs::read_to_string(&calib).unwrap().replace("S_rect_02: 4.800000e+01 ", "S_rect_02: ");
         fs::write(&calib, text).unwrap();
         let msg = Drive::open(&dir).unwrap_err().to_string();
-        assert!(
-            msg.contains("calib_cam_to_cam.txt line 3: S_rect_02 needs 2 finite numbers, found 1"),
-            "{msg}"
-        );
+        assert!(msg.contains("calib_cam_to_cam.txt line 3: S_rect_02 needs 2 finite numbers, found 1"), "{msg}");
 
         let dir = write_kitti(&tmp.path().join("d"));
         fs::remove_file(dir.join("velodyne_points/data/0000000001.bin")).unwrap();
         let msg = Drive::open(&dir).unwrap_err().to_string();
-        assert!(
-            msg.contains("velodyne_points/data: 1 scans but 2 images"),
-            "{msg}"
-        );
+        assert!(msg.contains("velodyne_points/data: 1 scans but 2 images"), "{msg}");
     }
 }

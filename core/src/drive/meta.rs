@@ -139,48 +139,21 @@ impl DriveMeta {
     /// The validated camera.
     pub fn camera(&self) -> Result<Camera, GeometryError> {
         let c = &self.camera;
-        let mount = Extrinsic {
-            translation_m: c.translation_m,
-            rotation_wxyz: c.rotation_wxyz,
-        }
-        .to_isometry()?;
-        Camera::new(
-            Intrinsics {
-                fx: c.fx,
-                fy: c.fy,
-                cx: c.cx,
-                cy: c.cy,
-                width: c.width,
-                height: c.height,
-            },
-            mount,
-        )
+        let mount = Extrinsic { translation_m: c.translation_m, rotation_wxyz: c.rotation_wxyz }.to_isometry()?;
+        Camera::new(Intrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height }, mount)
     }
 
     /// The validated laser.
     pub fn laser(&self) -> Result<Laser, GeometryError> {
         let l = &self.laser;
-        let mount = Extrinsic {
-            translation_m: l.translation_m,
-            rotation_wxyz: l.rotation_wxyz,
-        }
-        .to_isometry()?;
-        Laser::new(
-            mount,
-            l.beam_elevations_rad.clone(),
-            l.azimuth_bins,
-            l.max_range_m,
-        )
+        let mount = Extrinsic { translation_m: l.translation_m, rotation_wxyz: l.rotation_wxyz }.to_isometry()?;
+        Laser::new(mount, l.beam_elevations_rad.clone(), l.azimuth_bins, l.max_range_m)
     }
 
     /// Checks everything a reader relies on; returns the validated camera and laser. `path`
     /// names `drive.toml` in errors.
     pub(super) fn validate(&self, path: &Path) -> Result<(Camera, Laser), DriveError> {
-        let calibration = |what, source| DriveError::Calibration {
-            path: path.to_path_buf(),
-            what,
-            source,
-        };
+        let calibration = |what, source| DriveError::Calibration { path: path.to_path_buf(), what, source };
         if self.format_version != FORMAT_VERSION {
             return Err(DriveError::UnsupportedVersion {
                 path: path.to_path_buf(),
@@ -204,10 +177,7 @@ impl DriveMeta {
         if !(origin.lat_deg.abs() <= 90.0 && origin.lon_deg.abs() <= 180.0) {
             return Err(DriveError::in_file(
                 path.to_path_buf(),
-                format!(
-                    "map_origin ({}, {}) is not a latitude/longitude in degrees",
-                    origin.lat_deg, origin.lon_deg
-                ),
+                format!("map_origin ({}, {}) is not a latitude/longitude in degrees", origin.lat_deg, origin.lon_deg),
             ));
         }
         let camera = self.camera().map_err(|e| calibration("camera", e))?;
@@ -218,13 +188,8 @@ impl DriveMeta {
     /// Parses `drive.toml`: the version is checked before the rest so a newer format gets a
     /// version error rather than a confusing field error. `path` names the file in errors.
     pub(super) fn parse(bytes: &[u8], path: &Path) -> Result<Self, DriveError> {
-        let text = std::str::from_utf8(bytes).map_err(|e| {
-            DriveError::at_line(
-                path.to_path_buf(),
-                line_of(bytes, e.valid_up_to()),
-                "not UTF-8 text",
-            )
-        })?;
+        let text = std::str::from_utf8(bytes)
+            .map_err(|e| DriveError::at_line(path.to_path_buf(), line_of(bytes, e.valid_up_to()), "not UTF-8 text"))?;
         let toml_error = |e: toml::de::Error| {
             let message = e.message().trim();
             match e.span() {
@@ -241,10 +206,7 @@ impl DriveMeta {
         let table: toml::Table = toml::from_str(text).map_err(toml_error)?;
         match table.get("format_version") {
             None => {
-                return Err(DriveError::in_file(
-                    path.to_path_buf(),
-                    "missing field `format_version`",
-                ));
+                return Err(DriveError::in_file(path.to_path_buf(), "missing field `format_version`"));
             }
             Some(toml::Value::Integer(v)) if *v != i64::from(FORMAT_VERSION) => {
                 return Err(DriveError::UnsupportedVersion {
@@ -268,10 +230,7 @@ impl DriveMeta {
 /// out): the `key = value` line it lies on, or the `[table]` header it starts at.
 fn field_at(text: &str, span: std::ops::Range<usize>) -> Option<String> {
     let start = text.get(..span.start)?.rfind('\n').map_or(0, |i| i + 1);
-    let end = text
-        .get(span.start..)?
-        .find('\n')
-        .map_or(text.len(), |i| span.start + i);
+    let end = text.get(span.start..)?.find('\n').map_or(text.len(), |i| span.start + i);
     let line = text[start..end].trim();
     let table = text[..start]
         .lines()
@@ -280,11 +239,7 @@ fn field_at(text: &str, span: std::ops::Range<usize>) -> Option<String> {
         .find(|l| l.starts_with('['))
         .map(|l| l.trim_matches(|c| c == '[' || c == ']').trim());
     if line.starts_with('[') {
-        return Some(
-            line.trim_matches(|c| c == '[' || c == ']')
-                .trim()
-                .to_string(),
-        );
+        return Some(line.trim_matches(|c| c == '[' || c == ']').trim().to_string());
     }
     let (key, _) = line.split_once('=').filter(|_| span.end <= end + 1)?;
     let key = key.trim().trim_matches('"');
@@ -296,10 +251,7 @@ fn field_at(text: &str, span: std::ops::Range<usize>) -> Option<String> {
 
 /// 1-based line of byte offset `at`.
 pub(super) fn line_of(bytes: &[u8], at: usize) -> usize {
-    1 + bytes[..at.min(bytes.len())]
-        .iter()
-        .filter(|&&b| b == b'\n')
-        .count()
+    1 + bytes[..at.min(bytes.len())].iter().filter(|&&b| b == b'\n').count()
 }
 
 /// TOML integers are signed 64-bit, so seeds above `i64::MAX` are stored as decimal strings;
@@ -341,9 +293,7 @@ mod seed_text {
         }
 
         fn visit_i64<E: de::Error>(self, v: i64) -> Result<Self::Value, E> {
-            u64::try_from(v)
-                .map(Some)
-                .map_err(|_| E::custom(format!("seed must be ≥ 0, got {v}")))
+            u64::try_from(v).map(Some).map_err(|_| E::custom(format!("seed must be ≥ 0, got {v}")))
         }
 
         fn visit_u64<E: de::Error>(self, v: u64) -> Result<Self::Value, E> {
@@ -351,9 +301,7 @@ mod seed_text {
         }
 
         fn visit_str<E: de::Error>(self, v: &str) -> Result<Self::Value, E> {
-            v.parse()
-                .map(Some)
-                .map_err(|_| E::custom(format!("seed {v:?} is not a non-negative integer")))
+            v.parse().map(Some).map_err(|_| E::custom(format!("seed {v:?} is not a non-negative integer")))
         }
     }
 }
@@ -368,14 +316,8 @@ mod tests {
             0.3,
             &Camera::default_front(),
             &Laser::vlp16(),
-            VehicleMeta {
-                width_m: 1.8,
-                length_m: 4.5,
-            },
-            GeoOrigin {
-                lat_deg: 48.1,
-                lon_deg: 11.5,
-            },
+            VehicleMeta { width_m: 1.8, length_m: 4.5 },
+            GeoOrigin { lat_deg: 48.1, lon_deg: 11.5 },
         )
     }
 
@@ -398,9 +340,6 @@ mod tests {
         let text = format!("seed = -3\n{}", meta().to_toml().unwrap());
         let err = DriveMeta::parse(text.as_bytes(), Path::new("drive.toml")).unwrap_err();
         let msg = err.to_string();
-        assert!(
-            msg.contains("drive.toml line") && msg.contains("seed must be ≥ 0"),
-            "{msg}"
-        );
+        assert!(msg.contains("drive.toml line") && msg.contains("seed must be ≥ 0"), "{msg}");
     }
 }

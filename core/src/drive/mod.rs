@@ -85,10 +85,7 @@ pub enum DriveError {
         path: PathBuf,
     },
     /// The folder is neither a native drive nor a KITTI raw drive.
-    #[error(
-        "{}: not a drive folder (no drive.toml, and not a KITTI raw drive with image_02/ and oxts/)",
-        shown(path)
-    )]
+    #[error("{}: not a drive folder (no drive.toml, and not a KITTI raw drive with image_02/ and oxts/)", shown(path))]
     NotADrive {
         /// The folder.
         path: PathBuf,
@@ -104,10 +101,7 @@ pub enum DriveError {
         message: String,
     },
     /// `drive.toml` declares a format version this build does not read.
-    #[error(
-        "{}: format_version {found} is not supported (this build reads version {supported})",
-        shown(path)
-    )]
+    #[error("{}: format_version {found} is not supported (this build reads version {supported})", shown(path))]
     UnsupportedVersion {
         /// The file.
         path: PathBuf,
@@ -182,10 +176,7 @@ pub enum DriveError {
         message: String,
     },
     /// A frame index past the end of the drive.
-    #[error(
-        "{}: frame {index} does not exist (the drive has {len} frames)",
-        shown(path)
-    )]
+    #[error("{}: frame {index} does not exist (the drive has {len} frames)", shown(path))]
     NoSuchFrame {
         /// The drive.
         path: PathBuf,
@@ -195,10 +186,7 @@ pub enum DriveError {
         len: usize,
     },
     /// The writer's target folder already holds something.
-    #[error(
-        "{}: exists and is not empty; a drive is never written over",
-        shown(path)
-    )]
+    #[error("{}: exists and is not empty; a drive is never written over", shown(path))]
     TargetNotEmpty {
         /// The target folder.
         path: PathBuf,
@@ -237,38 +225,23 @@ impl DriveError {
 
     /// A parse error at a 1-based line.
     fn at_line(path: PathBuf, line: usize, message: impl Into<String>) -> Self {
-        Self::Parse {
-            path,
-            line: Some(line),
-            message: message.into(),
-        }
+        Self::Parse { path, line: Some(line), message: message.into() }
     }
 
     /// A parse error about a whole file.
     fn in_file(path: PathBuf, message: impl Into<String>) -> Self {
-        Self::Parse {
-            path,
-            line: None,
-            message: message.into(),
-        }
+        Self::Parse { path, line: None, message: message.into() }
     }
 
     /// An I/O error on `path`.
     fn io(path: &Path, source: std::io::Error) -> Self {
-        Self::Io {
-            path: path.to_path_buf(),
-            source,
-        }
+        Self::Io { path: path.to_path_buf(), source }
     }
 }
 
 /// A path for a message; scans not yet stored have none.
 fn shown(path: &Path) -> Cow<'_, str> {
-    if path.as_os_str().is_empty() {
-        Cow::Borrowed("laser scan")
-    } else {
-        path.to_string_lossy()
-    }
+    if path.as_os_str().is_empty() { Cow::Borrowed("laser scan") } else { path.to_string_lossy() }
 }
 
 /// "file line N: message", or "file: message" when the line is unknown.
@@ -314,9 +287,7 @@ impl Drive {
         } else if kitti::looks_like_kitti(dir) {
             Self::open_kitti(dir)
         } else {
-            Err(DriveError::NotADrive {
-                path: dir.to_path_buf(),
-            })
+            Err(DriveError::NotADrive { path: dir.to_path_buf() })
         }
     }
 
@@ -336,14 +307,9 @@ impl Drive {
     /// `"drive.toml"` or `"frames/000000.jpg"`.
     pub fn from_memory(name: &str, files: BTreeMap<String, Vec<u8>>) -> Result<Drive, DriveError> {
         if files.is_empty() {
-            return Err(DriveError::EmptyFolder {
-                path: PathBuf::from(name),
-            });
+            return Err(DriveError::EmptyFolder { path: PathBuf::from(name) });
         }
-        native::load(Store::Memory {
-            name: name.to_string(),
-            files,
-        })
+        native::load(Store::Memory { name: name.to_string(), files })
     }
 
     /// The drive's metadata.
@@ -423,12 +389,10 @@ impl Drive {
     }
 
     fn frame_key<'a>(&self, i: usize, keys: &'a [String]) -> Result<&'a str, DriveError> {
-        keys.get(i)
-            .map(String::as_str)
-            .ok_or_else(|| DriveError::NoSuchFrame {
-                path: self.store.path(""),
-                index: i,
-                len: keys.len(),
-            })
+        keys.get(i).map(String::as_str).ok_or_else(|| DriveError::NoSuchFrame {
+            path: self.store.path(""),
+            index: i,
+            len: keys.len(),
+        })
     }
 }

@@ -10,21 +10,12 @@ const NATIVE_DIGITS: usize = 6;
 /// Reads and validates a native drive.
 pub(super) fn load(store: Store) -> Result<Drive, DriveError> {
     let meta_path = store.path("drive.toml");
-    let meta = DriveMeta::parse(
-        &store.read_required("drive.toml", "drive metadata")?,
-        &meta_path,
-    )?;
+    let meta = DriveMeta::parse(&store.read_required("drive.toml", "drive metadata")?, &meta_path)?;
     let (camera, laser) = meta.validate(&meta_path)?;
 
-    let poses = tables::parse_poses(
-        &store.read_required("poses.csv", "vehicle poses")?,
-        &store.path("poses.csv"),
-    )?;
+    let poses = tables::parse_poses(&store.read_required("poses.csv", "vehicle poses")?, &store.path("poses.csv"))?;
     if poses.is_empty() {
-        return Err(DriveError::in_file(
-            store.path("poses.csv"),
-            "no rows: a drive needs at least one frame",
-        ));
+        return Err(DriveError::in_file(store.path("poses.csv"), "no rows: a drive needs at least one frame"));
     }
     let gps = match store.read("gps.csv")? {
         Some(bytes) => tables::parse_gps(&bytes, &store.path("gps.csv"))?,
@@ -33,42 +24,20 @@ pub(super) fn load(store: Store) -> Result<Drive, DriveError> {
     let route = read_route(&store)?;
 
     let frames = numbered_files(&store, "frames", NATIVE_DIGITS, &["jpg", "jpeg", "png"])?
-        .ok_or_else(|| DriveError::Missing {
-            path: store.path("frames"),
-            what: "camera images folder".into(),
-        })?;
-    check_count(
-        &store,
-        "frames",
-        frames.len(),
-        "images",
-        poses.len(),
-        "rows in poses.csv",
-    )?;
+        .ok_or_else(|| DriveError::Missing { path: store.path("frames"), what: "camera images folder".into() })?;
+    check_count(&store, "frames", frames.len(), "images", poses.len(), "rows in poses.csv")?;
     let scans = numbered_files(&store, "laser", NATIVE_DIGITS, &["png", "bin"])?;
     if let Some(scans) = &scans {
-        check_count(
-            &store,
-            "laser",
-            scans.len(),
-            "scans",
-            frames.len(),
-            "frames",
-        )?;
+        check_count(&store, "laser", scans.len(), "scans", frames.len(), "frames")?;
     }
 
     let first = &frames[0];
     let first_path = store.path(first);
     let size = frame::dimensions(&store.read_required(first, "camera image")?, &first_path)?;
     frame::check_size(&first_path, size, (camera.width(), camera.height()))?;
-    if let Some(first_scan) = scans
-        .as_ref()
-        .and_then(|s| s.first())
-        .filter(|k| k.ends_with(".png"))
-    {
+    if let Some(first_scan) = scans.as_ref().and_then(|s| s.first()).filter(|k| k.ends_with(".png")) {
         let path = store.path(first_scan);
-        let (bins, beams) =
-            frame::dimensions(&store.read_required(first_scan, "laser scan")?, &path)?;
+        let (bins, beams) = frame::dimensions(&store.read_required(first_scan, "laser scan")?, &path)?;
         let expected = (laser.beam_elevations_rad().len(), laser.azimuth_bins());
         if (beams as usize, bins as usize) != expected {
             return Err(DriveError::Laser {
@@ -81,17 +50,7 @@ pub(super) fn load(store: Store) -> Result<Drive, DriveError> {
         }
     }
 
-    Ok(Drive {
-        store,
-        meta,
-        camera,
-        laser,
-        poses,
-        gps,
-        route,
-        frames,
-        scans,
-    })
+    Ok(Drive { store, meta, camera, laser, poses, gps, route, frames, scans })
 }
 
 /// The route from `route.csv` or `route.geojson` (exactly one of them).
@@ -151,18 +110,14 @@ pub(super) fn numbered_files(
         let index = name.rsplit_once('.').and_then(|(stem, ext)| {
             let known = extensions.iter().any(|e| e.eq_ignore_ascii_case(ext));
             let numeric = stem.len() == digits && stem.bytes().all(|b| b.is_ascii_digit());
-            (known && numeric)
-                .then(|| stem.parse::<usize>().ok())
-                .flatten()
+            (known && numeric).then(|| stem.parse::<usize>().ok()).flatten()
         });
         match index {
             Some(index) => numbered.push((index, name)),
             None => {
                 return Err(DriveError::Layout {
                     path: store.path(&format!("{dir}/{name}")),
-                    message: format!(
-                        "unexpected file: {dir}/ holds only files named like {pattern}"
-                    ),
+                    message: format!("unexpected file: {dir}/ holds only files named like {pattern}"),
                 });
             }
         }
@@ -170,11 +125,7 @@ pub(super) fn numbered_files(
     numbered.sort();
     for (expected, (index, name)) in numbered.iter().enumerate() {
         if *index != expected {
-            let what = if *index < expected {
-                "a second file for"
-            } else {
-                "no file for"
-            };
+            let what = if *index < expected { "a second file for" } else { "no file for" };
             let number = if *index < expected { *index } else { expected };
             return Err(DriveError::Layout {
                 path: store.path(&format!("{dir}/{name}")),
@@ -185,12 +136,7 @@ pub(super) fn numbered_files(
             });
         }
     }
-    Ok(Some(
-        numbered
-            .into_iter()
-            .map(|(_, name)| format!("{dir}/{name}"))
-            .collect(),
-    ))
+    Ok(Some(numbered.into_iter().map(|(_, name)| format!("{dir}/{name}")).collect()))
 }
 
 #[cfg(test)]
@@ -225,10 +171,7 @@ mod tests {
     fn an_empty_or_missing_folder_is_refused_by_name() {
         let tmp = tempfile::tempdir().unwrap();
         let msg = open_err(tmp.path());
-        assert_names(
-            &msg,
-            &[&tmp.path().display().to_string(), "the folder is empty"],
-        );
+        assert_names(&msg, &[&tmp.path().display().to_string(), "the folder is empty"]);
         let missing = tmp.path().join("nope");
         assert_names(&open_err(&missing), &["nope", "not found"]);
         assert!(Drive::from_memory("m", Default::default()).is_err());
@@ -246,12 +189,7 @@ mod tests {
     #[test]
     fn a_missing_drive_toml_field_is_named_with_its_line() {
         let (_tmp, dir) = drive_dir();
-        edit(&dir, "drive.toml", |t| {
-            t.lines()
-                .filter(|l| !l.starts_with("fy "))
-                .collect::<Vec<_>>()
-                .join("\n")
-        });
+        edit(&dir, "drive.toml", |t| t.lines().filter(|l| !l.starts_with("fy ")).collect::<Vec<_>>().join("\n"));
         let msg = open_err(&dir);
         assert_names(&msg, &["drive.toml line ", "missing field `fy`"]);
     }
@@ -259,23 +197,10 @@ mod tests {
     #[test]
     fn a_drive_toml_field_of_the_wrong_type_is_named_with_its_line() {
         let (_tmp, dir) = drive_dir();
-        edit(&dir, "drive.toml", |t| {
-            t.replace("width = 32", "width = \"wide\"")
-        });
+        edit(&dir, "drive.toml", |t| t.replace("width = 32", "width = \"wide\""));
         let msg = open_err(&dir);
-        assert_names(
-            &msg,
-            &["drive.toml line ", "camera.width: invalid type", "wide"],
-        );
-        let line: usize = msg
-            .split("line ")
-            .nth(1)
-            .unwrap()
-            .split(':')
-            .next()
-            .unwrap()
-            .parse()
-            .unwrap();
+        assert_names(&msg, &["drive.toml line ", "camera.width: invalid type", "wide"]);
+        let line: usize = msg.split("line ").nth(1).unwrap().split(':').next().unwrap().parse().unwrap();
         let text = fs::read_to_string(dir.join("drive.toml")).unwrap();
         assert!(text.lines().nth(line - 1).unwrap().contains("wide"));
     }
@@ -284,23 +209,15 @@ mod tests {
     fn an_unknown_format_version_is_refused_before_other_fields() {
         let (_tmp, dir) = drive_dir();
         edit(&dir, "drive.toml", |t| {
-            t.replace(
-                &format!("format_version = {FORMAT_VERSION}"),
-                "format_version = 2\nnew_field = 1",
-            )
+            t.replace(&format!("format_version = {FORMAT_VERSION}"), "format_version = 2\nnew_field = 1")
         });
-        assert_names(
-            &open_err(&dir),
-            &["drive.toml", "format_version 2 is not supported"],
-        );
+        assert_names(&open_err(&dir), &["drive.toml", "format_version 2 is not supported"]);
     }
 
     #[test]
     fn unparsable_or_unknown_drive_toml_content_is_refused() {
         let (_tmp, dir) = drive_dir();
-        edit(&dir, "drive.toml", |t| {
-            t.replace("fx = 20.0", "fx = 20.0\nfocal = 3")
-        });
+        edit(&dir, "drive.toml", |t| t.replace("fx = 20.0", "fx = 20.0\nfocal = 3"));
         let msg = open_err(&dir);
         assert_names(&msg, &["drive.toml line ", "focal"]);
         edit(&dir, "drive.toml", |t| format!("{t}\n[[[oops"));
@@ -311,14 +228,9 @@ mod tests {
     fn calibration_the_geometry_rejects_is_refused() {
         let (_tmp, dir) = drive_dir();
         edit(&dir, "drive.toml", |t| t.replace("fx = 20.0", "fx = -20.0"));
-        assert_names(
-            &open_err(&dir),
-            &["drive.toml: camera: fx must be finite and > 0"],
-        );
+        assert_names(&open_err(&dir), &["drive.toml: camera: fx must be finite and > 0"]);
         let (_tmp, dir) = drive_dir();
-        edit(&dir, "drive.toml", |t| {
-            t.replace("azimuth_bins = 8", "azimuth_bins = 0")
-        });
+        edit(&dir, "drive.toml", |t| t.replace("azimuth_bins = 8", "azimuth_bins = 0"));
         assert_names(&open_err(&dir), &["drive.toml: laser:"]);
         let (_tmp, dir) = drive_dir();
         edit(&dir, "drive.toml", |t| t.replace("frame_period_s = 0.3", "frame_period_s = 0.0"));
@@ -329,20 +241,14 @@ mod tests {
     fn a_frame_count_that_differs_from_the_poses_names_both_numbers() {
         let (_tmp, dir) = drive_dir();
         fs::remove_file(dir.join("frames/000002.jpg")).unwrap();
-        assert_names(
-            &open_err(&dir),
-            &["frames: 2 images but 3 rows in poses.csv"],
-        );
+        assert_names(&open_err(&dir), &["frames: 2 images but 3 rows in poses.csv"]);
     }
 
     #[test]
     fn a_gap_or_a_stray_file_in_frames_is_named() {
         let (_tmp, dir) = drive_dir();
         fs::rename(dir.join("frames/000001.jpg"), dir.join("frames/000007.jpg")).unwrap();
-        assert_names(
-            &open_err(&dir),
-            &["frames/000002.jpg", "no file for number 000001"],
-        );
+        assert_names(&open_err(&dir), &["frames/000002.jpg", "no file for number 000001"]);
         let (_tmp, dir) = drive_dir();
         fs::write(dir.join("frames/notes.txt"), "x").unwrap();
         assert_names(&open_err(&dir), &["frames/notes.txt", "unexpected file"]);
@@ -374,14 +280,8 @@ mod tests {
         let msg = drive.frame_image(1).unwrap_err().to_string();
         assert_names(&msg, &["frames/000001.jpg", "truncated"]);
         fs::write(&path, b"not an image").unwrap();
-        assert_names(
-            &drive.frame_image(1).unwrap_err().to_string(),
-            &["frames/000001.jpg"],
-        );
-        assert_names(
-            &drive.frame_image(9).unwrap_err().to_string(),
-            &["frame 9 does not exist"],
-        );
+        assert_names(&drive.frame_image(1).unwrap_err().to_string(), &["frames/000001.jpg"]);
+        assert_names(&drive.frame_image(9).unwrap_err().to_string(), &["frame 9 does not exist"]);
     }
 
     #[test]
@@ -404,47 +304,24 @@ mod tests {
         for i in 0..FRAMES {
             fs::remove_file(dir.join(format!("laser/{i:06}.png"))).unwrap();
             let points = LaserScan::Points(vec![Default::default(); i + 1]);
-            fs::write(
-                dir.join(format!("laser/{i:06}.bin")),
-                points.encode_kitti_bin().unwrap(),
-            )
-            .unwrap();
+            fs::write(dir.join(format!("laser/{i:06}.bin")), points.encode_kitti_bin().unwrap()).unwrap();
         }
         fs::write(dir.join("laser/000002.bin"), [0u8; 33]).unwrap();
         let drive = Drive::open(&dir).unwrap();
-        assert_eq!(
-            drive.laser_scan(1).unwrap(),
-            Some(LaserScan::Points(vec![Default::default(); 2]))
-        );
+        assert_eq!(drive.laser_scan(1).unwrap(), Some(LaserScan::Points(vec![Default::default(); 2])));
         let msg = drive.laser_scan(2).unwrap_err().to_string();
-        assert_names(
-            &msg,
-            &[
-                "laser/000002.bin",
-                "33 bytes is not a whole number of 16-byte points",
-            ],
-        );
+        assert_names(&msg, &["laser/000002.bin", "33 bytes is not a whole number of 16-byte points"]);
     }
 
     #[test]
     fn a_range_image_that_does_not_fit_the_laser_is_named() {
         let (_tmp, dir) = drive_dir();
-        let wrong = LaserScan::RangeImage {
-            beams: 3,
-            bins: 8,
-            range_mm: vec![1; 24],
-        };
+        let wrong = LaserScan::RangeImage { beams: 3, bins: 8, range_mm: vec![1; 24] };
         fs::write(dir.join("laser/000001.png"), wrong.encode_png().unwrap()).unwrap();
         let drive = Drive::open(&dir).unwrap();
-        assert_names(
-            &drive.laser_scan(1).unwrap_err().to_string(),
-            &["laser/000001.png", "3 rows × 8 columns"],
-        );
+        assert_names(&drive.laser_scan(1).unwrap_err().to_string(), &["laser/000001.png", "3 rows × 8 columns"]);
         fs::write(dir.join("laser/000000.png"), wrong.encode_png().unwrap()).unwrap();
-        assert_names(
-            &open_err(&dir),
-            &["laser/000000.png", "4 beams × 8 azimuth bins"],
-        );
+        assert_names(&open_err(&dir), &["laser/000000.png", "4 beams × 8 azimuth bins"]);
     }
 
     #[test]
@@ -467,30 +344,21 @@ mod tests {
             let lines: Vec<&str> = t.lines().collect();
             [lines[0], lines[1], lines[3], lines[2]].join("\n")
         });
-        assert_names(
-            &open_err(&dir),
-            &["poses.csv line 4: t_s 0.3 is not after the previous row's 0.6"],
-        );
+        assert_names(&open_err(&dir), &["poses.csv line 4: t_s 0.3 is not after the previous row's 0.6"]);
     }
 
     #[test]
     fn a_missing_pose_column_is_named() {
         let (_tmp, dir) = drive_dir();
         edit(&dir, "poses.csv", |t| t.replacen("pitch_rad", "pitch", 1));
-        assert_names(
-            &open_err(&dir),
-            &["poses.csv line 1: column pitch_rad is missing"],
-        );
+        assert_names(&open_err(&dir), &["poses.csv line 1: column pitch_rad is missing"]);
     }
 
     #[test]
     fn a_route_with_one_point_is_refused() {
         let (_tmp, dir) = drive_dir();
         fs::write(dir.join("route.csv"), "x_m,y_m\n1,2\n").unwrap();
-        assert_names(
-            &open_err(&dir),
-            &["route.csv: the route needs at least 2 points, found 1"],
-        );
+        assert_names(&open_err(&dir), &["route.csv: the route needs at least 2 points, found 1"]);
         fs::write(dir.join("route.csv"), "x_m,y_m\n1,2\n3,inf\n").unwrap();
         assert_names(&open_err(&dir), &["route.csv line 3: y_m is infinite"]);
     }
@@ -498,19 +366,12 @@ mod tests {
     #[test]
     fn a_geojson_route_replaces_route_csv_but_not_both() {
         let (_tmp, dir) = drive_dir();
-        let geojson =
-            r#"{"type":"Feature","geometry":{"type":"LineString","coordinates":[[0,0],[5,1]]}}"#;
+        let geojson = r#"{"type":"Feature","geometry":{"type":"LineString","coordinates":[[0,0],[5,1]]}}"#;
         fs::write(dir.join("route.geojson"), geojson).unwrap();
         assert_names(&open_err(&dir), &["both route.csv and route.geojson"]);
         fs::remove_file(dir.join("route.csv")).unwrap();
         let drive = Drive::open(&dir).unwrap();
-        assert_eq!(
-            drive.route(),
-            [
-                nalgebra::Point2::new(0.0, 0.0),
-                nalgebra::Point2::new(5.0, 1.0)
-            ]
-        );
+        assert_eq!(drive.route(), [nalgebra::Point2::new(0.0, 0.0), nalgebra::Point2::new(5.0, 1.0)]);
         fs::remove_file(dir.join("route.geojson")).unwrap();
         assert_names(&open_err(&dir), &["route.csv: not found"]);
     }
@@ -519,10 +380,7 @@ mod tests {
     fn a_bad_gps_row_names_its_line_and_gps_is_optional() {
         let (_tmp, dir) = drive_dir();
         edit(&dir, "gps.csv", |t| format!("{t}2,48.2,x,4\n"));
-        assert_names(
-            &open_err(&dir),
-            &["gps.csv line 4: lon_deg is not a number"],
-        );
+        assert_names(&open_err(&dir), &["gps.csv line 4: lon_deg is not a number"]);
         fs::remove_file(dir.join("gps.csv")).unwrap();
         assert!(Drive::open(&dir).unwrap().gps().is_empty());
     }

@@ -48,11 +48,7 @@ impl LaserScan {
     /// × bin layout are skipped (a drive checks the layout when it loads a scan).
     pub fn points_vehicle(&self, laser: &Laser) -> Vec<Point3<f64>> {
         match self {
-            Self::RangeImage {
-                beams,
-                bins,
-                range_mm,
-            } => {
+            Self::RangeImage { beams, bins, range_mm } => {
                 let rows = (*beams).min(laser.beam_elevations_rad().len());
                 let cols = (*bins).min(laser.azimuth_bins());
                 let mut points = Vec::new();
@@ -70,41 +66,24 @@ impl LaserScan {
             }
             Self::Points(points) => points
                 .iter()
-                .map(|p| {
-                    laser.vehicle_from_laser()
-                        * Point3::new(f64::from(p.x_m), f64::from(p.y_m), f64::from(p.z_m))
-                })
+                .map(|p| laser.vehicle_from_laser() * Point3::new(f64::from(p.x_m), f64::from(p.y_m), f64::from(p.z_m)))
                 .collect(),
         }
     }
 
     /// Encodes a range image as a 16-bit grey PNG; point scans have no PNG form.
     pub fn encode_png(&self) -> Result<Vec<u8>, DriveError> {
-        let problem = |message: String| DriveError::Laser {
-            path: PathBuf::new(),
-            message,
-        };
-        let Self::RangeImage {
-            beams,
-            bins,
-            range_mm,
-        } = self
-        else {
-            return Err(problem(
-                "a point scan cannot be stored as a range-image PNG".into(),
-            ));
+        let problem = |message: String| DriveError::Laser { path: PathBuf::new(), message };
+        let Self::RangeImage { beams, bins, range_mm } = self else {
+            return Err(problem("a point scan cannot be stored as a range-image PNG".into()));
         };
         let size = |n: usize| u32::try_from(n).ok().filter(|&n| n > 0);
         let (Some(width), Some(height)) = (size(*bins), size(*beams)) else {
             return Err(problem(format!("range image {bins}×{beams} has no pixels")));
         };
-        let buffer: ImageBuffer<Luma<u16>, Vec<u16>> =
-            ImageBuffer::from_raw(width, height, range_mm.clone()).ok_or_else(|| {
-                problem(format!(
-                    "range image {bins}×{beams} needs {} values, has {}",
-                    bins * beams,
-                    range_mm.len()
-                ))
+        let buffer: ImageBuffer<Luma<u16>, Vec<u16>> = ImageBuffer::from_raw(width, height, range_mm.clone())
+            .ok_or_else(|| {
+                problem(format!("range image {bins}×{beams} needs {} values, has {}", bins * beams, range_mm.len()))
             })?;
         let mut bytes = Cursor::new(Vec::new());
         DynamicImage::ImageLuma16(buffer)
@@ -115,17 +94,11 @@ impl LaserScan {
 
     /// Decodes a 16-bit grey range-image PNG; `source` names the file in errors.
     pub fn decode_png(bytes: &[u8], source: &Path) -> Result<Self, DriveError> {
-        let problem = |message: String| DriveError::Laser {
-            path: source.to_path_buf(),
-            message,
-        };
+        let problem = |message: String| DriveError::Laser { path: source.to_path_buf(), message };
         let image = image::load_from_memory_with_format(bytes, ImageFormat::Png)
             .map_err(|e| problem(format!("cannot decode range-image PNG: {e}")))?;
         let DynamicImage::ImageLuma16(buffer) = image else {
-            return Err(problem(format!(
-                "range image must be a 16-bit grey PNG, found {:?}",
-                image.color()
-            )));
+            return Err(problem(format!("range image must be a 16-bit grey PNG, found {:?}", image.color())));
         };
         Ok(Self::RangeImage {
             beams: buffer.height() as usize,
@@ -150,12 +123,7 @@ impl LaserScan {
         Ok(Self::Points(
             bytes
                 .chunks_exact(KITTI_POINT_BYTES)
-                .map(|p| LaserPoint {
-                    x_m: f(&p[0..4]),
-                    y_m: f(&p[4..8]),
-                    z_m: f(&p[8..12]),
-                    intensity: f(&p[12..16]),
-                })
+                .map(|p| LaserPoint { x_m: f(&p[0..4]), y_m: f(&p[4..8]), z_m: f(&p[8..12]), intensity: f(&p[12..16]) })
                 .collect(),
         ))
     }
@@ -168,22 +136,13 @@ impl LaserScan {
                 message: "a range image cannot be stored as KITTI points".into(),
             });
         };
-        Ok(points
-            .iter()
-            .flat_map(|p| [p.x_m, p.y_m, p.z_m, p.intensity])
-            .flat_map(f32::to_le_bytes)
-            .collect())
+        Ok(points.iter().flat_map(|p| [p.x_m, p.y_m, p.z_m, p.intensity]).flat_map(f32::to_le_bytes).collect())
     }
 
     /// Errors unless a range image has exactly the laser's beams × bins; point scans always
     /// fit. `path` names the scan in errors.
     pub(super) fn check_layout(&self, laser: &Laser, path: &Path) -> Result<(), DriveError> {
-        if let Self::RangeImage {
-            beams,
-            bins,
-            range_mm,
-        } = self
-        {
+        if let Self::RangeImage { beams, bins, range_mm } = self {
             let expected = (laser.beam_elevations_rad().len(), laser.azimuth_bins());
             if (*beams, *bins) != expected || range_mm.len() != beams * bins {
                 return Err(DriveError::Laser {
@@ -205,47 +164,26 @@ mod tests {
 
     #[test]
     fn range_image_png_round_trips_every_value() {
-        let scan = LaserScan::RangeImage {
-            beams: 3,
-            bins: 5,
-            range_mm: (0..15).map(|i| i * 4000 + 1).collect(),
-        };
+        let scan = LaserScan::RangeImage { beams: 3, bins: 5, range_mm: (0..15).map(|i| i * 4000 + 1).collect() };
         let png = scan.encode_png().unwrap();
-        assert_eq!(
-            LaserScan::decode_png(&png, Path::new("a.png")).unwrap(),
-            scan
-        );
+        assert_eq!(LaserScan::decode_png(&png, Path::new("a.png")).unwrap(), scan);
     }
 
     #[test]
     fn an_8_bit_png_is_not_a_range_image() {
         let mut bytes = Cursor::new(Vec::new());
-        DynamicImage::ImageLuma8(ImageBuffer::new(4, 2))
-            .write_to(&mut bytes, ImageFormat::Png)
-            .unwrap();
-        let err =
-            LaserScan::decode_png(bytes.get_ref(), Path::new("laser/000000.png")).unwrap_err();
+        DynamicImage::ImageLuma8(ImageBuffer::new(4, 2)).write_to(&mut bytes, ImageFormat::Png).unwrap();
+        let err = LaserScan::decode_png(bytes.get_ref(), Path::new("laser/000000.png")).unwrap_err();
         assert!(err.to_string().contains("laser/000000.png"), "{err}");
         assert!(err.to_string().contains("16-bit"), "{err}");
     }
 
     #[test]
     fn kitti_points_round_trip_and_a_ragged_file_is_refused() {
-        let scan = LaserScan::Points(vec![
-            LaserPoint {
-                x_m: 1.5,
-                y_m: -2.0,
-                z_m: 0.25,
-                intensity: 0.5,
-            };
-            3
-        ]);
+        let scan = LaserScan::Points(vec![LaserPoint { x_m: 1.5, y_m: -2.0, z_m: 0.25, intensity: 0.5 }; 3]);
         let bin = scan.encode_kitti_bin().unwrap();
         assert_eq!(bin.len(), 48);
-        assert_eq!(
-            LaserScan::decode_kitti_bin(&bin, Path::new("x.bin")).unwrap(),
-            scan
-        );
+        assert_eq!(LaserScan::decode_kitti_bin(&bin, Path::new("x.bin")).unwrap(), scan);
         let err = LaserScan::decode_kitti_bin(&bin[..47], Path::new("velo/0.bin")).unwrap_err();
         assert!(err.to_string().contains("velo/0.bin") && err.to_string().contains("47 bytes"));
     }
@@ -255,11 +193,7 @@ mod tests {
         let laser = Laser::vlp16();
         let mut range_mm = vec![0u16; 16 * 1800];
         range_mm[7 * 1800 + 900] = 10_000;
-        let scan = LaserScan::RangeImage {
-            beams: 16,
-            bins: 1800,
-            range_mm,
-        };
+        let scan = LaserScan::RangeImage { beams: 16, bins: 1800, range_mm };
         let points = scan.points_vehicle(&laser);
         assert_eq!(points.len(), 1);
         assert!((points[0] - laser.point(7, 900, 10.0)).norm() < 1e-12);

@@ -14,10 +14,7 @@ pub(super) enum Store {
     /// A folder on disk.
     Folder(PathBuf),
     /// Files in memory, under a display name.
-    Memory {
-        name: String,
-        files: BTreeMap<String, Vec<u8>>,
-    },
+    Memory { name: String, files: BTreeMap<String, Vec<u8>> },
 }
 
 impl Store {
@@ -35,11 +32,7 @@ impl Store {
             Self::Folder(dir) => dir.clone(),
             Self::Memory { name, .. } => PathBuf::from(name),
         };
-        if key.is_empty() {
-            root
-        } else {
-            key.split('/').fold(root, |p, part| p.join(part))
-        }
+        if key.is_empty() { root } else { key.split('/').fold(root, |p, part| p.join(part)) }
     }
 
     /// The bytes of `key`, or `None` when there is no such file.
@@ -59,10 +52,7 @@ impl Store {
 
     /// The bytes of `key`; a missing file is an error saying it should hold `what`.
     pub(super) fn read_required(&self, key: &str, what: &str) -> Result<Cow<'_, [u8]>, DriveError> {
-        self.read(key)?.ok_or_else(|| DriveError::Missing {
-            path: self.path(key),
-            what: what.to_string(),
-        })
+        self.read(key)?.ok_or_else(|| DriveError::Missing { path: self.path(key), what: what.to_string() })
     }
 
     /// Names of the entries directly inside folder `dir` (hidden ones left out), or `None`
@@ -114,17 +104,12 @@ pub(super) fn require_nonempty_dir(dir: &Path) -> Result<(), DriveError> {
     let mut entries = match fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) if e.kind() == ErrorKind::NotFound => {
-            return Err(DriveError::Missing {
-                path: dir.to_path_buf(),
-                what: "drive folder".to_string(),
-            });
+            return Err(DriveError::Missing { path: dir.to_path_buf(), what: "drive folder".to_string() });
         }
         Err(e) => return Err(DriveError::io(dir, e)),
     };
     if entries.next().is_none() {
-        return Err(DriveError::EmptyFolder {
-            path: dir.to_path_buf(),
-        });
+        return Err(DriveError::EmptyFolder { path: dir.to_path_buf() });
     }
     Ok(())
 }
@@ -135,29 +120,14 @@ mod tests {
 
     #[test]
     fn memory_listing_names_each_direct_child_once() {
-        let files: BTreeMap<String, Vec<u8>> = [
-            "frames/000000.jpg",
-            "frames/000001.jpg",
-            "frames/sub/x",
-            "frames/sub/y",
-            "frames/.hidden",
-            "poses.csv",
-        ]
-        .into_iter()
-        .map(|k| (k.to_string(), Vec::new()))
-        .collect();
-        let store = Store::Memory {
-            name: "m".into(),
-            files,
-        };
-        assert_eq!(
-            store.list("frames").unwrap().unwrap(),
-            ["000000.jpg", "000001.jpg", "sub"]
-        );
+        let files: BTreeMap<String, Vec<u8>> =
+            ["frames/000000.jpg", "frames/000001.jpg", "frames/sub/x", "frames/sub/y", "frames/.hidden", "poses.csv"]
+                .into_iter()
+                .map(|k| (k.to_string(), Vec::new()))
+                .collect();
+        let store = Store::Memory { name: "m".into(), files };
+        assert_eq!(store.list("frames").unwrap().unwrap(), ["000000.jpg", "000001.jpg", "sub"]);
         assert!(store.list("laser").unwrap().is_none());
-        assert_eq!(
-            store.path("frames/000000.jpg"),
-            Path::new("m/frames/000000.jpg")
-        );
+        assert_eq!(store.path("frames/000000.jpg"), Path::new("m/frames/000000.jpg"));
     }
 }

@@ -43,9 +43,7 @@ impl DriveWriter {
         match fs::read_dir(dir) {
             Ok(mut entries) => {
                 if entries.next().is_some() {
-                    return Err(DriveError::TargetNotEmpty {
-                        path: dir.to_path_buf(),
-                    });
+                    return Err(DriveError::TargetNotEmpty { path: dir.to_path_buf() });
                 }
             }
             Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
@@ -60,11 +58,7 @@ impl DriveWriter {
             _ => Path::new("."),
         };
         fs::create_dir_all(parent).map_err(|e| DriveError::io(parent, e))?;
-        let partial = parent.join(format!(
-            ".{}.partial-{}",
-            name.to_string_lossy(),
-            std::process::id()
-        ));
+        let partial = parent.join(format!(".{}.partial-{}", name.to_string_lossy(), std::process::id()));
         // A leftover from a killed writer that had the same process id.
         if partial.exists() {
             fs::remove_dir_all(&partial).map_err(|e| DriveError::io(&partial, e))?;
@@ -102,26 +96,14 @@ impl DriveWriter {
     ) -> Result<(), DriveError> {
         let index = self.poses.len();
         let image_key = format!("frames/{index:06}.jpg");
-        let invalid = |key: &str, message: String| DriveError::Invalid {
-            path: self.dir.join(key),
-            message,
-        };
+        let invalid = |key: &str, message: String| DriveError::Invalid { path: self.dir.join(key), message };
         if index >= MAX_FRAMES {
-            return Err(invalid(
-                &image_key,
-                format!("a drive holds at most {MAX_FRAMES} frames"),
-            ));
+            return Err(invalid(&image_key, format!("a drive holds at most {MAX_FRAMES} frames")));
         }
-        pose.pose
-            .validate()
-            .map_err(|e| invalid("poses.csv", format!("frame {index}: {e}")))?;
+        pose.pose.validate().map_err(|e| invalid("poses.csv", format!("frame {index}: {e}")))?;
         check_time(self.poses.last().map(|p| p.t_s), pose.t_s)
             .map_err(|m| invalid("poses.csv", format!("frame {index}: {m}")))?;
-        frame::check_size(
-            &self.dir.join(&image_key),
-            image.dimensions(),
-            (self.camera.width(), self.camera.height()),
-        )?;
+        frame::check_size(&self.dir.join(&image_key), image.dimensions(), (self.camera.width(), self.camera.height()))?;
         let with_laser = *self.with_laser.get_or_insert(laser.is_some());
         if with_laser != laser.is_some() {
             return Err(invalid(
@@ -136,20 +118,13 @@ impl DriveWriter {
         let scan = match laser {
             Some(scan) => {
                 let (key, bytes) = match scan {
-                    LaserScan::RangeImage { .. } => {
-                        (format!("laser/{index:06}.png"), scan.encode_png())
-                    }
-                    LaserScan::Points(_) => {
-                        (format!("laser/{index:06}.bin"), scan.encode_kitti_bin())
-                    }
+                    LaserScan::RangeImage { .. } => (format!("laser/{index:06}.png"), scan.encode_png()),
+                    LaserScan::Points(_) => (format!("laser/{index:06}.bin"), scan.encode_kitti_bin()),
                 };
                 let path = self.dir.join(&key);
                 scan.check_layout(&self.laser, &path)?;
                 let bytes = bytes.map_err(|e| match e {
-                    DriveError::Laser { message, .. } => DriveError::Laser {
-                        path: path.clone(),
-                        message,
-                    },
+                    DriveError::Laser { message, .. } => DriveError::Laser { path: path.clone(), message },
                     other => other,
                 })?;
                 Some((key, bytes))
@@ -159,9 +134,7 @@ impl DriveWriter {
 
         let quality = self.jpeg_quality;
         self.write_file(&image_key, |file| {
-            JpegEncoder::new_with_quality(file, quality)
-                .encode_image(image)
-                .map_err(std::io::Error::other)
+            JpegEncoder::new_with_quality(file, quality).encode_image(image).map_err(std::io::Error::other)
         })?;
         if let Some((key, bytes)) = scan {
             if index == 0 {
@@ -181,10 +154,7 @@ impl DriveWriter {
             message: format!("fix {}: {message}", self.gps.len()),
         };
         if !(fix.lat_deg.abs() <= 90.0 && fix.lon_deg.abs() <= 180.0) {
-            return Err(invalid(format!(
-                "({}, {}) is not a latitude/longitude in degrees",
-                fix.lat_deg, fix.lon_deg
-            )));
+            return Err(invalid(format!("({}, {}) is not a latitude/longitude in degrees", fix.lat_deg, fix.lon_deg)));
         }
         check_time(self.gps.last().map(|f| f.t_s), fix.t_s).map_err(invalid)?;
         self.gps.push(fix);
@@ -263,9 +233,7 @@ fn check_time(previous: Option<f64>, t_s: f64) -> Result<(), String> {
         return Err(format!("t_s {t_s} is not finite"));
     }
     match previous {
-        Some(p) if t_s <= p => Err(format!(
-            "t_s {t_s} is not after the previous {p} (times must strictly increase)"
-        )),
+        Some(p) if t_s <= p => Err(format!("t_s {t_s} is not after the previous {p} (times must strictly increase)")),
         _ => Ok(()),
     }
 }
@@ -290,20 +258,12 @@ mod tests {
         for i in 0..FRAMES {
             assert_eq!(drive.poses()[i], fixture::pose(i));
             let image = drive.frame_image(i).unwrap();
-            let worst = image
-                .as_raw()
-                .iter()
-                .zip(fixture::image(i).as_raw())
-                .map(|(a, b)| a.abs_diff(*b))
-                .max()
-                .unwrap();
+            let worst =
+                image.as_raw().iter().zip(fixture::image(i).as_raw()).map(|(a, b)| a.abs_diff(*b)).max().unwrap();
             assert!(worst <= 12, "frame {i}: JPEG error {worst}");
             assert_eq!(drive.laser_scan(i).unwrap(), Some(fixture::scan(i)));
         }
-        let names: Vec<_> = fs::read_dir(tmp.path())
-            .unwrap()
-            .map(|e| e.unwrap().file_name())
-            .collect();
+        let names: Vec<_> = fs::read_dir(tmp.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
         assert_eq!(names, ["drive"], "no partial folder is left behind");
     }
 
@@ -312,9 +272,7 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let dir = tmp.path().join("drive");
         let mut writer = DriveWriter::create(&dir, &fixture::meta()).unwrap();
-        writer
-            .push_frame(fixture::pose(0), &fixture::image(0), None)
-            .unwrap();
+        writer.push_frame(fixture::pose(0), &fixture::image(0), None).unwrap();
         assert!(!dir.exists());
         drop(writer);
         assert!(!dir.exists());
@@ -340,42 +298,15 @@ mod tests {
         let tmp = tempfile::tempdir().unwrap();
         let mut writer = DriveWriter::create(&tmp.path().join("d"), &fixture::meta()).unwrap();
         let small = RgbImage::new(8, 8);
-        let err = writer
-            .push_frame(fixture::pose(0), &small, None)
-            .unwrap_err();
-        assert!(
-            err.to_string().contains("frames/000000.jpg: image is 8×8"),
-            "{err}"
-        );
-        writer
-            .push_frame(fixture::pose(1), &fixture::image(0), None)
-            .unwrap();
-        let err = writer
-            .push_frame(fixture::pose(0), &fixture::image(0), None)
-            .unwrap_err();
-        assert!(
-            err.to_string()
-                .contains("poses.csv: frame 1: t_s 0 is not after"),
-            "{err}"
-        );
-        let err = writer
-            .push_frame(
-                fixture::pose(2),
-                &fixture::image(0),
-                Some(&fixture::scan(0)),
-            )
-            .unwrap_err();
-        assert!(
-            err.to_string()
-                .contains("frame 1 has a laser scan but frame 0 had none"),
-            "{err}"
-        );
+        let err = writer.push_frame(fixture::pose(0), &small, None).unwrap_err();
+        assert!(err.to_string().contains("frames/000000.jpg: image is 8×8"), "{err}");
+        writer.push_frame(fixture::pose(1), &fixture::image(0), None).unwrap();
+        let err = writer.push_frame(fixture::pose(0), &fixture::image(0), None).unwrap_err();
+        assert!(err.to_string().contains("poses.csv: frame 1: t_s 0 is not after"), "{err}");
+        let err = writer.push_frame(fixture::pose(2), &fixture::image(0), Some(&fixture::scan(0))).unwrap_err();
+        assert!(err.to_string().contains("frame 1 has a laser scan but frame 0 had none"), "{err}");
         let err = writer.finish(&[Point2::new(0.0, 0.0)]).unwrap_err();
-        assert!(
-            err.to_string()
-                .contains("route.csv: the route needs at least 2 points"),
-            "{err}"
-        );
+        assert!(err.to_string().contains("route.csv: the route needs at least 2 points"), "{err}");
         assert_eq!(fs::read_dir(tmp.path()).unwrap().count(), 0);
     }
 }

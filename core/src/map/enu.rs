@@ -33,11 +33,7 @@ fn ecef(lat_rad: f64, lon_rad: f64) -> Vector3<f64> {
     let (sin_lat, cos_lat) = lat_rad.sin_cos();
     let (sin_lon, cos_lon) = lon_rad.sin_cos();
     let n = prime_vertical_radius_m(sin_lat);
-    Vector3::new(
-        n * cos_lat * cos_lon,
-        n * cos_lat * sin_lon,
-        n * (1.0 - WGS84_E2) * sin_lat,
-    )
+    Vector3::new(n * cos_lat * cos_lon, n * cos_lat * sin_lon, n * (1.0 - WGS84_E2) * sin_lat)
 }
 
 /// Radius of curvature in the prime vertical, N(φ).
@@ -55,10 +51,7 @@ impl GeoOrigin {
     fn east_north_axes(&self) -> (Vector3<f64>, Vector3<f64>) {
         let (sin_lat, cos_lat) = self.lat_deg.to_radians().sin_cos();
         let (sin_lon, cos_lon) = self.lon_deg.to_radians().sin_cos();
-        (
-            Vector3::new(-sin_lon, cos_lon, 0.0),
-            Vector3::new(-sin_lat * cos_lon, -sin_lat * sin_lon, cos_lat),
-        )
+        (Vector3::new(-sin_lon, cos_lon, 0.0), Vector3::new(-sin_lat * cos_lon, -sin_lat * sin_lon, cos_lat))
     }
 
     /// Local ENU position (x east, y north, metres) of a point on the ellipsoid.
@@ -76,8 +69,7 @@ impl GeoOrigin {
         let lat0_rad = self.lat_deg.to_radians();
         let sin_lat0 = lat0_rad.sin();
         let mut lat_rad = lat0_rad + p.y / meridian_radius_m(sin_lat0);
-        let mut lon_rad = self.lon_deg.to_radians()
-            + p.x / (prime_vertical_radius_m(sin_lat0) * lat0_rad.cos());
+        let mut lon_rad = self.lon_deg.to_radians() + p.x / (prime_vertical_radius_m(sin_lat0) * lat0_rad.cos());
         for _ in 0..INVERSE_MAX_ITERATIONS {
             let estimate = self.to_enu(lat_rad.to_degrees(), lon_rad.to_degrees());
             let residual = p - estimate;
@@ -87,16 +79,9 @@ impl GeoOrigin {
             }
             let (sin_lat, cos_lat) = lat_rad.sin_cos();
             let (sin_lon, cos_lon) = lon_rad.sin_cos();
-            let d_dlat = meridian_radius_m(sin_lat)
-                * Vector3::new(-sin_lat * cos_lon, -sin_lat * sin_lon, cos_lat);
-            let d_dlon =
-                prime_vertical_radius_m(sin_lat) * cos_lat * Vector3::new(-sin_lon, cos_lon, 0.0);
-            let jacobian = Matrix2::new(
-                east.dot(&d_dlat),
-                east.dot(&d_dlon),
-                north.dot(&d_dlat),
-                north.dot(&d_dlon),
-            );
+            let d_dlat = meridian_radius_m(sin_lat) * Vector3::new(-sin_lat * cos_lon, -sin_lat * sin_lon, cos_lat);
+            let d_dlon = prime_vertical_radius_m(sin_lat) * cos_lat * Vector3::new(-sin_lon, cos_lon, 0.0);
+            let jacobian = Matrix2::new(east.dot(&d_dlat), east.dot(&d_dlon), north.dot(&d_dlat), north.dot(&d_dlon));
             let Some(inverse) = jacobian.try_inverse() else {
                 break;
             };
@@ -113,10 +98,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const HELSINKI: GeoOrigin = GeoOrigin {
-        lat_deg: 60.17,
-        lon_deg: 24.94,
-    };
+    const HELSINKI: GeoOrigin = GeoOrigin { lat_deg: 60.17, lon_deg: 24.94 };
 
     #[test]
     fn origin_maps_to_zero() {

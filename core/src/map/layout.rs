@@ -12,10 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 /// Geodetic origin of every generated layout (central Helsinki).
-pub const LAYOUT_ORIGIN: GeoOrigin = GeoOrigin {
-    lat_deg: 60.17,
-    lon_deg: 24.94,
-};
+pub const LAYOUT_ORIGIN: GeoOrigin = GeoOrigin { lat_deg: 60.17, lon_deg: 24.94 };
 
 /// Straight segments approximating the curved street.
 const ARC_SEGMENTS: usize = 16;
@@ -117,8 +114,8 @@ impl Grid {
         let east = (1..self.blocks_x.saturating_sub(1))
             .flat_map(|i| (1..self.blocks_y).map(move |j| Segment::East(i, j)))
             .filter(|s| !matches!(s, Segment::East(_, j) if Some(*j) == self.oneway_row));
-        let north = (1..self.blocks_x)
-            .flat_map(|i| (1..self.blocks_y.saturating_sub(1)).map(move |j| Segment::North(i, j)));
+        let north =
+            (1..self.blocks_x).flat_map(|i| (1..self.blocks_y.saturating_sub(1)).map(move |j| Segment::North(i, j)));
         east.chain(north).collect()
     }
 
@@ -149,11 +146,7 @@ impl Grid {
                 (segments, i == 0 || i == self.blocks_x, false)
             }));
         for (segments, boundary, oneway) in lines {
-            let class = if boundary {
-                RoadClass::Tertiary
-            } else {
-                RoadClass::Residential
-            };
+            let class = if boundary { RoadClass::Tertiary } else { RoadClass::Residential };
             let oneway = if oneway { Oneway::Forward } else { Oneway::No };
             let mut run = Vec::new();
             for segment in segments {
@@ -206,21 +199,15 @@ fn arc(a: Point2<f64>, b: Point2<f64>, sagitta_m: f64) -> Vec<Point2<f64>> {
 pub fn grid_layout(spec: &GridSpec) -> RoadMap {
     let grid = Grid::new(spec);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
-    let jitter_m = if spec.jitter_m.is_finite() {
-        spec.jitter_m.clamp(0.0, MAX_JITTER_PER_BLOCK * grid.block_m)
-    } else {
-        0.0
-    };
+    let jitter_m =
+        if spec.jitter_m.is_finite() { spec.jitter_m.clamp(0.0, MAX_JITTER_PER_BLOCK * grid.block_m) } else { 0.0 };
     let offset = Vector2::new(grid.blocks_x as f64, grid.blocks_y as f64) * grid.block_m / 2.0;
     let mut crossings = Vec::with_capacity((grid.blocks_x + 1) * (grid.blocks_y + 1));
     for j in 0..=grid.blocks_y {
         for i in 0..=grid.blocks_x {
             let mut p = Point2::new(i as f64, j as f64) * grid.block_m - offset;
             if grid.is_interior((i, j)) && jitter_m > 0.0 {
-                p += Vector2::new(
-                    rng.random_range(-jitter_m..=jitter_m),
-                    rng.random_range(-jitter_m..=jitter_m),
-                );
+                p += Vector2::new(rng.random_range(-jitter_m..=jitter_m), rng.random_range(-jitter_m..=jitter_m));
             }
             crossings.push(p);
         }
@@ -233,9 +220,7 @@ pub fn grid_layout(spec: &GridSpec) -> RoadMap {
             break;
         }
         // Removing segments that share no crossing turns each of their ends into a T.
-        let touches_removed = removed
-            .iter()
-            .any(|r| r.ends().iter().any(|c| candidate.ends().contains(c)));
+        let touches_removed = removed.iter().any(|r| r.ends().iter().any(|c| candidate.ends().contains(c)));
         if touches_removed {
             continue;
         }
@@ -254,10 +239,7 @@ mod tests {
 
     fn degree_counts(map: &RoadMap) -> (usize, usize) {
         let junctions = map.junctions();
-        let crosses = junctions
-            .iter()
-            .filter(|&&n| map.neighbours(n).len() == 4)
-            .count();
+        let crosses = junctions.iter().filter(|&&n| map.neighbours(n).len() == 4).count();
         (junctions.len() - crosses, crosses)
     }
 
@@ -274,10 +256,7 @@ mod tests {
     #[test]
     fn grid_is_strongly_connected_for_many_seeds() {
         for seed in 0..20 {
-            let map = grid_layout(&GridSpec {
-                seed,
-                ..GridSpec::default()
-            });
+            let map = grid_layout(&GridSpec { seed, ..GridSpec::default() });
             assert_eq!(map.strongly_connected_components().1, 1, "seed {seed}");
         }
     }
@@ -285,27 +264,15 @@ mod tests {
     #[test]
     fn grid_has_one_oneway_street_one_curve_and_no_buildings() {
         let map = grid_layout(&GridSpec::default());
-        let oneways: Vec<_> = map
-            .ways
-            .iter()
-            .filter(|w| w.oneway != Oneway::No)
-            .collect();
+        let oneways: Vec<_> = map.ways.iter().filter(|w| w.oneway != Oneway::No).collect();
         assert_eq!(oneways.len(), 1);
         assert_eq!(oneways[0].nodes.len(), 5);
-        let curved: Vec<_> = map
-            .ways
-            .iter()
-            .filter(|w| w.nodes.len() > 5)
-            .collect();
+        let curved: Vec<_> = map.ways.iter().filter(|w| w.nodes.len() > 5).collect();
         assert_eq!(curved.len(), 1);
         assert_eq!(curved[0].nodes.len(), 5 + ARC_SEGMENTS - 1);
         assert!(map.buildings.is_empty());
         assert_eq!(map.origin, LAYOUT_ORIGIN);
-        assert!(
-            map.ways
-                .iter()
-                .all(|w| (w.width_m - 7.0).abs() < 1e-12)
-        );
+        assert!(map.ways.iter().all(|w| (w.width_m - 7.0).abs() < 1e-12));
     }
 
     #[test]
@@ -329,21 +296,14 @@ mod tests {
 
     #[test]
     fn same_seed_gives_the_same_grid() {
-        let spec = GridSpec {
-            seed: 42,
-            ..GridSpec::default()
-        };
+        let spec = GridSpec { seed: 42, ..GridSpec::default() };
         assert_eq!(grid_layout(&spec), grid_layout(&spec));
         assert_ne!(grid_layout(&spec), grid_layout(&GridSpec::default()));
     }
 
     #[test]
     fn total_length_counts_each_street_once() {
-        let map = grid_layout(&GridSpec {
-            jitter_m: 0.0,
-            removed_segments: 0,
-            ..GridSpec::default()
-        });
+        let map = grid_layout(&GridSpec { jitter_m: 0.0, removed_segments: 0, ..GridSpec::default() });
         let half_chord: f64 = 45.0;
         let sagitta: f64 = 22.5;
         let radius = (half_chord * half_chord + sagitta * sagitta) / (2.0 * sagitta);

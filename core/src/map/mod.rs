@@ -23,10 +23,7 @@ pub use routing::{Route, discretize};
 pub enum MapError {
     /// The file could not be read.
     #[error("{path}: {source}")]
-    Io {
-        path: PathBuf,
-        source: std::io::Error,
-    },
+    Io { path: PathBuf, source: std::io::Error },
     /// The file's content is not a valid OSM extract.
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -161,31 +158,16 @@ impl Building {
         if area < 0.0 {
             footprint.reverse();
         }
-        Some(Building {
-            footprint_m: footprint,
-            height_m,
-        })
+        Some(Building { footprint_m: footprint, height_m })
     }
 }
 
 impl RoadMap {
     /// Builds a map from nodes, ways and buildings, deriving `edges` and `out_edges` from the
     /// ways (a two-way segment gives the forward then the backward edge).
-    pub fn from_parts(
-        origin: GeoOrigin,
-        nodes: Vec<Point2<f64>>,
-        ways: Vec<Way>,
-        buildings: Vec<Building>,
-    ) -> RoadMap {
+    pub fn from_parts(origin: GeoOrigin, nodes: Vec<Point2<f64>>, ways: Vec<Way>, buildings: Vec<Building>) -> RoadMap {
         let (edges, out_edges) = derive_edges(&nodes, &ways);
-        RoadMap {
-            origin,
-            nodes,
-            ways,
-            buildings,
-            edges,
-            out_edges,
-        }
+        RoadMap { origin, nodes, ways, buildings, edges, out_edges }
     }
 
     /// Distinct nodes joined to `node` by an edge in either direction, ascending (scans all edges).
@@ -231,18 +213,13 @@ impl RoadMap {
             return (Point2::origin(), Point2::origin());
         };
         self.nodes.iter().fold((*first, *first), |(lo, hi), p| {
-            (
-                Point2::new(lo.x.min(p.x), lo.y.min(p.y)),
-                Point2::new(hi.x.max(p.x), hi.y.max(p.y)),
-            )
+            (Point2::new(lo.x.min(p.x), lo.y.min(p.y)), Point2::new(hi.x.max(p.x), hi.y.max(p.y)))
         })
     }
 
     /// Length of all ways, metres, each segment counted once whatever its direction(s).
     pub fn total_road_length_m(&self) -> f64 {
-        (0..self.ways.len())
-            .map(|w| polyline_length_m(&self.way_polyline(w)))
-            .sum()
+        (0..self.ways.len()).map(|w| polyline_length_m(&self.way_polyline(w))).sum()
     }
 
     /// Index of the node closest to `p`; `None` for a map without nodes or a non-finite `p`.
@@ -261,12 +238,9 @@ impl RoadMap {
 
     /// Node positions of a way, in way order; empty for an unknown way index.
     pub fn way_polyline(&self, way: usize) -> Vec<Point2<f64>> {
-        self.ways.get(way).map_or_else(Vec::new, |w| {
-            w.nodes
-                .iter()
-                .filter_map(|&n| self.nodes.get(n).copied())
-                .collect()
-        })
+        self.ways
+            .get(way)
+            .map_or_else(Vec::new, |w| w.nodes.iter().filter_map(|&n| self.nodes.get(n).copied()).collect())
     }
 
     /// Strongly connected component of each node of the directed graph, numbered from 0, and
@@ -275,10 +249,7 @@ impl RoadMap {
         let n = self.nodes.len();
         let successors = |v: usize| -> Vec<usize> {
             self.out_edges.get(v).map_or_else(Vec::new, |es| {
-                es.iter()
-                    .filter_map(|&e| self.edges.get(e).map(|edge| edge.to))
-                    .filter(|&w| w < n)
-                    .collect()
+                es.iter().filter_map(|&e| self.edges.get(e).map(|edge| edge.to)).filter(|&w| w < n).collect()
             })
         };
         let forward: Vec<Vec<usize>> = (0..n).map(successors).collect();
@@ -357,10 +328,7 @@ impl RoadMap {
                 way.nodes
                     .split(|&n| new_index.get(n).is_none_or(|&i| i == usize::MAX))
                     .filter(|run| run.len() >= 2)
-                    .map(|run| Way {
-                        nodes: run.iter().map(|&n| new_index[n]).collect(),
-                        ..way.clone()
-                    })
+                    .map(|run| Way { nodes: run.iter().map(|&n| new_index[n]).collect(), ..way.clone() })
                     .collect::<Vec<_>>()
             })
             .collect();
@@ -371,11 +339,7 @@ impl RoadMap {
     /// `out_edges` exactly those derived from the ways, valid buildings); the first problem found.
     pub fn validate(&self) -> Result<(), String> {
         let n = self.nodes.len();
-        if let Some(i) = self
-            .nodes
-            .iter()
-            .position(|p| !(p.x.is_finite() && p.y.is_finite()))
-        {
+        if let Some(i) = self.nodes.iter().position(|p| !(p.x.is_finite() && p.y.is_finite())) {
             return Err(format!("node {i} has a non-finite position"));
         }
         for (w, way) in self.ways.iter().enumerate() {
@@ -389,10 +353,7 @@ impl RoadMap {
                 return Err(format!("way {w} repeats a node consecutively"));
             }
             if !(way.width_m.is_finite() && way.width_m > 0.0) || way.lanes == 0 {
-                return Err(format!(
-                    "way {w} has width {} m and {} lane(s)",
-                    way.width_m, way.lanes
-                ));
+                return Err(format!("way {w} has width {} m and {} lane(s)", way.width_m, way.lanes));
             }
         }
         let (edges, out_edges) = derive_edges(&self.nodes, &self.ways);
@@ -403,9 +364,7 @@ impl RoadMap {
             return Err("out_edges do not index the edges by their from node".to_owned());
         }
         for (b, building) in self.buildings.iter().enumerate() {
-            if Building::new(building.footprint_m.clone(), building.height_m).as_ref()
-                != Some(building)
-            {
+            if Building::new(building.footprint_m.clone(), building.height_m).as_ref() != Some(building) {
                 return Err(format!(
                     "building {b} is not a counter-clockwise footprint of 3+ distinct points with a positive height"
                 ));
@@ -433,12 +392,7 @@ fn derive_edges(nodes: &[Point2<f64>], ways: &[Way]) -> (Vec<Edge>, Vec<Vec<usiz
             };
             for &(from, to) in directions {
                 out_edges[from].push(edges.len());
-                edges.push(Edge {
-                    from,
-                    to,
-                    way: w,
-                    length_m,
-                });
+                edges.push(Edge { from, to, way: w, length_m });
             }
         }
     }

@@ -32,38 +32,20 @@ pub struct MapOptions {
 
 impl Default for MapOptions {
     fn default() -> Self {
-        MapOptions {
-            lane_width_m: 3.2,
-            default_building_height_m: 12.0,
-            keep_largest_component: true,
-            origin: None,
-        }
+        MapOptions { lane_width_m: 3.2, default_building_height_m: 12.0, keep_largest_component: true, origin: None }
     }
 }
 
 /// Reads an extract from disk, choosing the format by file name (`.osm.pbf`/`.pbf` → PBF,
 /// `.osm`/`.xml` → XML).
 pub fn read_osm(path: &Path, options: &MapOptions) -> Result<RoadMap, MapError> {
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().to_ascii_lowercase())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().to_ascii_lowercase()).unwrap_or_default();
     let is_pbf = name.ends_with(".pbf");
     if !is_pbf && !name.ends_with(".osm") && !name.ends_with(".xml") {
-        return Err(parse_error(
-            path,
-            "unknown extract format: expected a .osm, .xml, .osm.pbf or .pbf file name",
-        ));
+        return Err(parse_error(path, "unknown extract format: expected a .osm, .xml, .osm.pbf or .pbf file name"));
     }
-    let bytes = std::fs::read(path).map_err(|source| MapError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    if is_pbf {
-        read_osm_pbf(&bytes, path, options)
-    } else {
-        read_osm_xml(&bytes, path, options)
-    }
+    let bytes = std::fs::read(path).map_err(|source| MapError::Io { path: path.to_path_buf(), source })?;
+    if is_pbf { read_osm_pbf(&bytes, path, options) } else { read_osm_xml(&bytes, path, options) }
 }
 
 /// Reads an OSM XML extract from memory; `source` names it in errors.
@@ -75,20 +57,13 @@ pub fn read_osm_xml(bytes: &[u8], source: &Path, options: &MapOptions) -> Result
 pub fn read_osm_pbf(bytes: &[u8], source: &Path, options: &MapOptions) -> Result<RoadMap, MapError> {
     // osmpbf panics on some malformed values (unknown relation member types, overflowing
     // delta-coded ids), so a crafted file is turned into an error here instead.
-    let raw = std::panic::catch_unwind(|| parse_pbf(bytes, source)).unwrap_or_else(|_| {
-        Err(parse_error(
-            source,
-            "corrupt PBF data (the decoder gave up on a malformed block)",
-        ))
-    })?;
+    let raw = std::panic::catch_unwind(|| parse_pbf(bytes, source))
+        .unwrap_or_else(|_| Err(parse_error(source, "corrupt PBF data (the decoder gave up on a malformed block)")))?;
     build(raw, source, options)
 }
 
 fn parse_error(source: &Path, message: impl Into<String>) -> MapError {
-    MapError::Parse {
-        path: source.to_path_buf(),
-        message: message.into(),
-    }
+    MapError::Parse { path: source.to_path_buf(), message: message.into() }
 }
 
 /// The elements of an extract, before any interpretation.
@@ -151,30 +126,22 @@ impl XmlAttributes {
     fn read(e: &BytesStart<'_>, source: &Path, position: u64) -> Result<Self, MapError> {
         let mut out = Vec::new();
         for attribute in e.attributes() {
-            let attribute = attribute.map_err(|err| {
-                parse_error(source, format!("XML attribute error at byte {position}: {err}"))
-            })?;
+            let attribute = attribute
+                .map_err(|err| parse_error(source, format!("XML attribute error at byte {position}: {err}")))?;
             let value = attribute
                 .normalized_value(XmlVersion::Implicit1_0)
-                .map_err(|err| {
-                    parse_error(source, format!("XML attribute error at byte {position}: {err}"))
-                })?;
+                .map_err(|err| parse_error(source, format!("XML attribute error at byte {position}: {err}")))?;
             out.push((attribute.key.as_ref().to_owned(), value.into_owned()));
         }
         Ok(XmlAttributes(out))
     }
 
     fn get(&self, key: &str) -> Option<&str> {
-        self.0
-            .iter()
-            .find(|(k, _)| k == key)
-            .map(|(_, v)| v.as_str())
+        self.0.iter().find(|(k, _)| k == key).map(|(_, v)| v.as_str())
     }
 
     fn required(&self, element: &str, key: &str, source: &Path, position: u64) -> Result<&str, MapError> {
-        self.get(key).ok_or_else(|| {
-            parse_error(source, format!("<{element}> at byte {position} has no `{key}`"))
-        })
+        self.get(key).ok_or_else(|| parse_error(source, format!("<{element}> at byte {position} has no `{key}`")))
     }
 
     fn number<T: std::str::FromStr>(
@@ -186,10 +153,7 @@ impl XmlAttributes {
     ) -> Result<T, MapError> {
         let value = self.required(element, key, source, position)?;
         value.trim().parse().map_err(|_| {
-            parse_error(
-                source,
-                format!("<{element}> at byte {position}: `{key}` = {value:?} is not a number"),
-            )
+            parse_error(source, format!("<{element}> at byte {position}: `{key}` = {value:?} is not a number"))
         })
     }
 
@@ -206,12 +170,9 @@ fn parse_xml(bytes: &[u8], source: &Path) -> Result<RawOsm, MapError> {
     let (mut saw_osm, mut closed_osm) = (false, false);
     loop {
         let position = reader.buffer_position();
-        let event = reader.read_event().map_err(|err| {
-            parse_error(
-                source,
-                format!("XML error at byte {}: {err}", reader.error_position()),
-            )
-        })?;
+        let event = reader
+            .read_event()
+            .map_err(|err| parse_error(source, format!("XML error at byte {}: {err}", reader.error_position())))?;
         let (element, is_empty) = match &event {
             Event::Start(e) => (e, false),
             Event::Empty(e) => (e, true),
@@ -259,10 +220,7 @@ fn parse_xml(bytes: &[u8], source: &Path) -> Result<RawOsm, MapError> {
             }
             "way" => {
                 let a = attributes()?;
-                let way = RawWay {
-                    id: a.number("way", "id", source, position)?,
-                    ..RawWay::default()
-                };
+                let way = RawWay { id: a.number("way", "id", source, position)?, ..RawWay::default() };
                 if !(is_empty || a.is_deleted()) {
                     open = XmlOpen::Way(way);
                 }
@@ -319,15 +277,10 @@ fn parse_pbf(bytes: &[u8], source: &Path) -> Result<RawOsm, MapError> {
         match blob.map_err(pbf_error)?.decode().map_err(pbf_error)? {
             osmpbf::BlobDecode::OsmHeader(header) => {
                 saw_header = true;
-                if let Some(feature) = header
-                    .required_features()
-                    .iter()
-                    .find(|f| !SUPPORTED_PBF_FEATURES.contains(&f.as_str()))
+                if let Some(feature) =
+                    header.required_features().iter().find(|f| !SUPPORTED_PBF_FEATURES.contains(&f.as_str()))
                 {
-                    return Err(parse_error(
-                        source,
-                        format!("PBF requires unsupported feature {feature:?}"),
-                    ));
+                    return Err(parse_error(source, format!("PBF requires unsupported feature {feature:?}")));
                 }
                 if let Some(b) = header.bbox() {
                     raw.set_bounds(b.bottom, b.left, b.top, b.right);
@@ -348,19 +301,12 @@ fn parse_pbf(bytes: &[u8], source: &Path) -> Result<RawOsm, MapError> {
 }
 
 fn read_pbf_element(element: osmpbf::Element<'_>, raw: &mut RawOsm, source: &Path) -> Result<(), MapError> {
-    let tags = |it: osmpbf::TagIter<'_>| {
-        it.map(|(k, v)| (k.to_owned(), v.to_owned()))
-            .collect::<HashMap<_, _>>()
-    };
+    let tags = |it: osmpbf::TagIter<'_>| it.map(|(k, v)| (k.to_owned(), v.to_owned())).collect::<HashMap<_, _>>();
     match element {
         osmpbf::Element::Node(node) => raw.add_node(node.id(), node.lat(), node.lon(), source),
         osmpbf::Element::DenseNode(node) => raw.add_node(node.id(), node.lat(), node.lon(), source),
         osmpbf::Element::Way(way) => {
-            raw.ways.push(RawWay {
-                id: way.id(),
-                refs: way.refs().collect(),
-                tags: tags(way.tags()),
-            });
+            raw.ways.push(RawWay { id: way.id(), refs: way.refs().collect(), tags: tags(way.tags()) });
             Ok(())
         }
         osmpbf::Element::Relation(relation) => {
@@ -369,10 +315,7 @@ fn read_pbf_element(element: osmpbf::Element<'_>, raw: &mut RawOsm, source: &Pat
                 .filter(|m| m.member_type == osmpbf::RelMemberType::Way)
                 .map(|m| (m.member_id, m.role().unwrap_or_default().to_owned()))
                 .collect();
-            raw.relations.push(RawRelation {
-                tags: tags(relation.tags()),
-                way_members,
-            });
+            raw.relations.push(RawRelation { tags: tags(relation.tags()), way_members });
             Ok(())
         }
     }
@@ -418,8 +361,7 @@ fn road_attributes(tags: &HashMap<String, String>, options: &MapOptions) -> Opti
     if class != RoadClass::Service && matches!(tag("access"), Some("no" | "private")) {
         return None;
     }
-    let implied_oneway = class == RoadClass::Motorway
-        || matches!(tag("junction"), Some("roundabout" | "circular"));
+    let implied_oneway = class == RoadClass::Motorway || matches!(tag("junction"), Some("roundabout" | "circular"));
     let oneway = match tag("oneway") {
         Some("yes" | "true" | "1") => Oneway::Forward,
         Some("-1" | "reverse") => Oneway::Backward,
@@ -437,15 +379,8 @@ fn road_attributes(tags: &HashMap<String, String>, options: &MapOptions) -> Opti
         .and_then(|v| v.trim().parse::<u32>().ok())
         .filter(|&n| n > 0)
         .unwrap_or(default_lanes);
-    let width_m = tag("width")
-        .and_then(parse_metres)
-        .unwrap_or(f64::from(lanes) * options.lane_width_m);
-    Some(RoadAttributes {
-        class,
-        oneway,
-        lanes,
-        width_m,
-    })
+    let width_m = tag("width").and_then(parse_metres).unwrap_or(f64::from(lanes) * options.lane_width_m);
+    Some(RoadAttributes { class, oneway, lanes, width_m })
 }
 
 /// Height of a building from its tags: `height`, else `building:levels` × 3 m, else the default.
@@ -456,10 +391,7 @@ fn building_height_m(tags: &HashMap<String, String>, options: &MapOptions) -> f6
             .filter(|v| v.is_finite() && *v > 0.0)
             .map(|v| v * LEVEL_HEIGHT_M)
     };
-    tags.get("height")
-        .and_then(|v| parse_metres(v))
-        .or_else(levels)
-        .unwrap_or(options.default_building_height_m)
+    tags.get("height").and_then(|v| parse_metres(v)).or_else(levels).unwrap_or(options.default_building_height_m)
 }
 
 fn is_building(tags: &HashMap<String, String>) -> bool {
@@ -478,19 +410,14 @@ fn choose_origin(raw: &RawOsm, pieces: &[Piece], options: &MapOptions) -> GeoOri
     if let Some(origin) = options.origin {
         return origin;
     }
-    let [min_lat, min_lon, max_lat, max_lon] = raw.bounds_deg.unwrap_or_else(|| {
-        pieces
-            .iter()
-            .flat_map(|piece| piece.nodes.iter().map(|(_, position)| position))
-            .fold(
+    let [min_lat, min_lon, max_lat, max_lon] =
+        raw.bounds_deg.unwrap_or_else(|| {
+            pieces.iter().flat_map(|piece| piece.nodes.iter().map(|(_, position)| position)).fold(
                 [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY],
                 |[a, b, c, d], &(lat, lon)| [a.min(lat), b.min(lon), c.max(lat), d.max(lon)],
             )
-    });
-    GeoOrigin {
-        lat_deg: (min_lat + max_lat) / 2.0,
-        lon_deg: (min_lon + max_lon) / 2.0,
-    }
+        });
+    GeoOrigin { lat_deg: (min_lat + max_lat) / 2.0, lon_deg: (min_lon + max_lon) / 2.0 }
 }
 
 /// Building footprints: closed `building=*` ways, then closed outer ways of multipolygon
@@ -500,17 +427,13 @@ fn buildings(raw: &RawOsm, origin: &GeoOrigin, options: &MapOptions) -> Vec<Buil
         if refs.len() < 4 || refs.first() != refs.last() {
             return None;
         }
-        refs.iter()
-            .map(|r| raw.nodes.get(r).map(|&(lat, lon)| origin.to_enu(lat, lon)))
-            .collect()
+        refs.iter().map(|r| raw.nodes.get(r).map(|&(lat, lon)| origin.to_enu(lat, lon))).collect()
     };
     let mut out = Vec::new();
     let mut used = HashSet::new();
     for way in raw.ways.iter().filter(|w| is_building(&w.tags)) {
         used.insert(way.id);
-        if let Some(b) = footprint(&way.refs)
-            .and_then(|f| Building::new(f, building_height_m(&way.tags, options)))
-        {
+        if let Some(b) = footprint(&way.refs).and_then(|f| Building::new(f, building_height_m(&way.tags, options))) {
             out.push(b);
         }
     }
@@ -547,38 +470,24 @@ fn build(raw: RawOsm, source: &Path, options: &MapOptions) -> Result<RoadMap, Ma
             continue;
         };
         // A clipped extract keeps ways whose nodes lie partly outside it: keep the parts inside.
-        let located: Vec<Option<(i64, (f64, f64))>> = way
-            .refs
-            .iter()
-            .map(|r| raw.nodes.get(r).map(|&position| (*r, position)))
-            .collect();
+        let located: Vec<Option<(i64, (f64, f64))>> =
+            way.refs.iter().map(|r| raw.nodes.get(r).map(|&position| (*r, position))).collect();
         for run in located.split(Option::is_none) {
             let mut nodes: Vec<_> = run.iter().flatten().copied().collect();
             nodes.dedup_by_key(|(id, _)| *id);
             if nodes.len() >= 2 {
-                pieces.push(Piece {
-                    attributes,
-                    osm_id: way.id,
-                    nodes,
-                });
+                pieces.push(Piece { attributes, osm_id: way.id, nodes });
             }
         }
     }
     if pieces.is_empty() {
-        return Err(MapError::NoDrivableWay {
-            path: source.to_path_buf(),
-        });
+        return Err(MapError::NoDrivableWay { path: source.to_path_buf() });
     }
     let origin = choose_origin(&raw, &pieces, options);
     let mut index_of = HashMap::new();
     let mut nodes = Vec::new();
     let mut ways = Vec::with_capacity(pieces.len());
-    for Piece {
-        attributes,
-        osm_id,
-        nodes: located,
-    } in pieces
-    {
+    for Piece { attributes, osm_id, nodes: located } in pieces {
         let way_nodes = located
             .iter()
             .map(|&(id, (lat, lon))| {
@@ -598,11 +507,7 @@ fn build(raw: RawOsm, source: &Path, options: &MapOptions) -> Result<RoadMap, Ma
         });
     }
     let map = RoadMap::from_parts(origin, nodes, ways, buildings(&raw, &origin, options));
-    Ok(if options.keep_largest_component {
-        map.largest_component()
-    } else {
-        map
-    })
+    Ok(if options.keep_largest_component { map.largest_component() } else { map })
 }
 
 #[cfg(test)]
@@ -682,10 +587,7 @@ mod tests {
     }
 
     fn way_by_id(map: &RoadMap, osm_id: i64) -> &Way {
-        map.ways
-            .iter()
-            .find(|w| w.osm_id == osm_id)
-            .unwrap_or_else(|| panic!("no way {osm_id}"))
+        map.ways.iter().find(|w| w.osm_id == osm_id).unwrap_or_else(|| panic!("no way {osm_id}"))
     }
 
     #[test]
@@ -767,27 +669,15 @@ mod tests {
         assert!((map.origin.lon_deg - 24.94).abs() < 1e-12);
         let b = node_at(&map, 60.1650, 24.9400);
         assert!(map.nodes[b].coords.norm() < 1e-6);
-        let given = GeoOrigin {
-            lat_deg: 60.0,
-            lon_deg: 25.0,
-        };
-        let moved = read(
-            EXTRACT,
-            &MapOptions {
-                origin: Some(given),
-                ..MapOptions::default()
-            },
-        )
-        .unwrap();
+        let given = GeoOrigin { lat_deg: 60.0, lon_deg: 25.0 };
+        let moved = read(EXTRACT, &MapOptions { origin: Some(given), ..MapOptions::default() }).unwrap();
         assert_eq!(moved.origin, given);
     }
 
     #[test]
     fn extract_without_bounds_is_centred_on_its_roads() {
-        let xml = EXTRACT.replace(
-            r#"<bounds minlat="60.1600" minlon="24.9300" maxlat="60.1700" maxlon="24.9500"/>"#,
-            "",
-        );
+        let xml =
+            EXTRACT.replace(r#"<bounds minlat="60.1600" minlon="24.9300" maxlat="60.1700" maxlon="24.9500"/>"#, "");
         let map = read(&xml, &MapOptions::default()).unwrap();
         // Road nodes span 60.1620–60.1690: the disconnected way counts (the origin is chosen
         // before the component filter), node 8 does not (a one-node piece of a clipped way).
@@ -797,14 +687,7 @@ mod tests {
 
     #[test]
     fn extract_without_component_filter_keeps_the_disconnected_piece() {
-        let map = read(
-            EXTRACT,
-            &MapOptions {
-                keep_largest_component: false,
-                ..MapOptions::default()
-            },
-        )
-        .unwrap();
+        let map = read(EXTRACT, &MapOptions { keep_largest_component: false, ..MapOptions::default() }).unwrap();
         map.validate().unwrap();
         assert_eq!(map.ways.len(), 8);
         assert_eq!(map.nodes.len(), 10);
@@ -828,10 +711,7 @@ mod tests {
     #[test]
     fn default_building_height_applies_without_tags() {
         let xml = EXTRACT.replace(r#"<tag k="building:levels" v="5"/>"#, "");
-        let options = MapOptions {
-            default_building_height_m: 7.0,
-            ..MapOptions::default()
-        };
+        let options = MapOptions { default_building_height_m: 7.0, ..MapOptions::default() };
         assert_eq!(read(&xml, &options).unwrap().buildings[0].height_m, 7.0);
     }
 
@@ -844,25 +724,15 @@ mod tests {
         assert_eq!(parse_metres("-3"), None);
         assert_eq!(parse_metres("NaN"), None);
         let tags = |pairs: &[(&str, &str)]| {
-            pairs
-                .iter()
-                .map(|(k, v)| (k.to_string(), v.to_string()))
-                .collect::<HashMap<_, _>>()
+            pairs.iter().map(|(k, v)| (k.to_string(), v.to_string())).collect::<HashMap<_, _>>()
         };
         let options = MapOptions::default();
         let motorway = road_attributes(&tags(&[("highway", "motorway")]), &options).unwrap();
         assert_eq!((motorway.oneway, motorway.lanes), (Oneway::Forward, 2));
-        let roundabout = road_attributes(
-            &tags(&[("highway", "primary"), ("junction", "roundabout")]),
-            &options,
-        )
-        .unwrap();
+        let roundabout =
+            road_attributes(&tags(&[("highway", "primary"), ("junction", "roundabout")]), &options).unwrap();
         assert_eq!((roundabout.oneway, roundabout.lanes), (Oneway::Forward, 1));
-        let not_oneway = road_attributes(
-            &tags(&[("highway", "motorway_link"), ("oneway", "no")]),
-            &options,
-        )
-        .unwrap();
+        let not_oneway = road_attributes(&tags(&[("highway", "motorway_link"), ("oneway", "no")]), &options).unwrap();
         assert_eq!((not_oneway.oneway, not_oneway.lanes), (Oneway::No, 2));
         let reverse = road_attributes(&tags(&[("highway", "service"), ("oneway", "reverse")]), &options);
         assert_eq!(reverse.map(|a| a.oneway), Some(Oneway::Backward));
@@ -940,18 +810,12 @@ mod helsinki_tests {
     const HELSINKI_PBF: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/maps/helsinki.osm.pbf");
 
     fn read(keep_largest_component: bool) -> RoadMap {
-        let options = MapOptions {
-            keep_largest_component,
-            ..MapOptions::default()
-        };
+        let options = MapOptions { keep_largest_component, ..MapOptions::default() };
         read_osm(Path::new(HELSINKI_PBF), &options).unwrap()
     }
 
     fn assert_near(what: &str, value: f64, expected: f64, tolerance: f64) {
-        assert!(
-            (value - expected).abs() <= tolerance,
-            "{what}: measured {value}, expected {expected} ± {tolerance}"
-        );
+        assert!((value - expected).abs() <= tolerance, "{what}: measured {value}, expected {expected} ± {tolerance}");
     }
 
     #[test]
@@ -1009,9 +873,7 @@ mod helsinki_tests {
             assert!(route.length_m >= straight_m && route.length_m < 2.0 * straight_m);
             for pair in route.nodes.windows(2) {
                 assert!(
-                    map.out_edges[pair[0]]
-                        .iter()
-                        .any(|&e| map.edges[e].to == pair[1]),
+                    map.out_edges[pair[0]].iter().any(|&e| map.edges[e].to == pair[1]),
                     "{} → {} is not a directed edge",
                     pair[0],
                     pair[1]

@@ -30,10 +30,7 @@ impl Eq for Frontier {}
 
 impl Ord for Frontier {
     fn cmp(&self, other: &Self) -> Ordering {
-        other
-            .estimate_m
-            .total_cmp(&self.estimate_m)
-            .then_with(|| other.node.cmp(&self.node))
+        other.estimate_m.total_cmp(&self.estimate_m).then_with(|| other.node.cmp(&self.node))
     }
 }
 
@@ -49,9 +46,7 @@ impl RoadMap {
     pub fn route_between_nodes(&self, from: usize, to: usize) -> Result<Route, MapError> {
         let n = self.nodes.len();
         if from >= n || to >= n {
-            return Err(MapError::NoRoute(format!(
-                "node {from} or {to} is not one of the map's {n} nodes"
-            )));
+            return Err(MapError::NoRoute(format!("node {from} or {to} is not one of the map's {n} nodes")));
         }
         let goal = self.nodes[to];
         let mut cost_m = vec![f64::INFINITY; n];
@@ -59,10 +54,7 @@ impl RoadMap {
         let mut closed = vec![false; n];
         let mut frontier = BinaryHeap::new();
         cost_m[from] = 0.0;
-        frontier.push(Frontier {
-            estimate_m: (goal - self.nodes[from]).norm(),
-            node: from,
-        });
+        frontier.push(Frontier { estimate_m: (goal - self.nodes[from]).norm(), node: from });
         while let Some(Frontier { node, .. }) = frontier.pop() {
             if closed[node] {
                 continue;
@@ -80,10 +72,7 @@ impl RoadMap {
                 if next < n && cost < cost_m[next] {
                     cost_m[next] = cost;
                     via_edge[next] = e;
-                    frontier.push(Frontier {
-                        estimate_m: cost + (goal - self.nodes[next]).norm(),
-                        node: next,
-                    });
+                    frontier.push(Frontier { estimate_m: cost + (goal - self.nodes[next]).norm(), node: next });
                 }
             }
         }
@@ -99,11 +88,7 @@ impl RoadMap {
             nodes.push(at);
         }
         nodes.reverse();
-        Ok(Route {
-            points_m: nodes.iter().map(|&i| self.nodes[i]).collect(),
-            nodes,
-            length_m: cost_m[to],
-        })
+        Ok(Route { points_m: nodes.iter().map(|&i| self.nodes[i]).collect(), nodes, length_m: cost_m[to] })
     }
 
     /// Shortest route between the nodes nearest to two positions.
@@ -115,10 +100,7 @@ impl RoadMap {
     /// without repeating the node they share.
     pub fn route_via(&self, waypoints: &[Point2<f64>]) -> Result<Route, MapError> {
         if waypoints.len() < 2 {
-            return Err(MapError::NoRoute(format!(
-                "a route needs at least 2 waypoints, got {}",
-                waypoints.len()
-            )));
+            return Err(MapError::NoRoute(format!("a route needs at least 2 waypoints, got {}", waypoints.len())));
         }
         let stops = waypoints
             .iter()
@@ -132,11 +114,7 @@ impl RoadMap {
                 })
             })
             .collect::<Result<Vec<_>, _>>()?;
-        let mut route = Route {
-            nodes: vec![stops[0]],
-            points_m: vec![self.nodes[stops[0]]],
-            length_m: 0.0,
-        };
+        let mut route = Route { nodes: vec![stops[0]], points_m: vec![self.nodes[stops[0]]], length_m: 0.0 };
         for pair in stops.windows(2) {
             let leg = self.route_between_nodes(pair[0], pair[1])?;
             route.nodes.extend_from_slice(&leg.nodes[1..]);
@@ -151,25 +129,15 @@ impl RoadMap {
 /// point (so only the last interval may be shorter).
 pub fn discretize(polyline: &[Point2<f64>], spacing_m: f64) -> Result<Vec<Point2<f64>>, MapError> {
     if !(spacing_m.is_finite() && spacing_m > 0.0) {
-        return Err(MapError::InvalidPolyline(format!(
-            "spacing must be a positive number of metres, got {spacing_m}"
-        )));
+        return Err(MapError::InvalidPolyline(format!("spacing must be a positive number of metres, got {spacing_m}")));
     }
-    if let Some(i) = polyline
-        .iter()
-        .position(|p| !(p.x.is_finite() && p.y.is_finite()))
-    {
-        return Err(MapError::InvalidPolyline(format!(
-            "point {i} is not finite"
-        )));
+    if let Some(i) = polyline.iter().position(|p| !(p.x.is_finite() && p.y.is_finite())) {
+        return Err(MapError::InvalidPolyline(format!("point {i} is not finite")));
     }
     let mut points = polyline.to_vec();
     points.dedup();
     if points.len() < 2 {
-        return Err(MapError::InvalidPolyline(format!(
-            "needs at least 2 distinct points, got {}",
-            points.len()
-        )));
+        return Err(MapError::InvalidPolyline(format!("needs at least 2 distinct points, got {}", points.len())));
     }
     let total_m = polyline_length_m(&points);
     if total_m / spacing_m > MAX_DISCRETIZED_POINTS {
@@ -211,30 +179,15 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn way(nodes: &[usize], oneway: Oneway) -> Way {
-        Way {
-            osm_id: 1,
-            class: RoadClass::Residential,
-            oneway,
-            lanes: 2,
-            width_m: 7.0,
-            nodes: nodes.to_vec(),
-        }
+        Way { osm_id: 1, class: RoadClass::Residential, oneway, lanes: 2, width_m: 7.0, nodes: nodes.to_vec() }
     }
 
     /// A 100 m square A(0) B(1) C(2) D(3), counter-clockwise, with A→B one-way.
     fn square_with_oneway_side() -> RoadMap {
         RoadMap::from_parts(
             GeoOrigin::default(),
-            vec![
-                Point2::new(0.0, 0.0),
-                Point2::new(100.0, 0.0),
-                Point2::new(100.0, 100.0),
-                Point2::new(0.0, 100.0),
-            ],
-            vec![
-                way(&[0, 1], Oneway::Forward),
-                way(&[1, 2, 3, 0], Oneway::No),
-            ],
+            vec![Point2::new(0.0, 0.0), Point2::new(100.0, 0.0), Point2::new(100.0, 100.0), Point2::new(0.0, 100.0)],
+            vec![way(&[0, 1], Oneway::Forward), way(&[1, 2, 3, 0], Oneway::No)],
             Vec::new(),
         )
     }
@@ -262,9 +215,7 @@ mod tests {
     fn assert_follows_edges(map: &RoadMap, route: &Route) {
         for pair in route.nodes.windows(2) {
             assert!(
-                map.out_edges[pair[0]]
-                    .iter()
-                    .any(|&e| map.edges[e].to == pair[1]),
+                map.out_edges[pair[0]].iter().any(|&e| map.edges[e].to == pair[1]),
                 "no edge {} → {}",
                 pair[0],
                 pair[1]
@@ -298,31 +249,19 @@ mod tests {
             Vec::new(),
         );
         assert!(map.route_between_nodes(1, 0).is_ok());
-        assert!(matches!(
-            map.route_between_nodes(0, 1),
-            Err(MapError::NoRoute(_))
-        ));
+        assert!(matches!(map.route_between_nodes(0, 1), Err(MapError::NoRoute(_))));
     }
 
     #[test]
     fn route_to_an_unknown_node_is_an_error() {
         let map = square_with_oneway_side();
-        assert!(matches!(
-            map.route_between_nodes(0, 4),
-            Err(MapError::NoRoute(_))
-        ));
+        assert!(matches!(map.route_between_nodes(0, 4), Err(MapError::NoRoute(_))));
     }
 
     #[test]
     fn route_via_joins_legs_without_repeating_the_shared_node() {
         let map = square_with_oneway_side();
-        let route = map
-            .route_via(&[
-                Point2::new(1.0, -1.0),
-                Point2::new(99.0, 2.0),
-                Point2::new(98.0, 97.0),
-            ])
-            .unwrap();
+        let route = map.route_via(&[Point2::new(1.0, -1.0), Point2::new(99.0, 2.0), Point2::new(98.0, 97.0)]).unwrap();
         assert_eq!(route.nodes, vec![0, 1, 2]);
         assert_eq!(route.points_m.len(), 3);
         assert!((route.length_m - 200.0).abs() < 1e-9);
@@ -332,20 +271,14 @@ mod tests {
     fn route_via_needs_two_finite_waypoints() {
         let map = square_with_oneway_side();
         assert!(map.route_via(&[Point2::new(0.0, 0.0)]).is_err());
-        assert!(
-            map.route(Point2::new(f64::NAN, 0.0), Point2::new(0.0, 0.0))
-                .is_err()
-        );
+        assert!(map.route(Point2::new(f64::NAN, 0.0), Point2::new(0.0, 0.0)).is_err());
     }
 
     #[test]
     fn a_star_matches_dijkstra_on_grid_layouts() {
         let mut rng = ChaCha8Rng::seed_from_u64(7);
         for seed in 0..4 {
-            let map = grid_layout(&GridSpec {
-                seed,
-                ..GridSpec::default()
-            });
+            let map = grid_layout(&GridSpec { seed, ..GridSpec::default() });
             for _ in 0..40 {
                 let from = rng.random_range(0..map.nodes.len());
                 let to = rng.random_range(0..map.nodes.len());
@@ -371,12 +304,7 @@ mod tests {
         let points = discretize(&line, 4.0).unwrap();
         assert_eq!(
             points,
-            vec![
-                Point2::new(0.0, 0.0),
-                Point2::new(4.0, 0.0),
-                Point2::new(8.0, 0.0),
-                Point2::new(10.0, 0.0),
-            ]
+            vec![Point2::new(0.0, 0.0), Point2::new(4.0, 0.0), Point2::new(8.0, 0.0), Point2::new(10.0, 0.0),]
         );
         assert_eq!(discretize(&line, 5.0).unwrap().len(), 3);
         assert_eq!(discretize(&line, 50.0).unwrap(), line.to_vec());
@@ -386,10 +314,7 @@ mod tests {
     fn discretize_rejects_bad_input() {
         let line = [Point2::new(0.0, 0.0), Point2::new(10.0, 0.0)];
         for spacing in [0.0, -1.0, f64::NAN, f64::INFINITY] {
-            assert!(matches!(
-                discretize(&line, spacing),
-                Err(MapError::InvalidPolyline(_))
-            ));
+            assert!(matches!(discretize(&line, spacing), Err(MapError::InvalidPolyline(_))));
         }
         assert!(discretize(&[], 1.0).is_err());
         assert!(discretize(&[Point2::new(1.0, 1.0)], 1.0).is_err());

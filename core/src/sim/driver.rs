@@ -2,7 +2,7 @@
 //! for curves, wanders a little inside the lane, and stops or swerves for obstacles. Records
 //! the accurate pose track and a GPS track with noise and slow bias.
 
-use super::world::{cumulative_lengths, offset_polyline, point_at_arc, AgentKind, ObjectKind, World};
+use super::world::{AgentKind, ObjectKind, World, cumulative_lengths, offset_polyline, point_at_arc};
 use crate::geometry::Pose2;
 use crate::map::{Oneway, RoadMap, Route};
 use nalgebra::{Point2, Vector2};
@@ -113,6 +113,7 @@ pub fn lane_path(map: &RoadMap, route: &Route) -> Vec<Point2<f64>> {
 
 /// Drives `route` in `world`, returning one sample every `frame_period_s` until the route
 /// ends or `max_frames` frames are recorded.
+#[allow(clippy::too_many_arguments, reason = "the driver's independent inputs, each documented at the call site")]
 pub fn drive_route(
     world: &World,
     map: &RoadMap,
@@ -127,7 +128,13 @@ pub fn drive_route(
     let path = lane_path(map, route);
     let cumulative = cumulative_lengths(&path);
     let total = *cumulative.last().unwrap_or(&0.0);
-    let mut out = Trajectory { times_s: Vec::new(), poses: Vec::new(), speeds_mps: Vec::new(), gps_m: Vec::new(), lane_path: path.clone() };
+    let mut out = Trajectory {
+        times_s: Vec::new(),
+        poses: Vec::new(),
+        speeds_mps: Vec::new(),
+        gps_m: Vec::new(),
+        lane_path: path.clone(),
+    };
     if path.len() < 2 {
         return out;
     }
@@ -197,7 +204,9 @@ pub fn drive_route(
         // Speed: cruise, slower for the sharpest curvature in the braking distance, stop for
         // blocking obstacles.
         let horizon = (speed * speed / (2.0 * config.brake_mps2) + 15.0) / PATH_STEP_M;
-        let k_ahead = curvature[progress..(progress + horizon as usize).min(path.len())].iter().fold(0.0f64, |m, &k| m.max(k.abs()));
+        let k_ahead = curvature[progress..(progress + horizon as usize).min(path.len())]
+            .iter()
+            .fold(0.0f64, |m, &k| m.max(k.abs()));
         let cruise = config.cruise_speed_mps * (1.0 + speed_factor).clamp(0.7, 1.3);
         let curve_limit = (config.max_lateral_accel_mps2 / k_ahead.max(1e-4)).sqrt();
         let stop_limit = block_m.map_or(f64::INFINITY, |d| (2.0 * config.brake_mps2 * (d - 7.0).max(0.0)).sqrt());
@@ -233,7 +242,14 @@ fn path_curvature(path: &[Point2<f64>]) -> Vec<f64> {
 
 /// Distance along the path to the first obstacle the driver must stop for, and the lateral
 /// offset that passes a static obstacle it can swerve around.
-fn obstacles_ahead(world: &World, path: &[Point2<f64>], cumulative: &[f64], progress: usize, t_s: f64, swerve: f64) -> (Option<f64>, f64) {
+fn obstacles_ahead(
+    world: &World,
+    path: &[Point2<f64>],
+    cumulative: &[f64],
+    progress: usize,
+    t_s: f64,
+    swerve: f64,
+) -> (Option<f64>, f64) {
     const LOOK_M: f64 = 35.0;
     let here = path[progress];
     let s_here = cumulative[progress];
@@ -297,11 +313,21 @@ pub fn wrap_angle(a: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::layout::{grid_layout, GridSpec};
+    use crate::map::layout::{GridSpec, grid_layout};
     use crate::sim::world::WorldConfig;
 
     fn quiet_world(map: &RoadMap) -> World {
-        World::build(map, &WorldConfig { moving_cars_per_km: 0.0, pedestrians_per_km: 0.0, cyclists_per_km: 0.0, parked_cars_per_km: 0.0, ..WorldConfig::default() }, 1)
+        World::build(
+            map,
+            &WorldConfig {
+                moving_cars_per_km: 0.0,
+                pedestrians_per_km: 0.0,
+                cyclists_per_km: 0.0,
+                parked_cars_per_km: 0.0,
+                ..WorldConfig::default()
+            },
+            1,
+        )
     }
 
     #[test]
@@ -329,11 +355,14 @@ mod tests {
         let world = quiet_world(&map);
         let (min, max) = map.bounds();
         let route = map.route(min, max).unwrap();
-        let run = |seed| drive_route(&world, &map, &route, &DriverConfig::default(), &GpsConfig::default(), 0.3, Some(100), seed);
+        let run = |seed| {
+            drive_route(&world, &map, &route, &DriverConfig::default(), &GpsConfig::default(), 0.3, Some(100), seed)
+        };
         let (a, b, c) = (run(1), run(1), run(2));
         assert_eq!(a, b);
         assert_ne!(a.poses, c.poses);
-        let err: f64 = a.poses.iter().zip(&a.gps_m).map(|(p, g)| (p.position() - g).norm()).sum::<f64>() / a.poses.len() as f64;
+        let err: f64 =
+            a.poses.iter().zip(&a.gps_m).map(|(p, g)| (p.position() - g).norm()).sum::<f64>() / a.poses.len() as f64;
         assert!(err > 0.2 && err < 6.0, "mean GPS error {err}");
     }
 
@@ -348,7 +377,8 @@ mod tests {
         let blocker = point_at_arc(&path, &cumulative, 40.0);
         world.prisms.extend(super::super::world::car_prisms(blocker, [0.5, 0.5, 0.5]));
         world.rebuild_object_index();
-        let traj = drive_route(&world, &map, &route, &DriverConfig::default(), &GpsConfig::default(), 0.3, Some(200), 9);
+        let traj =
+            drive_route(&world, &map, &route, &DriverConfig::default(), &GpsConfig::default(), 0.3, Some(200), 9);
         for p in &traj.poses {
             let local = blocker.inverse_transform_point(p.position());
             assert!(!(local.x.abs() < 2.2 + 1.0 && local.y.abs() < 0.9 + 0.6), "drove into the parked car at {p:?}");

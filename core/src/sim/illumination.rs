@@ -25,14 +25,8 @@ pub enum Preset {
 
 impl Preset {
     /// All presets, in a fixed order.
-    pub const ALL: [Preset; 6] = [
-        Preset::Morning,
-        Preset::Noon,
-        Preset::Evening,
-        Preset::Overcast,
-        Preset::Wet,
-        Preset::Fog,
-    ];
+    pub const ALL: [Preset; 6] =
+        [Preset::Morning, Preset::Noon, Preset::Evening, Preset::Overcast, Preset::Wet, Preset::Fog];
 
     /// The preset's lowercase name.
     pub fn name(self) -> &'static str {
@@ -135,13 +129,10 @@ impl FromStr for Preset {
     type Err = String;
 
     fn from_str(s: &str) -> Result<Self, Self::Err> {
-        Preset::ALL
-            .into_iter()
-            .find(|p| p.name() == s)
-            .ok_or_else(|| {
-                let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
-                format!("unknown preset {s:?}; expected one of {}", names.join(", "))
-            })
+        Preset::ALL.into_iter().find(|p| p.name() == s).ok_or_else(|| {
+            let names: Vec<_> = Preset::ALL.iter().map(|p| p.name()).collect();
+            format!("unknown preset {s:?}; expected one of {}", names.join(", "))
+        })
     }
 }
 

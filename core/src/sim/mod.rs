@@ -10,7 +10,9 @@ pub mod render;
 pub mod scenario;
 pub mod world;
 
-use crate::drive::{CameraMeta, DriveError, DriveMeta, DriveWriter, GpsFix, LaserMeta, LaserScan, TimedPose, VehicleMeta};
+use crate::drive::{
+    CameraMeta, DriveError, DriveMeta, DriveWriter, GpsFix, LaserMeta, LaserScan, TimedPose, VehicleMeta,
+};
 use crate::geometry::{Camera, GeometryError, Laser, Pose3};
 use crate::map::{MapError, RoadMap};
 use driver::{DriverConfig, GpsConfig, Trajectory};
@@ -22,7 +24,7 @@ use std::path::{Path, PathBuf};
 use thiserror::Error;
 use world::{World, WorldConfig};
 
-pub use scenario::{plan_drives, DriveSpec, Scenario};
+pub use scenario::{DriveSpec, Scenario, plan_drives};
 
 /// Why a simulation failed.
 #[derive(Debug, Error)]
@@ -124,7 +126,8 @@ impl<'w> FrameRenderer<'w> {
     /// Camera image and laser scan at `pose` and world time `t_s`.
     pub fn render(&mut self, pose: &Pose3, t_s: f64, illumination: &Illumination, seed: u32) -> SensorFrame {
         let image = self.renderer.render(pose, t_s, illumination, seed);
-        let scene = self.world.scene_at(nalgebra::Point2::new(pose.x_m, pose.y_m), self.laser.max_range_m() + 10.0, t_s);
+        let scene =
+            self.world.scene_at(nalgebra::Point2::new(pose.x_m, pose.y_m), self.laser.max_range_m() + 10.0, t_s);
         let scan = laser::cast_scan(&self.laser, &scene, pose, seed ^ 0x1a5e);
         SensorFrame { image, scan }
     }
@@ -157,7 +160,11 @@ pub fn simulate_drive(
     let mut done = 0;
     for batch in frames {
         for (i, frame) in batch {
-            writer.push_frame(TimedPose { t_s: trajectory.times_s[i], pose: Pose3::planar(trajectory.poses[i]) }, &frame.image, Some(&frame.scan))?;
+            writer.push_frame(
+                TimedPose { t_s: trajectory.times_s[i], pose: Pose3::planar(trajectory.poses[i]) },
+                &frame.image,
+                Some(&frame.scan),
+            )?;
             let (lat_deg, lon_deg) = map.origin.to_geodetic(trajectory.gps_m[i]);
             writer.push_gps(GpsFix { t_s: trajectory.times_s[i], lat_deg, lon_deg, fix_quality: 1 })?;
             done += 1;
@@ -169,11 +176,26 @@ pub fn simulate_drive(
 
 /// The driven trajectory for a drive spec (no rendering).
 pub fn plan_trajectory(world: &World, map: &RoadMap, config: &SimConfig, spec: &DriveSpec) -> Trajectory {
-    driver::drive_route(world, map, &spec.route, &config.driver, &config.gps, config.frame_period_s, spec.max_frames, spec.seed)
+    driver::drive_route(
+        world,
+        map,
+        &spec.route,
+        &config.driver,
+        &config.gps,
+        config.frame_period_s,
+        spec.max_frames,
+        spec.seed,
+    )
 }
 
 /// Renders the sensor frames of frame `i` of a trajectory exactly as `simulate_drive` does.
-pub fn render_trajectory_frame(renderer: &mut FrameRenderer<'_>, trajectory: &Trajectory, spec: &DriveSpec, illumination: &Illumination, i: usize) -> SensorFrame {
+pub fn render_trajectory_frame(
+    renderer: &mut FrameRenderer<'_>,
+    trajectory: &Trajectory,
+    spec: &DriveSpec,
+    illumination: &Illumination,
+    i: usize,
+) -> SensorFrame {
     let t_world = trajectory.times_s[i] + spec.world_time_offset_s;
     renderer.render(&Pose3::planar(trajectory.poses[i]), t_world, illumination, frame_seed(spec.seed, i))
 }
@@ -198,7 +220,8 @@ fn render_frames<'a>(
     let workers = rayon::current_num_threads().max(1);
     #[cfg(not(feature = "parallel"))]
     let workers = 1;
-    let mut renderers: Vec<FrameRenderer<'a>> = (0..workers).map(|_| FrameRenderer::new(world, camera.clone(), laser.clone())).collect();
+    let mut renderers: Vec<FrameRenderer<'a>> =
+        (0..workers).map(|_| FrameRenderer::new(world, camera.clone(), laser.clone())).collect();
     (0..total.div_ceil(BATCH)).map(move |b| {
         let start = b * BATCH;
         let end = (start + BATCH).min(total);

@@ -118,7 +118,13 @@ impl<'w> Renderer<'w> {
         }
     }
 
-    fn draw_prism(&mut self, prism: &Prism, camera_from_map: &Isometry3<f64>, cam_pos: Point3<f64>, ill: &Illumination) {
+    fn draw_prism(
+        &mut self,
+        prism: &Prism,
+        camera_from_map: &Isometry3<f64>,
+        cam_pos: Point3<f64>,
+        ill: &Illumination,
+    ) {
         let n = prism.footprint.len();
         for i in 0..n {
             let a = prism.footprint[i];
@@ -151,7 +157,14 @@ impl<'w> Renderer<'w> {
 
     /// Clips a convex polygon (map-frame vertices with facade coordinates) against the near
     /// plane, projects it and fills it.
-    fn draw_polygon(&mut self, poly: &[(Point3<f64>, [f64; 2])], camera_from_map: &Isometry3<f64>, prism: &Prism, light: [f32; 3], facade: bool) {
+    fn draw_polygon(
+        &mut self,
+        poly: &[(Point3<f64>, [f64; 2])],
+        camera_from_map: &Isometry3<f64>,
+        prism: &Prism,
+        light: [f32; 3],
+        facade: bool,
+    ) {
         let cam: Vec<(Point3<f64>, [f64; 2])> = poly.iter().map(|(p, st)| (camera_from_map * p, *st)).collect();
         let clipped = clip_near(&cam);
         if clipped.len() < 3 {
@@ -189,7 +202,13 @@ impl<'w> Renderer<'w> {
         }
     }
 
-    fn fill_triangle(&mut self, a: &ScreenVertex, b: &ScreenVertex, c: &ScreenVertex, shade: &dyn Fn(f32, f32) -> [f32; 3]) {
+    fn fill_triangle(
+        &mut self,
+        a: &ScreenVertex,
+        b: &ScreenVertex,
+        c: &ScreenVertex,
+        shade: &dyn Fn(f32, f32) -> [f32; 3],
+    ) {
         let (w, h) = (self.camera.width() as i32, self.camera.height() as i32);
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
         if area.abs() < 1e-6 {
@@ -224,7 +243,13 @@ impl<'w> Renderer<'w> {
         }
     }
 
-    fn draw_crown(&mut self, crown: &Crown, camera_from_map: &Isometry3<f64>, map_from_camera: &Isometry3<f64>, ill: &Illumination) {
+    fn draw_crown(
+        &mut self,
+        crown: &Crown,
+        camera_from_map: &Isometry3<f64>,
+        map_from_camera: &Isometry3<f64>,
+        ill: &Illumination,
+    ) {
         let c = camera_from_map * crown.centre;
         let r = crown.radius_m;
         if c.z - r < NEAR_M * 10.0 {
@@ -243,8 +268,10 @@ impl<'w> Renderer<'w> {
         }
         // Sun direction in the camera frame, for shading the sphere.
         let s = ill.sun_direction();
-        let sun_cam = map_from_camera.inverse_transform_vector(&Vector3::new(f64::from(s[0]), f64::from(s[1]), f64::from(s[2])));
-        let seed = hash32((crown.centre.x * 10.0) as i32 as u32 ^ ((crown.centre.y * 10.0) as i32 as u32).rotate_left(16));
+        let sun_cam =
+            map_from_camera.inverse_transform_vector(&Vector3::new(f64::from(s[0]), f64::from(s[1]), f64::from(s[2])));
+        let seed =
+            hash32((crown.centre.x * 10.0) as i32 as u32 ^ ((crown.centre.y * 10.0) as i32 as u32).rotate_left(16));
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let dx = ((x as f64 + 0.5) - cu) / rx;
@@ -265,7 +292,8 @@ impl<'w> Renderer<'w> {
                 let leaf = 0.55 + 0.7 * fractal_noise((dx * 9.0) as f32, (dy * 9.0) as f32, seed);
                 let sky = 0.6 + 0.4 * (-dy as f32).max(0.0);
                 self.depth[idx] = z;
-                self.colour[idx] = [0, 1, 2].map(|k| crown.rgb[k] * leaf * (ill.ambient_rgb[k] * sky + ill.sun_rgb[k] * lambert));
+                self.colour[idx] =
+                    [0, 1, 2].map(|k| crown.rgb[k] * leaf * (ill.ambient_rgb[k] * sky + ill.sun_rgb[k] * lambert));
             }
         }
     }
@@ -442,8 +470,8 @@ fn sky_colour(ill: &Illumination, sun: [f32; 3], dx: f32, dy: f32, dz: f32) -> [
     let mut c = [0, 1, 2].map(|k| ill.sky_horizon_rgb[k] + (ill.sky_zenith_rgb[k] - ill.sky_horizon_rgb[k]) * up);
     let cos_sun = (dx * sun[0] + dy * sun[1] + dz * sun[2]).max(0.0);
     let glow = cos_sun.powi(16) * 0.35 + cos_sun.powi(400) * 2.0;
-    for k in 0..3 {
-        c[k] += ill.sun_rgb[k] * glow;
+    for (ck, sun_k) in c.iter_mut().zip(ill.sun_rgb) {
+        *ck += sun_k * glow;
     }
     if ill.clouds > 0.0 && dz > 0.01 {
         // Clouds on a plane high above, so they shrink towards the horizon.
@@ -505,7 +533,7 @@ fn rasterise_tile(world: &World, key: TileKey, tile_m: f64, texel_m: f64) -> Til
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::layout::{grid_layout, GridSpec};
+    use crate::map::layout::{GridSpec, grid_layout};
     use crate::sim::world::WorldConfig;
 
     #[test]

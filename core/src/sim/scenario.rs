@@ -2,10 +2,10 @@
 //! paper's setting (a ~1.2 km training loop driven 21 times under varied conditions and a
 //! ~4.8 km test route that runs part of it in the opposite direction).
 
-use super::illumination::Preset;
 use super::SimError;
-use crate::map::routing::Route;
+use super::illumination::Preset;
 use crate::map::RoadMap;
+use crate::map::routing::Route;
 use nalgebra::Point2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -114,7 +114,11 @@ fn turning_walk(map: &RoadMap, junctions: &[usize], rng: &mut ChaCha8Rng, length
     while walked < length_m {
         let here = *nodes.last()?;
         let prev = nodes.len().checked_sub(2).map(|i| nodes[i]);
-        let options: Vec<usize> = map.out_edges[here].iter().map(|&e| map.edges[e].to).filter(|n| Some(*n) != prev && !seen.contains(n)).collect();
+        let options: Vec<usize> = map.out_edges[here]
+            .iter()
+            .map(|&e| map.edges[e].to)
+            .filter(|n| Some(*n) != prev && !seen.contains(n))
+            .collect();
         if options.is_empty() {
             break;
         }
@@ -167,12 +171,20 @@ fn loop_route(map: &RoadMap, rng: &mut ChaCha8Rng, length_m: f64) -> Result<(Rou
             best = Some((cost, route, [a, b, c]));
         }
     }
-    best.map(|(_, r, w)| (r, w)).ok_or_else(|| SimError::Scenario(format!("no loop of about {length_m:.0} m on this map")))
+    best.map(|(_, r, w)| (r, w))
+        .ok_or_else(|| SimError::Scenario(format!("no loop of about {length_m:.0} m on this map")))
 }
 
 /// Plans the drives of a scenario. `drives` is used by `Random`; every drive's seed derives
 /// from `seed`.
-pub fn plan_drives(map: &RoadMap, scenario: Scenario, drives: usize, seed: u64, max_frames: Option<usize>, preset: Option<Preset>) -> Result<Vec<DriveSpec>, SimError> {
+pub fn plan_drives(
+    map: &RoadMap,
+    scenario: Scenario,
+    drives: usize,
+    seed: u64,
+    max_frames: Option<usize>,
+    preset: Option<Preset>,
+) -> Result<Vec<DriveSpec>, SimError> {
     if map.nodes.is_empty() || map.edges.is_empty() {
         return Err(SimError::Scenario("the map has no drivable edge".into()));
     }
@@ -197,7 +209,8 @@ pub fn plan_drives(map: &RoadMap, scenario: Scenario, drives: usize, seed: u64, 
         }
         Scenario::Paper => {
             let (train, [_, b, c]) = loop_route(map, &mut rng, 1200.0)?;
-            let mut out: Vec<DriveSpec> = (0..21).map(|i| spec(format!("train_{i:02}"), train.clone(), i, max_frames)).collect();
+            let mut out: Vec<DriveSpec> =
+                (0..21).map(|i| spec(format!("train_{i:02}"), train.clone(), i, max_frames)).collect();
             // The test route runs the training loop's C→B leg against its training direction.
             let mut best: Option<(f64, Route)> = None;
             for _ in 0..300 {
@@ -220,7 +233,7 @@ pub fn plan_drives(map: &RoadMap, scenario: Scenario, drives: usize, seed: u64, 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::layout::{grid_layout, GridSpec};
+    use crate::map::layout::{GridSpec, grid_layout};
 
     #[test]
     fn the_demo_route_turns_left_and_right() {

@@ -9,6 +9,11 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+/// Places one object at a pose beside a road (lateral point given); false when refused.
+type Placer<'a> = Box<dyn FnMut(Pose2, Point2<f64>, &mut ChaCha8Rng) -> bool + 'a>;
+/// Lateral offset of an agent's path as a function of the road's half width.
+type LateralOffset = Box<dyn Fn(f64) -> f64>;
+
 /// Side length of the spatial-hash cells used for segment and object lookup, metres.
 const CELL_M: f64 = 16.0;
 
@@ -154,19 +159,23 @@ impl Prism {
         let n = footprint.len().max(1) as f64;
         let centre = Point2::from(footprint.iter().fold(Vector2::zeros(), |acc, p| acc + p.coords) / n);
         let radius_m = footprint.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
-        let footprint = if signed_area(&footprint) < 0.0 {
-            footprint.into_iter().rev().collect()
-        } else {
-            footprint
-        };
+        let footprint = if signed_area(&footprint) < 0.0 { footprint.into_iter().rev().collect() } else { footprint };
         Self { footprint, z0_m, z1_m, rgb, kind, centre, radius_m }
     }
 
     /// An oriented box of the given length (along the pose's heading) and width.
-    pub fn oriented_box(pose: Pose2, length_m: f64, width_m: f64, z0_m: f64, z1_m: f64, rgb: [f32; 3], kind: ObjectKind) -> Self {
+    pub fn oriented_box(
+        pose: Pose2,
+        length_m: f64,
+        width_m: f64,
+        z0_m: f64,
+        z1_m: f64,
+        rgb: [f32; 3],
+        kind: ObjectKind,
+    ) -> Self {
         let (hl, hw) = (length_m / 2.0, width_m / 2.0);
-        let corners = [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)]
-            .map(|(x, y)| pose.transform_point(Point2::new(x, y)));
+        let corners =
+            [(-hl, -hw), (hl, -hw), (hl, hw), (-hl, hw)].map(|(x, y)| pose.transform_point(Point2::new(x, y)));
         Self::new(corners.to_vec(), z0_m, z1_m, rgb, kind)
     }
 
@@ -236,7 +245,9 @@ impl Agent {
         let pose = self.pose_at(t_s);
         match self.kind {
             AgentKind::Car => car_prisms(pose, self.rgb),
-            AgentKind::Pedestrian => vec![Prism::oriented_box(pose, 0.35, 0.5, 0.0, 1.75, self.rgb, ObjectKind::Pedestrian)],
+            AgentKind::Pedestrian => {
+                vec![Prism::oriented_box(pose, 0.35, 0.5, 0.0, 1.75, self.rgb, ObjectKind::Pedestrian)]
+            }
             AgentKind::Cyclist => vec![Prism::oriented_box(pose, 1.7, 0.5, 0.0, 1.75, self.rgb, ObjectKind::Cyclist)],
         }
     }
@@ -244,11 +255,8 @@ impl Agent {
 
 /// Body and cabin of a car at `pose` (centre of the car).
 pub fn car_prisms(pose: Pose2, rgb: [f32; 3]) -> Vec<Prism> {
-    let cabin_pose = Pose2 {
-        x_m: pose.x_m - 0.25 * pose.yaw_rad.cos(),
-        y_m: pose.y_m - 0.25 * pose.yaw_rad.sin(),
-        ..pose
-    };
+    let cabin_pose =
+        Pose2 { x_m: pose.x_m - 0.25 * pose.yaw_rad.cos(), y_m: pose.y_m - 0.25 * pose.yaw_rad.sin(), ..pose };
     vec![
         Prism::oriented_box(pose, 4.4, 1.8, 0.25, 0.95, rgb, ObjectKind::Car),
         Prism::oriented_box(cabin_pose, 2.3, 1.6, 0.95, 1.45, [0.08, 0.09, 0.11], ObjectKind::CarCabin),
@@ -362,7 +370,7 @@ pub enum Surface {
 impl World {
     /// Builds the world around `map`; every random choice comes from `seed`.
     pub fn build(map: &RoadMap, config: &WorldConfig, seed: u64) -> Self {
-        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0f_3012d);
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x05ee_d0f3_012d);
         let segments = road_segments(map);
         let (min, max) = map_extent(map, &segments, 80.0);
         let margin = config.kerb_width_m + config.sidewalk_width_m + 1.0;
@@ -403,7 +411,11 @@ impl World {
 
     /// Re-indexes the static objects; call after adding prisms or crowns by hand.
     pub fn rebuild_object_index(&mut self) {
-        let mut index = CellIndex::new(self.segment_index.min, self.segment_index.min + Vector2::new(self.segment_index.cols as f64 * CELL_M, self.segment_index.rows as f64 * CELL_M));
+        let mut index = CellIndex::new(
+            self.segment_index.min,
+            self.segment_index.min
+                + Vector2::new(self.segment_index.cols as f64 * CELL_M, self.segment_index.rows as f64 * CELL_M),
+        );
         for (i, p) in self.prisms.iter().enumerate() {
             let r = Vector2::new(p.radius_m, p.radius_m);
             index.insert(i as u32, p.centre - r, p.centre + r);
@@ -463,7 +475,7 @@ impl World {
             let mut m = line(edge).max(line(-edge));
             let period = cfg.dash_m + cfg.dash_gap_m;
             let phase = (s.s0_m + t).rem_euclid(period);
-            let dash = cover((cfg.dash_m - phase).min(phase)) ;
+            let dash = cover((cfg.dash_m - phase).min(phase));
             if s.two_way {
                 m = m.max(line(0.0) * dash);
             }
@@ -520,24 +532,21 @@ impl World {
             .flat_map(|a| a.prisms_at(t_s))
             .collect();
         prisms.retain(|pr| pr.radius_m < 4.0 * radius_m);
-        Scene {
-            statics: prisms,
-            dynamic,
-            crowns: crown_ids.iter().map(|&i| self.crowns[i]).collect(),
-        }
+        Scene { statics: prisms, dynamic, crowns: crown_ids.iter().map(|&i| self.crowns[i]).collect() }
     }
 
     /// Whether a point is free for placing something: off the road surface (with margin) and
     /// outside every building.
     fn is_free(&self, p: Point2<f64>, road_margin_m: f64) -> bool {
-        if let Some(depth) = self.road_depth_m(p) {
-            if depth > -road_margin_m {
-                return false;
-            }
+        if let Some(depth) = self.road_depth_m(p)
+            && depth > -road_margin_m
+        {
+            return false;
         }
-        !self.prisms.iter().any(|b| {
-            b.kind == ObjectKind::Building && (b.centre - p).norm() < b.radius_m + 0.5 && b.contains(p)
-        })
+        !self
+            .prisms
+            .iter()
+            .any(|b| b.kind == ObjectKind::Building && (b.centre - p).norm() < b.radius_m + 0.5 && b.contains(p))
     }
 
     fn place_procedural_buildings(&mut self, map: &RoadMap, rng: &mut ChaCha8Rng) {
@@ -566,13 +575,19 @@ impl World {
                         facade_colour(rng),
                         ObjectKind::Building,
                     );
-                    let clear_of_roads = candidate.footprint.iter().chain(std::iter::once(&candidate.centre)).all(|&c| {
-                        self.road_depth_m(c).is_none_or(|d| d < -setback + 0.5)
-                    }) && self.segment_index.near(candidate.centre, candidate.radius_m).iter().all(|&i| {
-                        let seg = &self.segments[i as usize];
-                        seg.locate(candidate.centre).0 > seg.half_width_m + setback + depth / 2.0 - 0.5
-                    });
-                    let clear_of_buildings = self.prisms.iter().all(|b| (b.centre - candidate.centre).norm() > b.radius_m + candidate.radius_m);
+                    let clear_of_roads = candidate
+                        .footprint
+                        .iter()
+                        .chain(std::iter::once(&candidate.centre))
+                        .all(|&c| self.road_depth_m(c).is_none_or(|d| d < -setback + 0.5))
+                        && self.segment_index.near(candidate.centre, candidate.radius_m).iter().all(|&i| {
+                            let seg = &self.segments[i as usize];
+                            seg.locate(candidate.centre).0 > seg.half_width_m + setback + depth / 2.0 - 0.5
+                        });
+                    let clear_of_buildings = self
+                        .prisms
+                        .iter()
+                        .all(|b| (b.centre - candidate.centre).norm() > b.radius_m + candidate.radius_m);
                     if clear_of_roads && clear_of_buildings {
                         self.prisms.push(candidate);
                     }
@@ -593,7 +608,7 @@ impl World {
             let total = *cumulative.last().unwrap_or(&0.0);
             let hw = way.width_m / 2.0;
             for side in [-1.0, 1.0] {
-                let place = |spacing: f64, offset: f64, rng: &mut ChaCha8Rng, mut make: Box<dyn FnMut(Pose2, Point2<f64>, &mut ChaCha8Rng) -> bool + '_>| {
+                let place = |spacing: f64, offset: f64, rng: &mut ChaCha8Rng, mut make: Placer<'_>| {
                     if spacing <= 0.0 {
                         return;
                     }
@@ -608,47 +623,69 @@ impl World {
                 };
                 let tree_offset = hw + cfg.kerb_width_m + cfg.sidewalk_width_m + 1.2;
                 let world = &*self;
-                place(cfg.tree_spacing_m, tree_offset, rng, Box::new(|_, p, rng| {
-                    if !world.is_free(p, cfg.kerb_width_m + cfg.sidewalk_width_m + 0.8) || rng.random_bool(0.35) {
-                        return false;
-                    }
-                    let trunk_h = rng.random_range(2.2..3.5);
-                    let radius = rng.random_range(1.8..3.2);
-                    items.push(Prism::new(circle(p, 0.18, 6), 0.0, trunk_h + 0.5, [0.23, 0.16, 0.1], ObjectKind::Trunk));
-                    let g = rng.random_range(0.0..1.0f32);
-                    crowns.push(Crown {
-                        centre: Point3::new(p.x, p.y, trunk_h + radius * 0.8),
-                        radius_m: radius,
-                        rgb: [0.12 + 0.08 * g, 0.3 + 0.12 * g, 0.08 + 0.04 * g],
-                    });
-                    true
-                }));
+                place(
+                    cfg.tree_spacing_m,
+                    tree_offset,
+                    rng,
+                    Box::new(|_, p, rng| {
+                        if !world.is_free(p, cfg.kerb_width_m + cfg.sidewalk_width_m + 0.8) || rng.random_bool(0.35) {
+                            return false;
+                        }
+                        let trunk_h = rng.random_range(2.2..3.5);
+                        let radius = rng.random_range(1.8..3.2);
+                        items.push(Prism::new(
+                            circle(p, 0.18, 6),
+                            0.0,
+                            trunk_h + 0.5,
+                            [0.23, 0.16, 0.1],
+                            ObjectKind::Trunk,
+                        ));
+                        let g = rng.random_range(0.0..1.0f32);
+                        crowns.push(Crown {
+                            centre: Point3::new(p.x, p.y, trunk_h + radius * 0.8),
+                            radius_m: radius,
+                            rgb: [0.12 + 0.08 * g, 0.3 + 0.12 * g, 0.08 + 0.04 * g],
+                        });
+                        true
+                    }),
+                );
                 let pole_offset = hw + cfg.kerb_width_m + 0.5;
-                place(cfg.pole_spacing_m, pole_offset, rng, Box::new(|_, p, _| {
-                    if world.road_depth_m(p).is_some_and(|d| d > -cfg.kerb_width_m - 0.3) {
-                        return false;
-                    }
-                    items.push(Prism::new(circle(p, 0.1, 6), 0.0, 7.0, [0.45, 0.46, 0.47], ObjectKind::Pole));
-                    true
-                }));
+                place(
+                    cfg.pole_spacing_m,
+                    pole_offset,
+                    rng,
+                    Box::new(|_, p, _| {
+                        if world.road_depth_m(p).is_some_and(|d| d > -cfg.kerb_width_m - 0.3) {
+                            return false;
+                        }
+                        items.push(Prism::new(circle(p, 0.1, 6), 0.0, 7.0, [0.45, 0.46, 0.47], ObjectKind::Pole));
+                        true
+                    }),
+                );
                 if cfg.parked_cars_per_km > 0.0 {
                     let spacing = 1000.0 / cfg.parked_cars_per_km;
                     // Wide roads: cars park on the carriageway at the kerb; narrow ones: in a
                     // lay-by just beyond it.
                     let offset = if hw >= 4.5 { hw - 1.1 } else { hw + cfg.kerb_width_m + 1.1 };
-                    place(spacing, offset, rng, Box::new(|pose, p, rng| {
-                        let inside_other_road = world.segment_index.at(p).iter().any(|&i| {
-                            let s = &world.segments[i as usize];
-                            s.way != w && s.locate(p).0 < s.half_width_m + 2.5
-                        });
-                        let near_junction = world.junctions.iter().any(|j| (p - j.centre).norm() < j.radius_m + 8.0);
-                        if inside_other_road || near_junction {
-                            return false;
-                        }
-                        let heading = if side < 0.0 { pose.yaw_rad } else { pose.yaw_rad + std::f64::consts::PI };
-                        items.extend(car_prisms(Pose2::new(p.x, p.y, heading), car_colour(rng)));
-                        true
-                    }));
+                    place(
+                        spacing,
+                        offset,
+                        rng,
+                        Box::new(|pose, p, rng| {
+                            let inside_other_road = world.segment_index.at(p).iter().any(|&i| {
+                                let s = &world.segments[i as usize];
+                                s.way != w && s.locate(p).0 < s.half_width_m + 2.5
+                            });
+                            let near_junction =
+                                world.junctions.iter().any(|j| (p - j.centre).norm() < j.radius_m + 8.0);
+                            if inside_other_road || near_junction {
+                                return false;
+                            }
+                            let heading = if side < 0.0 { pose.yaw_rad } else { pose.yaw_rad + std::f64::consts::PI };
+                            items.extend(car_prisms(Pose2::new(p.x, p.y, heading), car_colour(rng)));
+                            true
+                        }),
+                    );
                 }
             }
         }
@@ -681,10 +718,14 @@ impl World {
                 }
                 let widths = centre_widths(map, &centre);
                 let points: Vec<Point2<f64>> = centre.iter().map(|&n| map.nodes[n]).collect();
-                let (offset_of, speed, rgb): (Box<dyn Fn(f64) -> f64>, f64, [f32; 3]) = match kind {
+                let (offset_of, speed, rgb): (LateralOffset, f64, [f32; 3]) = match kind {
                     AgentKind::Car => (Box::new(|hw: f64| -hw / 2.0), rng.random_range(5.0..9.0), car_colour(rng)),
-                    AgentKind::Pedestrian => (Box::new(move |hw: f64| -(hw + kerb + walk)), rng.random_range(1.0..1.6), clothing_colour(rng)),
-                    AgentKind::Cyclist => (Box::new(|hw: f64| -(hw - 0.6)), rng.random_range(3.5..5.5), clothing_colour(rng)),
+                    AgentKind::Pedestrian => {
+                        (Box::new(move |hw: f64| -(hw + kerb + walk)), rng.random_range(1.0..1.6), clothing_colour(rng))
+                    }
+                    AgentKind::Cyclist => {
+                        (Box::new(|hw: f64| -(hw - 0.6)), rng.random_range(3.5..5.5), clothing_colour(rng))
+                    }
                 };
                 let offsets: Vec<f64> = widths.iter().map(|&hw| offset_of(hw)).collect();
                 let path = offset_polyline(&points, &offsets, 0.5);
@@ -779,7 +820,10 @@ fn road_segments(map: &RoadMap) -> Vec<RoadSegment> {
 fn map_extent(map: &RoadMap, segments: &[RoadSegment], margin_m: f64) -> (Point2<f64>, Point2<f64>) {
     let mut min = Point2::new(f64::MAX, f64::MAX);
     let mut max = Point2::new(f64::MIN, f64::MIN);
-    let points = segments.iter().flat_map(|s| [s.a, s.b]).chain(map.buildings.iter().flat_map(|b| b.footprint_m.iter().copied()));
+    let points = segments
+        .iter()
+        .flat_map(|s| [s.a, s.b])
+        .chain(map.buildings.iter().flat_map(|b| b.footprint_m.iter().copied()));
     for p in points {
         min = Point2::new(min.x.min(p.x), min.y.min(p.y));
         max = Point2::new(max.x.max(p.x), max.y.max(p.y));
@@ -797,10 +841,7 @@ fn junction_areas(map: &RoadMap) -> Vec<JunctionArea> {
             widest[n] = widest[n].max(way.width_m / 2.0);
         }
     }
-    map.junctions()
-        .into_iter()
-        .map(|n| JunctionArea { centre: map.nodes[n], radius_m: widest[n] + 1.5 })
-        .collect()
+    map.junctions().into_iter().map(|n| JunctionArea { centre: map.nodes[n], radius_m: widest[n] + 1.5 }).collect()
 }
 
 fn map_road_km(map: &RoadMap) -> f64 {
@@ -987,7 +1028,7 @@ fn clothing_colour(rng: &mut ChaCha8Rng) -> [f32; 3] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::map::layout::{grid_layout, GridSpec};
+    use crate::map::layout::{GridSpec, grid_layout};
 
     #[test]
     fn the_road_centre_is_asphalt_and_far_away_is_grass() {
