@@ -8,7 +8,7 @@
 //! crowns are spheres. Fog, sky, exposure and sensor noise finish the frame.
 
 use super::illumination::Illumination;
-use super::noise::{fractal_noise, hash32, lattice, value_noise};
+use super::noise::{fast_exp_neg, fast_log2, floor_i32, floor_i64, fractal_noise, hash32, lattice, value_noise};
 use super::world::{Crown, ObjectKind, Prism, Scene, World};
 use crate::geometry::{Camera, Pose3};
 use image::RgbImage;
@@ -187,12 +187,15 @@ impl<'w> Renderer<'w> {
         let glass = [0.05 + 0.35 * light[0] * 0.3, 0.07 + 0.35 * light[1] * 0.3, 0.1 + 0.4 * light[2] * 0.3];
         let shade = |s: f32, h: f32| -> [f32; 3] {
             if windows {
-                let column = s.rem_euclid(3.2);
-                let floor = h.rem_euclid(3.0);
+                // Bays 3.2 m wide, storeys 3 m high; each panel and window varies a little.
+                let (bay, storey) = (floor_i32(s * (1.0 / 3.2)), floor_i32(h * (1.0 / 3.0)));
+                let (column, floor) = (s - bay as f32 * 3.2, h - storey as f32 * 3.0);
+                let cell = lattice(bay, storey, 11);
                 if h > 1.0 && (0.7..2.5).contains(&column) && (0.8..2.3).contains(&floor) {
-                    return glass;
+                    let g = 0.75 + 0.5 * cell;
+                    return [glass[0] * g, glass[1] * g, glass[2] * g];
                 }
-                let grime = 0.9 + 0.1 * value_noise(s * 0.7, h * 0.7, 11);
+                let grime = 0.9 + 0.1 * cell;
                 return [base[0] * grime, base[1] * grime, base[2] * grime];
             }
             base
@@ -202,37 +205,55 @@ impl<'w> Renderer<'w> {
         }
     }
 
-    fn fill_triangle(
+    /// Fills a screen triangle with perspective-correct attributes, one exact span per row
+    /// (edge functions solved for the row's first and last covered pixel centre).
+    fn fill_triangle<F: Fn(f32, f32) -> [f32; 3]>(
         &mut self,
         a: &ScreenVertex,
         b: &ScreenVertex,
         c: &ScreenVertex,
-        shade: &dyn Fn(f32, f32) -> [f32; 3],
+        shade: &F,
     ) {
         let (w, h) = (self.camera.width() as i32, self.camera.height() as i32);
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
         if area.abs() < 1e-6 {
             return;
         }
-        let inv_area = 1.0 / area;
-        let x0 = (a.x.min(b.x).min(c.x).floor() as i32).max(0);
-        let x1 = (a.x.max(b.x).max(c.x).ceil() as i32).min(w - 1);
+        let inv = 1.0 / area;
+        // Barycentric weights are affine in the pixel centre: w_k = A_k x + B_k y + C_k.
+        let (a0, b0, c0) = ((b.y - c.y) * inv, (c.x - b.x) * inv, (b.x * c.y - b.y * c.x) * inv);
+        let (a1, b1, c1) = ((c.y - a.y) * inv, (a.x - c.x) * inv, (c.x * a.y - c.y * a.x) * inv);
+        let (a2, b2, c2) = (-a0 - a1, -b0 - b1, 1.0 - c0 - c1);
         let y0 = (a.y.min(b.y).min(c.y).floor() as i32).max(0);
         let y1 = (a.y.max(b.y).max(c.y).ceil() as i32).min(h - 1);
+        let (xmin, xmax) = (a.x.min(b.x).min(c.x).floor().max(0.0), a.x.max(b.x).max(c.x).ceil().min((w - 1) as f32));
         for y in y0..=y1 {
             let py = y as f32 + 0.5;
-            for x in x0..=x1 {
-                let px = x as f32 + 0.5;
-                let w0 = ((b.x - px) * (c.y - py) - (b.y - py) * (c.x - px)) * inv_area;
-                let w1 = ((c.x - px) * (a.y - py) - (c.y - py) * (a.x - px)) * inv_area;
-                let w2 = 1.0 - w0 - w1;
-                if w0 < 0.0 || w1 < 0.0 || w2 < 0.0 {
-                    continue;
+            // Range of x where every weight is ≥ 0.
+            let (mut lo, mut hi) = (xmin + 0.5, xmax + 0.5);
+            for (ak, rk) in [(a0, b0 * py + c0), (a1, b1 * py + c1), (a2, b2 * py + c2)] {
+                if ak > 0.0 {
+                    lo = lo.max(-rk / ak);
+                } else if ak < 0.0 {
+                    hi = hi.min(-rk / ak);
+                } else if rk < 0.0 {
+                    hi = f32::NEG_INFINITY;
                 }
+            }
+            if lo > hi {
+                continue;
+            }
+            let (x_lo, x_hi) = ((lo - 0.5).ceil() as i32, (hi - 0.5).floor() as i32);
+            let row = (y * w) as usize;
+            for x in x_lo.max(0)..=x_hi.min(w - 1) {
+                let px = x as f32 + 0.5;
+                let w0 = a0 * px + b0 * py + c0;
+                let w1 = a1 * px + b1 * py + c1;
+                let w2 = 1.0 - w0 - w1;
                 let inv_z = w0 * a.inv_z + w1 * b.inv_z + w2 * c.inv_z;
                 let z = 1.0 / inv_z;
-                let idx = (y * w + x) as usize;
-                if z >= self.depth[idx] {
+                let idx = row + x as usize;
+                if z.is_nan() || z >= self.depth[idx] {
                     continue;
                 }
                 let s = (w0 * a.s_over_z + w1 * b.s_over_z + w2 * c.s_over_z) * z;
@@ -310,92 +331,124 @@ impl<'w> Renderer<'w> {
         let d = col(2) - a * intr.cx - b * intr.cy;
         let origin = map_from_camera.translation.vector;
         let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
-        let fx = intr.fx as f32;
+        let inv_fx = 1.0 / intr.fx as f32;
         let cam_h = origin.z as f32;
-        let sun = ill.sun_direction();
         let ground_light = ill.irradiance([0.0, 0.0, 1.0]);
         let inv_vis = 1.0 / ill.visibility_m.max(1.0);
+        // Beyond the visibility the ground melts into the horizon sky, not into a line.
+        let haze = [0, 1, 2].map(|k| 0.5 * (ill.fog_rgb[k] + ill.sky_horizon_rgb[k]));
+        let sky = SkyGrid::new(ill, &a, &b, &d, w, h);
+        let (ax, ay, az) = (a.x as f32, a.y as f32, a.z as f32);
         let mut slots: [Option<(TileKey, Arc<Tile>)>; 2] = [None, None];
         for y in 0..h {
-            let v = y as f64 + 0.5;
-            let row = b * v + d;
+            let row = b * (y as f64 + 0.5) + d;
+            // Ray components at u = 0.5, then stepped by A per pixel (f32 is ample here).
+            let (mut dx, mut dy, mut dz) =
+                ((row.x + a.x * 0.5) as f32, (row.y + a.y * 0.5) as f32, (row.z + a.z * 0.5) as f32);
             for x in 0..w {
                 let idx = y * w + x;
-                let u = x as f64 + 0.5;
-                let dir = a * u + row;
-                let (dx, dy, dz) = (dir.x as f32, dir.y as f32, dir.z as f32);
-                let len = (dx * dx + dy * dy + dz * dz).sqrt();
+                let (rx, ry, rz) = (dx, dy, dz);
+                dx += ax;
+                dy += ay;
+                dz += az;
+                let len = (rx * rx + ry * ry + rz * rz).sqrt();
                 let object_depth = self.depth[idx];
                 if object_depth.is_finite() {
-                    let dist = object_depth * len;
-                    let f = (-dist * inv_vis).exp();
+                    let f = fast_exp_neg(-object_depth * len * inv_vis);
                     let c = &mut self.colour[idx];
-                    *c = [0, 1, 2].map(|k| c[k] * f + ill.fog_rgb[k] * (1.0 - f));
+                    let fog = ill.fog_rgb;
+                    *c = [c[0] * f + fog[0] * (1.0 - f), c[1] * f + fog[1] * (1.0 - f), c[2] * f + fog[2] * (1.0 - f)];
                     continue;
                 }
-                let sky = sky_colour(ill, sun, dx / len, dy / len, dz / len);
-                if dz >= -1e-4 {
-                    self.colour[idx] = sky;
+                if rz >= -1e-4 {
+                    self.colour[idx] = sky.at(x, y);
                     continue;
                 }
-                let t = -cam_h / dz;
-                let gx = origin.x + f64::from(t) * dir.x;
-                let gy = origin.y + f64::from(t) * dir.y;
+                let t = -cam_h / rz;
+                let gx = origin.x + f64::from(t * rx);
+                let gy = origin.y + f64::from(t * ry);
                 let dist = t * len;
-                let grazing = (-dz / len).max(1e-3);
-                let footprint = dist / fx / grazing.sqrt();
-                let level = (footprint / BASE_TEXEL_M).max(1.0).log2().min(MAX_LEVEL as f32);
-                let l0 = level.floor() as usize;
+                let grazing = (-rz / len).max(1e-3);
+                let footprint = dist * inv_fx / grazing.sqrt();
+                let level = fast_log2((footprint * (1.0 / BASE_TEXEL_M)).max(1.0)).min(MAX_LEVEL as f32);
+                // "Brilinear": blend two levels only in the middle half between them, where
+                // a seam would show; elsewhere the nearer level alone (half the texel reads).
+                let l0 = level as usize;
                 let frac = level - l0 as f32;
+                let (l0, frac) = if frac < 0.25 {
+                    (l0, 0.0)
+                } else if frac > 0.75 {
+                    ((l0 + 1).min(MAX_LEVEL), 0.0)
+                } else {
+                    (l0, (frac - 0.25) * 2.0)
+                };
                 let s0 = self.sample_ground(&mut slots[0], gx, gy, l0);
-                let texel = if frac > 0.01 && l0 < MAX_LEVEL {
+                let texel = if frac > 0.0 && l0 < MAX_LEVEL {
                     let s1 = self.sample_ground(&mut slots[1], gx, gy, l0 + 1);
-                    [0, 1, 2, 3].map(|k| s0[k] + (s1[k] - s0[k]) * frac)
+                    let lerp = |k: usize| s0[k] + (s1[k] - s0[k]) * frac;
+                    [lerp(0), lerp(1), lerp(2), lerp(3)]
                 } else {
                     s0
                 };
                 let wet = ill.wetness * texel[3];
                 let dim = 1.0 - 0.5 * wet;
-                let reflect = 0.35 * wet * (1.0 - grazing).powi(2);
-                let lit = [0, 1, 2].map(|k| texel[k] * ground_light[k] * dim + reflect * ill.sky_horizon_rgb[k]);
-                let f = (-dist * inv_vis).exp();
-                // Beyond the visibility the ground melts into the horizon sky, not into a line.
-                let haze = [0, 1, 2].map(|k| 0.5 * (ill.fog_rgb[k] + sky[k]));
-                self.colour[idx] = [0, 1, 2].map(|k| lit[k] * f + haze[k] * (1.0 - f));
+                let reflect = 0.35 * wet * (1.0 - grazing) * (1.0 - grazing);
+                let f = fast_exp_neg(-dist * inv_vis);
+                let shade = |k: usize| {
+                    let lit = texel[k] * ground_light[k] * dim + reflect * ill.sky_horizon_rgb[k];
+                    lit * f + haze[k] * (1.0 - f)
+                };
+                self.colour[idx] = [shade(0), shade(1), shade(2)];
             }
         }
     }
 
     /// Bilinear sample (albedo rgb, wettability) of the ground at level `level`.
+    #[inline]
     fn sample_ground(&self, slot: &mut Option<(TileKey, Arc<Tile>)>, gx: f64, gy: f64, level: usize) -> [f32; 4] {
-        let texel_m = f64::from(BASE_TEXEL_M) * (1u32 << level) as f64;
-        let tile_m = texel_m * TILE_TEXELS as f64;
-        // Texel centres sit at +0.5; sample in texel units relative to the tile.
-        let fx = gx / texel_m - 0.5;
-        let fy = gy / texel_m - 0.5;
-        let ix = fx.floor();
-        let iy = fy.floor();
-        let (tx, ty) = ((fx - ix) as f32, (fy - iy) as f32);
-        let (ix, iy) = (ix as i64, iy as i64);
-        let mut fetch = |x: i64, y: i64| -> [u8; 4] {
-            let key = (x.div_euclid(TILE_TEXELS as i64) as i32, y.div_euclid(TILE_TEXELS as i64) as i32, level as u8);
-            if slot.as_ref().is_none_or(|(k, _)| *k != key) {
-                *slot = Some((key, self.tile(key, tile_m, texel_m)));
-            }
-            let (_, tile) = slot.as_ref().expect("slot filled above");
-            let lx = x.rem_euclid(TILE_TEXELS as i64) as usize;
-            let ly = y.rem_euclid(TILE_TEXELS as i64) as usize;
-            tile.texels[ly * TILE_TEXELS + lx]
+        const MASK: i64 = TILE_TEXELS as i64 - 1;
+        const SHIFT: u32 = TILE_TEXELS.trailing_zeros();
+        let inv_texel = 1.0 / (f64::from(BASE_TEXEL_M) * f64::from(1u32 << level));
+        // Texel centres sit at +0.5; sample in texel units.
+        let fx = gx * inv_texel - 0.5;
+        let fy = gy * inv_texel - 0.5;
+        let (ix, iy) = (floor_i64(fx), floor_i64(fy));
+        let (tx, ty) = ((fx - ix as f64) as f32, (fy - iy as f64) as f32);
+        let (lx, ly) = ((ix & MASK) as usize, (iy & MASK) as usize);
+        let [t00, t10, t01, t11] = if lx < TILE_TEXELS - 1 && ly < TILE_TEXELS - 1 {
+            // All four texels in one tile: the common case.
+            let tile = self.slot_tile(slot, ((ix >> SHIFT) as i32, (iy >> SHIFT) as i32, level as u8));
+            let i = ly * TILE_TEXELS + lx;
+            [tile.texels[i], tile.texels[i + 1], tile.texels[i + TILE_TEXELS], tile.texels[i + TILE_TEXELS + 1]]
+        } else {
+            [(ix, iy), (ix + 1, iy), (ix, iy + 1), (ix + 1, iy + 1)].map(|(x, y)| {
+                let tile = self.slot_tile(slot, ((x >> SHIFT) as i32, (y >> SHIFT) as i32, level as u8));
+                tile.texels[(y & MASK) as usize * TILE_TEXELS + (x & MASK) as usize]
+            })
         };
-        let t00 = fetch(ix, iy);
-        let t10 = fetch(ix + 1, iy);
-        let t01 = fetch(ix, iy + 1);
-        let t11 = fetch(ix + 1, iy + 1);
-        [0, 1, 2, 3].map(|k| {
-            let top = f32::from(t00[k]) + (f32::from(t10[k]) - f32::from(t00[k])) * tx;
-            let bottom = f32::from(t01[k]) + (f32::from(t11[k]) - f32::from(t01[k])) * tx;
-            (top + (bottom - top) * ty) * (1.0 / 255.0)
-        })
+        let (w00, w10, w01, w11) = ((1.0 - tx) * (1.0 - ty), tx * (1.0 - ty), (1.0 - tx) * ty, tx * ty);
+        let blend = |k: usize| {
+            (f32::from(t00[k]) * w00 + f32::from(t10[k]) * w10 + f32::from(t01[k]) * w01 + f32::from(t11[k]) * w11)
+                * (1.0 / 255.0)
+        };
+        [blend(0), blend(1), blend(2), blend(3)]
+    }
+
+    /// The tile `key`, from the one-tile `slot` when it holds it, else from the cache.
+    #[inline(always)]
+    fn slot_tile<'s>(&self, slot: &'s mut Option<(TileKey, Arc<Tile>)>, key: TileKey) -> &'s Tile {
+        if slot.as_ref().is_none_or(|(k, _)| *k != key) {
+            self.refill_slot(slot, key);
+        }
+        &slot.as_ref().expect("slot filled above").1
+    }
+
+    #[cold]
+    #[inline(never)]
+    fn refill_slot(&self, slot: &mut Option<(TileKey, Arc<Tile>)>, key: TileKey) {
+        let level = usize::from(key.2);
+        let texel_m = f64::from(BASE_TEXEL_M) * f64::from(1u32 << level);
+        *slot = Some((key, self.tile(key, texel_m * TILE_TEXELS as f64, texel_m)));
     }
 
     fn tile(&self, key: TileKey, tile_m: f64, texel_m: f64) -> Arc<Tile> {
@@ -422,18 +475,23 @@ impl<'w> Renderer<'w> {
 
     fn finish(&self, ill: &Illumination, frame_seed: u32) -> RgbImage {
         let (w, h) = (self.camera.width(), self.camera.height());
-        let mut out = RgbImage::new(w, h);
+        let mut bytes = vec![0u8; self.colour.len() * 3];
         let seed = hash32(frame_seed.wrapping_add(0x51ed));
-        for (i, px) in out.pixels_mut().enumerate() {
-            let c = self.colour[i];
-            let g = ill.exposure * self.vignette[i];
-            let noise = (hash32(i as u32 ^ seed) >> 24) as f32 * (1.0 / 255.0) - 0.5;
-            px.0 = [0, 1, 2].map(|k| {
-                let v = (c[k] * g + noise * 0.012).clamp(0.0, 1.0);
-                self.srgb_lut[(v * 4095.0) as usize]
-            });
+        let lut: &[u8; 4096] = self.srgb_lut.as_slice().try_into().expect("the sRGB table has 4096 entries");
+        let mut state = seed | 1;
+        for ((px, c), vignette) in bytes.chunks_exact_mut(3).zip(&self.colour).zip(&self.vignette) {
+            let g = ill.exposure * vignette;
+            // Sensor noise: a xorshift stream seeded per frame (a pure function of the seed).
+            state ^= state << 13;
+            state ^= state >> 17;
+            state ^= state << 5;
+            let noise = (state >> 24) as f32 * (0.012 / 255.0) - 0.006;
+            let encode = |v: f32| lut[((v * g + noise).clamp(0.0, 1.0) * 4095.0) as usize & 4095];
+            px[0] = encode(c[0]);
+            px[1] = encode(c[1]);
+            px[2] = encode(c[2]);
         }
-        out
+        RgbImage::from_raw(w, h, bytes).expect("the buffer has the image's size")
     }
 }
 
@@ -465,6 +523,49 @@ fn clip_near(poly: &[(Point3<f64>, [f64; 2])]) -> Vec<(Point3<f64>, [f64; 2])> {
     out
 }
 
+/// The sky colour on a coarse grid of pixels (every `SKY_STEP`), bilinearly interpolated:
+/// the sky is smooth, and its clouds are the costliest thing per pixel.
+struct SkyGrid {
+    step: usize,
+    cols: usize,
+    values: Vec<[f32; 3]>,
+}
+
+/// Pixels between sky samples.
+const SKY_STEP: usize = 8;
+
+impl SkyGrid {
+    fn new(ill: &Illumination, a: &Vector3<f64>, b: &Vector3<f64>, d: &Vector3<f64>, w: usize, h: usize) -> Self {
+        let sun = ill.sun_direction();
+        let cols = w / SKY_STEP + 2;
+        let rows = h / SKY_STEP + 2;
+        let mut values = Vec::with_capacity(cols * rows);
+        for j in 0..rows {
+            for i in 0..cols {
+                let dir = a * ((i * SKY_STEP) as f64 + 0.5) + b * ((j * SKY_STEP) as f64 + 0.5) + d;
+                let dir = dir.normalize();
+                values.push(sky_colour(ill, sun, dir.x as f32, dir.y as f32, dir.z as f32));
+            }
+        }
+        Self { step: SKY_STEP, cols, values }
+    }
+
+    #[inline]
+    fn at(&self, x: usize, y: usize) -> [f32; 3] {
+        let (i, j) = (x / self.step, y / self.step);
+        let inv = 1.0 / self.step as f32;
+        let (tx, ty) = ((x % self.step) as f32 * inv, (y % self.step) as f32 * inv);
+        let k = j * self.cols + i;
+        let (c00, c10, c01, c11) =
+            (self.values[k], self.values[k + 1], self.values[k + self.cols], self.values[k + self.cols + 1]);
+        [0, 1, 2].map(|c| {
+            let top = c00[c] + (c10[c] - c00[c]) * tx;
+            let bottom = c01[c] + (c11[c] - c01[c]) * tx;
+            top + (bottom - top) * ty
+        })
+    }
+}
+
 fn sky_colour(ill: &Illumination, sun: [f32; 3], dx: f32, dy: f32, dz: f32) -> [f32; 3] {
     let up = dz.max(0.0).sqrt();
     let mut c = [0, 1, 2].map(|k| ill.sky_horizon_rgb[k] + (ill.sky_zenith_rgb[k] - ill.sky_horizon_rgb[k]) * up);
@@ -487,43 +588,51 @@ fn sky_colour(ill: &Illumination, sun: [f32; 3], dx: f32, dy: f32, dz: f32) -> [
 }
 
 /// Rasterises one ground tile: grass, sidewalk, kerb, asphalt and markings with analytic
-/// coverage over the texel, plus material grain.
+/// coverage over the texel, plus material grain. Layers a texel does not show are skipped.
 fn rasterise_tile(world: &World, key: TileKey, tile_m: f64, texel_m: f64) -> Tile {
     let (kx, ky, _) = key;
     let x0 = f64::from(kx) * tile_m;
     let y0 = f64::from(ky) * tile_m;
     let mut texels = Vec::with_capacity(TILE_TEXELS * TILE_TEXELS);
     let grain_scale = (1.0 / texel_m.max(0.04)) as f32;
+    // Fine grain fades out at coarse levels (it averages to its mean).
+    let fine = (1.0 / (1.0 + texel_m as f32 * 6.0)).min(1.0);
+    let joint_edge = (0.04 * grain_scale.min(25.0)).min(1.0);
+    let mix = |base: [f32; 3], top: [f32; 3], t: f32| {
+        [base[0] + (top[0] - base[0]) * t, base[1] + (top[1] - base[1]) * t, base[2] + (top[2] - base[2]) * t]
+    };
+    let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
     for j in 0..TILE_TEXELS {
         for i in 0..TILE_TEXELS {
             let p = Point2::new(x0 + (i as f64 + 0.5) * texel_m, y0 + (j as f64 + 0.5) * texel_m);
             let s = world.ground_sample(p, texel_m);
             let (px, py) = (p.x as f32, p.y as f32);
-            // Fine grain fades out at coarse levels (it averages to its mean).
-            let fine = (1.0 / (1.0 + texel_m as f32 * 6.0)).min(1.0);
-            let grain = fine * (lattice((px * 25.0) as i32, (py * 25.0) as i32, 1) - 0.5);
             let patches = fractal_noise(px * 0.08, py * 0.08, 2);
-            let grass_n = fractal_noise(px * 0.5, py * 0.5, 3);
-            let grass = [0.16 + 0.1 * grass_n, 0.27 + 0.12 * grass_n + 0.1 * patches, 0.09 + 0.04 * grass_n];
-            // Paving slabs 0.6 m with dark joints.
-            let joint = {
-                let (u, v) = ((px / 0.6).fract().abs(), (py / 0.6).fract().abs());
-                let e = (0.04 * grain_scale.min(25.0)).min(1.0);
-                if (u < 0.05 || v < 0.05) && e > 0.3 { 0.8 } else { 1.0 - 0.2 * (1.0 - e) * 0.1 }
+            let mut c = if s.sidewalk < 1.0 {
+                let grass_n = fractal_noise(px * 0.5, py * 0.5, 3);
+                [0.16 + 0.1 * grass_n, 0.27 + 0.12 * grass_n + 0.1 * patches, 0.09 + 0.04 * grass_n]
+            } else {
+                [0.0; 3]
             };
-            let paving = [0.42 * joint, 0.41 * joint, 0.39 * joint];
-            let kerb = [0.55, 0.55, 0.53];
-            let tar = 0.17 + 0.05 * patches + 0.25 * grain * 0.5;
-            let asphalt = [tar, tar, tar * 1.04];
-            let wear = 0.8 + 0.2 * value_noise(px * 1.5, py * 1.5, 4);
-            let paint = [0.78 * wear, 0.78 * wear, 0.74 * wear];
-            let mix = |base: [f32; 3], top: [f32; 3], t: f32| [0, 1, 2].map(|k| base[k] + (top[k] - base[k]) * t);
-            let mut c = mix(grass, paving, s.sidewalk);
-            c = mix(c, kerb, s.kerb - s.asphalt.min(s.kerb));
-            c = mix(c, asphalt, s.asphalt);
-            c = mix(c, paint, s.marking);
+            if s.sidewalk > 0.0 {
+                // Paving slabs 0.6 m with dark joints.
+                let (u, v) = (px / 0.6, py / 0.6);
+                let (u, v) = ((u - u as i32 as f32).abs(), (v - v as i32 as f32).abs());
+                let joint =
+                    if (u < 0.05 || v < 0.05) && joint_edge > 0.3 { 0.8 } else { 1.0 - 0.02 * (1.0 - joint_edge) };
+                c = mix(c, [0.42 * joint, 0.41 * joint, 0.39 * joint], s.sidewalk);
+            }
+            c = mix(c, [0.55, 0.55, 0.53], s.kerb - s.asphalt.min(s.kerb));
+            if s.asphalt > 0.0 {
+                let grain = fine * (lattice((px * 25.0) as i32, (py * 25.0) as i32, 1) - 0.5);
+                let tar = 0.17 + 0.05 * patches + 0.125 * grain;
+                c = mix(c, [tar, tar, tar * 1.04], s.asphalt);
+            }
+            if s.marking > 0.0 {
+                let wear = 0.8 + 0.2 * value_noise(px * 1.5, py * 1.5, 4);
+                c = mix(c, [0.78 * wear, 0.78 * wear, 0.74 * wear], s.marking);
+            }
             let wet = (s.asphalt + 0.5 * (s.sidewalk - s.asphalt).max(0.0)).min(1.0);
-            let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
             texels.push([q(c[0]), q(c[1]), q(c[2]), q(wet)]);
         }
     }

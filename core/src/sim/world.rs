@@ -304,9 +304,10 @@ impl CellIndex {
     /// Items listed in the cell containing `p` (empty outside the grid).
     #[inline]
     pub fn at(&self, p: Point2<f64>) -> &[u32] {
-        let c = ((p.x - self.min.x) / CELL_M).floor();
-        let r = ((p.y - self.min.y) / CELL_M).floor();
-        if c < 0.0 || r < 0.0 || c >= self.cols as f64 || r >= self.rows as f64 {
+        let c = (p.x - self.min.x) * (1.0 / CELL_M);
+        let r = (p.y - self.min.y) * (1.0 / CELL_M);
+        // Truncation is the floor here: negatives are rejected first.
+        if c.is_nan() || r.is_nan() || c < 0.0 || r < 0.0 || c >= self.cols as f64 || r >= self.rows as f64 {
             return &[];
         }
         &self.cells[r as usize * self.cols + c as usize]
@@ -346,6 +347,8 @@ pub struct World {
     pub agents: Vec<Agent>,
     /// Segments whose surface (with sidewalk) reaches each cell.
     pub segment_index: CellIndex,
+    /// Junction areas reaching each cell.
+    pub junction_index: CellIndex,
     /// Static prisms and crowns (crown i is item prisms.len() + i) per cell.
     pub object_index: CellIndex,
     /// Number of prisms that came from map building footprints.
@@ -382,6 +385,11 @@ impl World {
             segment_index.insert(i as u32, lo, hi);
         }
         let junctions = junction_areas(map);
+        let mut junction_index = CellIndex::new(min, max);
+        for (i, j) in junctions.iter().enumerate() {
+            let r = Vector2::new(j.radius_m, j.radius_m);
+            junction_index.insert(i as u32, j.centre - r, j.centre + r);
+        }
         let mut world = World {
             config: config.clone(),
             segments,
@@ -390,6 +398,7 @@ impl World {
             crowns: Vec::new(),
             agents: Vec::new(),
             segment_index,
+            junction_index,
             object_index: CellIndex::new(min, max),
             map_buildings: 0,
         };
@@ -458,7 +467,8 @@ impl World {
         let mut marking = 0.0f64;
         let inv = 1.0 / filter_m.max(1e-6);
         let cover = |edge_distance: f64| (edge_distance * inv + 0.5).clamp(0.0, 1.0);
-        let in_junction = self.junctions.iter().any(|j| (p - j.centre).norm_squared() < j.radius_m * j.radius_m);
+        // Looked up only for points on a carriageway (where markings could be).
+        let mut in_junction: Option<bool> = None;
         let mw = cfg.marking_width_m.max(filter_m);
         let marking_strength = cfg.marking_width_m / mw;
         for &i in self.segment_index.at(p) {
@@ -467,7 +477,16 @@ impl World {
             asphalt = asphalt.max(cover(s.half_width_m - dist));
             kerb = kerb.max(cover(s.half_width_m + cfg.kerb_width_m - dist));
             sidewalk = sidewalk.max(cover(s.half_width_m + cfg.kerb_width_m + cfg.sidewalk_width_m - dist));
-            if in_junction || dist > s.half_width_m {
+            if dist > s.half_width_m {
+                continue;
+            }
+            let in_junction = *in_junction.get_or_insert_with(|| {
+                self.junction_index.at(p).iter().any(|&j| {
+                    let j = &self.junctions[j as usize];
+                    (p - j.centre).norm_squared() < j.radius_m * j.radius_m
+                })
+            });
+            if in_junction {
                 continue;
             }
             let line = |offset: f64| cover(mw / 2.0 - (lateral - offset).abs()) * marking_strength;
