@@ -99,8 +99,10 @@ pub fn lane_path(map: &RoadMap, route: &Route) -> Vec<Point2<f64>> {
             let way = &map.ways[edge.way];
             let hw = way.width_m / 2.0;
             let lanes = f64::from(way.lanes.max(1));
+            // The centre of the rightmost lane (lanes are 2·hw/lanes wide); a two-way road
+            // tagged with one lane is still driven on its right half.
             let offset = match way.oneway {
-                Oneway::No => -hw / 2.0,
+                Oneway::No if lanes < 2.0 => -hw / 2.0,
                 _ => -(hw - hw / lanes),
             };
             offsets[i] = offset;

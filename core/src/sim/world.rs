@@ -353,6 +353,8 @@ pub struct World {
     pub object_index: CellIndex,
     /// Number of prisms that came from map building footprints.
     pub map_buildings: usize,
+    /// Map footprints left out because a drivable way runs through them (passages).
+    pub passage_buildings: usize,
 }
 
 /// The surface type at a ground point.
@@ -401,10 +403,17 @@ impl World {
             junction_index,
             object_index: CellIndex::new(min, max),
             map_buildings: 0,
+            passage_buildings: 0,
         };
         for b in &map.buildings {
             if b.footprint_m.len() >= 3 {
                 let rgb = facade_colour(&mut rng);
+                // A drivable way through a footprint is a passage or a courtyard gate the
+                // flat-ground world cannot arch over; leave the gap instead of a wall.
+                if world.road_crosses(&b.footprint_m) {
+                    world.passage_buildings += 1;
+                    continue;
+                }
                 world.prisms.push(Prism::new(b.footprint_m.clone(), 0.0, b.height_m, rgb, ObjectKind::Building));
             }
         }
@@ -552,6 +561,29 @@ impl World {
             .collect();
         prisms.retain(|pr| pr.radius_m < 4.0 * radius_m);
         Scene { statics: prisms, dynamic, crowns: crown_ids.iter().map(|&i| self.crowns[i]).collect() }
+    }
+
+    /// Whether a road centre line runs through the polygon's interior (sampled every metre,
+    /// ignoring the outermost metre so a way ending at a wall does not count).
+    fn road_crosses(&self, footprint: &[Point2<f64>]) -> bool {
+        let (mut lo, mut hi) = (footprint[0], footprint[0]);
+        for p in footprint {
+            lo = Point2::new(lo.x.min(p.x), lo.y.min(p.y));
+            hi = Point2::new(hi.x.max(p.x), hi.y.max(p.y));
+        }
+        let centre = Point2::new((lo.x + hi.x) / 2.0, (lo.y + hi.y) / 2.0);
+        let radius = (hi - lo).norm() / 2.0;
+        let inside_deep = |p: Point2<f64>| {
+            point_in_polygon(footprint, p)
+                && [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)]
+                    .iter()
+                    .all(|&(dx, dy)| point_in_polygon(footprint, p + Vector2::new(dx, dy)))
+        };
+        self.segment_index.near(centre, radius).iter().any(|&i| {
+            let s = &self.segments[i as usize];
+            let steps = s.length_m().ceil().max(1.0) as usize;
+            (0..=steps).any(|k| inside_deep(s.a + (s.b - s.a) * (k as f64 / steps as f64)))
+        })
     }
 
     /// Whether a point is free for placing something: off the road surface (with margin) and
