@@ -31,8 +31,8 @@ fn mean_rgb(img: &RgbImage, keep: impl Fn(u32, u32) -> bool) -> ([f64; 3], usize
     let mut n = 0;
     for (u, v, p) in img.enumerate_pixels() {
         if keep(u, v) {
-            for k in 0..3 {
-                sum[k] += f64::from(p.0[k]);
+            for (s, &c) in sum.iter_mut().zip(&p.0) {
+                *s += f64::from(c);
             }
             n += 1;
         }

@@ -146,7 +146,7 @@ impl eframe::App for Player {
         self.sync_texture(&ctx);
         egui::Panel::bottom("timeline").show(ui, |ui| {
             ui.horizontal(|ui| {
-                if ui.button(if self.playing { "⏸ Pause" } else { "▶ Play" }).clicked() {
+                if ui.button(if self.playing { "Pause" } else { "▶ Play" }).clicked() {
                     self.playing = !self.playing;
                 }
                 let last = self.drive.len().saturating_sub(1);
