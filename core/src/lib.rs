@@ -1,8 +1,11 @@
 //! DeepGoal pipeline library: every stage of DESIGN.md §2 as plain functions over plain data.
 //! The GUI and the CLI (crate `deepgoal-app`) call into it; it never calls back.
 
+pub mod dataset;
 pub mod drive;
 pub mod fsio;
 pub mod geometry;
+pub mod label;
 pub mod map;
+pub mod route;
 pub mod sim;

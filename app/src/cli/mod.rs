@@ -1,6 +1,8 @@
 //! The headless subcommands.
 
+mod align;
 mod contact_sheet;
+mod prepare;
 mod simulate;
 
 use clap::{Parser, Subcommand};
@@ -11,7 +13,7 @@ use std::path::PathBuf;
 #[command(name = "deepgoal", version, about)]
 pub struct Cli {
     /// Drive folder to open in the GUI (default: the embedded demo drive).
-    #[arg(long, global = true)]
+    #[arg(long)]
     pub drive: Option<PathBuf>,
     #[command(subcommand)]
     pub command: Option<Command>,
@@ -24,6 +26,10 @@ pub enum Command {
     Simulate(simulate::SimulateArgs),
     /// Compose a contact sheet of frames from several drives (laser projected on one).
     ContactSheet(contact_sheet::ContactSheetArgs),
+    /// Align a drive to its global route with DTW and write the warping path.
+    Align(align::AlignArgs),
+    /// Prepare a training dataset: route images, labels and k-frame sequences.
+    Prepare(prepare::PrepareArgs),
 }
 
 /// Runs one subcommand.
@@ -31,5 +37,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
     match command {
         Command::Simulate(args) => simulate::run(&args),
         Command::ContactSheet(args) => contact_sheet::run(&args),
+        Command::Align(args) => align::run(&args),
+        Command::Prepare(args) => prepare::run(&args),
     }
 }

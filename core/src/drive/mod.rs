@@ -388,6 +388,25 @@ impl Drive {
         self.store.name()
     }
 
+    /// The folder on disk, or `None` for a drive held in memory (the embedded demo).
+    pub fn folder(&self) -> Option<&Path> {
+        match &self.store {
+            Store::Folder(dir) => Some(dir),
+            Store::Memory { .. } => None,
+        }
+    }
+
+    /// The bytes of the file `key` (`/`-separated, relative to the drive folder, e.g.
+    /// `labels/000012.png`), or `None` when the drive has no such file.
+    pub fn read_file(&self, key: &str) -> Result<Option<Vec<u8>>, DriveError> {
+        Ok(self.store.read(key)?.map(std::borrow::Cow::into_owned))
+    }
+
+    /// The path shown in messages for the file `key` of this drive.
+    pub fn file_path(&self, key: &str) -> PathBuf {
+        self.store.path(key)
+    }
+
     fn frame_key<'a>(&self, i: usize, keys: &'a [String]) -> Result<&'a str, DriveError> {
         keys.get(i).map(String::as_str).ok_or_else(|| DriveError::NoSuchFrame {
             path: self.store.path(""),

@@ -1,0 +1,1 @@
+//! The balanced k-frame sequence dataset (being written).

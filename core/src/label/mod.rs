@@ -1,0 +1,1 @@
+//! Intention labels from demonstration (being written).

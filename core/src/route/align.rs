@@ -1,0 +1,1 @@
+//! DTW alignment of a drive to its global route (being written).

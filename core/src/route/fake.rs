@@ -1,0 +1,1 @@
+//! Fake routes at junctions (being written).

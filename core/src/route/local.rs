@@ -1,0 +1,1 @@
+//! Heading-up local route images (being written).
