@@ -115,22 +115,51 @@ pub struct FrameRenderer<'w> {
     world: &'w World,
     renderer: Renderer<'w>,
     laser: Laser,
+    ego: Option<VehicleMeta>,
 }
 
 impl<'w> FrameRenderer<'w> {
     /// A renderer for the given sensors.
     pub fn new(world: &'w World, camera: Camera, laser: Laser) -> Self {
-        Self { world, renderer: Renderer::new(world, camera), laser }
+        Self { world, renderer: Renderer::new(world, camera), laser, ego: None }
+    }
+
+    /// Leaves out moving agents that overlap the recording vehicle's footprint (its
+    /// `length_m` ahead of the origin, `width_m` across, with a margin): other road users
+    /// would have braked, and sensors inside an agent's box see its inside.
+    pub fn with_ego(mut self, vehicle: VehicleMeta) -> Self {
+        self.ego = Some(vehicle);
+        self
     }
 
     /// Camera image and laser scan at `pose` and world time `t_s`.
     pub fn render(&mut self, pose: &Pose3, t_s: f64, illumination: &Illumination, seed: u32) -> SensorFrame {
-        let image = self.renderer.render(pose, t_s, illumination, seed);
-        let scene =
-            self.world.scene_at(nalgebra::Point2::new(pose.x_m, pose.y_m), self.laser.max_range_m() + 10.0, t_s);
+        let radius = render::DRAW_DISTANCE_M.max(self.laser.max_range_m() + 10.0);
+        let mut scene = self.world.scene_at(nalgebra::Point2::new(pose.x_m, pose.y_m), radius, t_s);
+        if let Some(ego) = &self.ego {
+            let planar = crate::geometry::Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad);
+            scene.dynamic.retain(|prism| !overlaps_ego(prism, &planar, ego));
+        }
+        let image = self.renderer.render_scene(&scene, pose, illumination, seed);
         let scan = laser::cast_scan(&self.laser, &scene, pose, seed ^ 0x1a5e);
         SensorFrame { image, scan }
     }
+}
+
+/// Margin around the recording vehicle within which agents are left out, metres.
+const EGO_MARGIN_M: f64 = 0.5;
+
+/// Whether `prism` overlaps the vehicle footprint at `pose` (grown by [`EGO_MARGIN_M`]).
+fn overlaps_ego(prism: &world::Prism, pose: &crate::geometry::Pose2, ego: &VehicleMeta) -> bool {
+    let (x0, x1) = (-EGO_MARGIN_M - 1.0, ego.length_m + EGO_MARGIN_M - 1.0);
+    let half = ego.width_m / 2.0 + EGO_MARGIN_M;
+    let inside_box = |p: nalgebra::Point2<f64>| {
+        let local = pose.inverse_transform_point(p);
+        (x0..=x1).contains(&local.x) && local.y.abs() <= half
+    };
+    let corners = [(x0, -half), (x0, half), (x1, -half), (x1, half), ((x0 + x1) / 2.0, 0.0)]
+        .map(|(x, y)| pose.transform_point(nalgebra::Point2::new(x, y)));
+    prism.footprint.iter().any(|&p| inside_box(p)) || corners.iter().any(|&c| prism.contains(c))
 }
 
 /// Drives `spec.route` in `world` and writes the drive folder `out_dir` atomically.
@@ -156,7 +185,7 @@ pub fn simulate_drive(
     writer.set_jpeg_quality(config.jpeg_quality);
     let illumination = spec.preset.illumination();
     let total = trajectory.poses.len();
-    let frames = render_frames(world, &camera, &laser, &trajectory, spec, &illumination);
+    let frames = render_frames(world, &camera, &laser, &trajectory, spec, &illumination, config.vehicle);
     let mut done = 0;
     for batch in frames {
         for (i, frame) in batch {
@@ -213,6 +242,7 @@ fn render_frames<'a>(
     trajectory: &'a Trajectory,
     spec: &'a DriveSpec,
     illumination: &'a Illumination,
+    vehicle: VehicleMeta,
 ) -> impl Iterator<Item = Vec<(usize, SensorFrame)>> + 'a {
     const BATCH: usize = 24;
     let total = trajectory.poses.len();
@@ -221,7 +251,7 @@ fn render_frames<'a>(
     #[cfg(not(feature = "parallel"))]
     let workers = 1;
     let mut renderers: Vec<FrameRenderer<'a>> =
-        (0..workers).map(|_| FrameRenderer::new(world, camera.clone(), laser.clone())).collect();
+        (0..workers).map(|_| FrameRenderer::new(world, camera.clone(), laser.clone()).with_ego(vehicle)).collect();
     (0..total.div_ceil(BATCH)).map(move |b| {
         let start = b * BATCH;
         let end = (start + BATCH).min(total);

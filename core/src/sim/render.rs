@@ -89,13 +89,25 @@ impl<'w> Renderer<'w> {
     /// Renders the view from the vehicle at `vehicle_pose` (map←vehicle) at time `t_s`.
     /// `frame_seed` varies the sensor noise between frames.
     pub fn render(&mut self, vehicle_pose: &Pose3, t_s: f64, illumination: &Illumination, frame_seed: u32) -> RgbImage {
+        let centre = Point2::new(vehicle_pose.x_m, vehicle_pose.y_m);
+        let scene = self.world.scene_at(centre, DRAW_DISTANCE_M, t_s);
+        self.render_scene(&scene, vehicle_pose, illumination, frame_seed)
+    }
+
+    /// Renders `scene` (objects within [`DRAW_DISTANCE_M`] of the vehicle) from `vehicle_pose`.
+    pub fn render_scene(
+        &mut self,
+        scene: &Scene<'_>,
+        vehicle_pose: &Pose3,
+        illumination: &Illumination,
+        frame_seed: u32,
+    ) -> RgbImage {
         self.frame_counter += 1;
         let map_from_vehicle = vehicle_pose.to_isometry();
         let map_from_camera = map_from_vehicle * self.camera.vehicle_from_camera();
-        let centre = Point2::new(vehicle_pose.x_m, vehicle_pose.y_m);
-        let scene = self.world.scene_at(centre, DRAW_DISTANCE_M, t_s);
+        let scene = scene;
         self.depth.fill(f32::INFINITY);
-        self.draw_objects(&scene, &map_from_camera, illumination);
+        self.draw_objects(scene, &map_from_camera, illumination);
         self.shade_background(&map_from_camera, illumination);
         self.evict_tiles();
         self.finish(illumination, frame_seed)
