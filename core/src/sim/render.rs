@@ -105,7 +105,6 @@ impl<'w> Renderer<'w> {
         self.frame_counter += 1;
         let map_from_vehicle = vehicle_pose.to_isometry();
         let map_from_camera = map_from_vehicle * self.camera.vehicle_from_camera();
-        let scene = scene;
         self.depth.fill(f32::INFINITY);
         self.draw_objects(scene, &map_from_camera, illumination);
         self.shade_background(&map_from_camera, illumination);
