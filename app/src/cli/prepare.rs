@@ -1,12 +1,386 @@
-//! `deepgoal prepare` (being written).
+//! `deepgoal prepare`: drives → a training dataset (route image and label per frame, k-frame
+//! sequences, manifest), and `--preview N` panels like the paper's figures.
+//!
+//! Everything is written into a hidden sibling folder and renamed onto `--out` at the end,
+//! so an interrupted run leaves no half dataset behind.
 
+use anyhow::{Context, bail};
 use clap::Args;
+use deepgoal_core::dataset::{
+    DatasetConfig, DatasetDrive, FrameClass, Sample, classify_frames, layout, manifest_csv, sample_drive, split_of,
+};
+use deepgoal_core::drive::Drive;
+use deepgoal_core::fsio::write_atomic;
+use deepgoal_core::geometry::Pose2;
+use deepgoal_core::label::{Class, LabelConfig, LabelMap};
+use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
+use deepgoal_core::route::local::{
+    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window,
+};
+use image::{GrayImage, ImageFormat, RgbImage};
+use indicatif::{ProgressBar, ProgressStyle};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::collections::BTreeSet;
+use std::io::Cursor;
+use std::path::{Path, PathBuf};
+
+use super::simulate::load_map;
 
 /// Arguments of `deepgoal prepare`.
 #[derive(Debug, Args)]
-pub struct PrepareArgs {}
+pub struct PrepareArgs {
+    /// Drive folders, or folders holding drive folders.
+    #[arg(long, num_args = 1.., required = true)]
+    pub drives: Vec<PathBuf>,
+    /// Output dataset folder (must not exist).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Road map drawn grey under the route (an .osm/.osm.pbf file or builtin:grid); without
+    /// it the route images show the route only.
+    #[arg(long)]
+    pub map: Option<String>,
+    /// Localization error applied to the route images.
+    #[arg(long, default_value = "none")]
+    pub offset_level: OffsetLevel,
+    /// σ of the route's yaw error, degrees (with a non-zero offset level).
+    #[arg(long, default_value_t = 0.0)]
+    pub yaw_sigma_deg: f64,
+    /// Network input size H,W: the route image size.
+    #[arg(long, default_value = "128,256", value_parser = parse_size)]
+    pub input_size: (u32, u32),
+    /// Seed of the straight-frame sampling and the offsets.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Track aligned to the route.
+    #[arg(long, default_value = "poses")]
+    pub source: Source,
+    /// Sakoe–Chiba band of the DTW alignment, route points (0: the full matrix, exact; its
+    /// direction bytes take frames × route metres, 18 MB for the paper's 4.8 km test drive).
+    #[arg(long, default_value_t = 0)]
+    pub window: usize,
+    /// Names of the held-out drives (default: drives named test…).
+    #[arg(long, value_delimiter = ',')]
+    pub test_drives: Vec<String>,
+    /// Also write N preview panels (camera, route inset, label) into OUT/preview.
+    #[arg(long, default_value_t = 0)]
+    pub preview: usize,
+}
+
+fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (h, w) = s.split_once(',').ok_or_else(|| format!("{s:?} is not H,W"))?;
+    let parse = |v: &str| v.trim().parse::<u32>().map_err(|_| format!("{v:?} is not a pixel count"));
+    let (h, w) = (parse(h)?, parse(w)?);
+    if h == 0 || w == 0 {
+        return Err(format!("input size {h},{w} has a zero side"));
+    }
+    Ok((h, w))
+}
+
+/// The folders among `paths` that are drives, expanding folders of drives one level.
+fn drive_folders(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for path in paths {
+        if path.join("drive.toml").exists() || path.join("image_02").exists() {
+            out.push(path.clone());
+            continue;
+        }
+        let entries = std::fs::read_dir(path)
+            .with_context(|| format!("{}: not a drive or a folder of drives", path.display()))?;
+        let mut found: Vec<PathBuf> =
+            entries.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.join("drive.toml").exists()).collect();
+        if found.is_empty() {
+            bail!("{}: not a drive folder, and holds no drive folders", path.display());
+        }
+        found.sort();
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+/// What `dataset.toml` records.
+#[derive(Debug, Serialize)]
+struct DatasetToml<'a> {
+    format_version: u32,
+    input_height: u32,
+    input_width: u32,
+    offset_level: OffsetLevel,
+    yaw_sigma_deg: f64,
+    source: String,
+    dataset: &'a DatasetConfig,
+    route: &'a LocalRouteConfig,
+    label: &'a LabelConfig,
+    samples_train: usize,
+    samples_test: usize,
+    drives: &'a [DatasetDrive],
+}
+
+/// The route offset of one frame: a pure function of the seed, drive and frame.
+fn frame_offset(level: OffsetLevel, yaw_sigma_rad: f64, seed: u64, drive: usize, frame: usize) -> RouteOffset {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ((drive as u64) << 40) ^ (frame as u64).wrapping_mul(0x9e37_79b9));
+    level.sample(&mut rng, yaw_sigma_rad)
+}
+
+fn png_bytes(write: impl FnOnce(&mut Cursor<Vec<u8>>) -> image::ImageResult<()>) -> anyhow::Result<Vec<u8>> {
+    let mut cursor = Cursor::new(Vec::new());
+    write(&mut cursor)?;
+    Ok(cursor.into_inner())
+}
+
+/// The planar pose of frame `i`.
+fn planar(drive: &Drive, i: usize) -> Pose2 {
+    let p = &drive.poses()[i].pose;
+    Pose2::new(p.x_m, p.y_m, p.yaw_rad)
+}
+
+/// The label of frame `i`: a corrected one from the drive when there is one, else generated.
+fn frame_label(drive: &Drive, i: usize, config: &LabelConfig) -> anyhow::Result<(LabelMap, bool)> {
+    if let Some((label, provenance)) = deepgoal_core::label::read_label(drive, i)?
+        && provenance.source == deepgoal_core::label::Source::Corrected
+    {
+        return Ok((label, true));
+    }
+    Ok((deepgoal_core::label::label_frame(drive, i, config)?.map, false))
+}
 
 /// Runs `deepgoal prepare`.
-pub fn run(_args: &PrepareArgs) -> anyhow::Result<()> {
-    anyhow::bail!("deepgoal prepare is not written yet")
+pub fn run(args: &PrepareArgs) -> anyhow::Result<()> {
+    if args.out.exists() {
+        bail!("{} already exists; choose another --out or remove it", args.out.display());
+    }
+    let config = DatasetConfig { seed: args.seed, ..DatasetConfig::default() };
+    config.validate()?;
+    let (height, width) = args.input_size;
+    let route_config = LocalRouteConfig { height, width, ..LocalRouteConfig::default() };
+    route_config.validate()?;
+    let label_config = LabelConfig::default();
+    let roads = match &args.map {
+        Some(spec) => RoadLayer::new(&load_map(spec)?),
+        None => RoadLayer::empty(),
+    };
+    let yaw_sigma_rad = args.yaw_sigma_deg.to_radians();
+    let window = if args.window == 0 { Window::Full } else { Window::Band(args.window) };
+
+    let folders = drive_folders(&args.drives)?;
+    let parent = args.out.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+    let file_name = args.out.file_name().with_context(|| format!("{}: not a folder name", args.out.display()))?;
+    let staging = parent.join(format!(".{}.partial-{}", file_name.to_string_lossy(), std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
+    }
+    let result =
+        prepare_into(&staging, args, &folders, &config, &route_config, &label_config, &roads, yaw_sigma_rad, window);
+    match result {
+        Ok(summary) => {
+            std::fs::rename(&staging, &args.out)
+                .with_context(|| format!("moving {} to {}", staging.display(), args.out.display()))?;
+            eprintln!("{summary}\nwrote {}", args.out.display());
+            Ok(())
+        }
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            Err(e)
+        }
+    }
+}
+
+#[allow(clippy::too_many_arguments, reason = "one call site; the pieces are prepared separately in run")]
+fn prepare_into(
+    dir: &Path,
+    args: &PrepareArgs,
+    folders: &[PathBuf],
+    config: &DatasetConfig,
+    route_config: &LocalRouteConfig,
+    label_config: &LabelConfig,
+    roads: &RoadLayer,
+    yaw_sigma_rad: f64,
+    window: Window,
+) -> anyhow::Result<String> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let mut samples: Vec<Sample> = Vec::new();
+    let mut drives: Vec<DatasetDrive> = Vec::new();
+    let mut opened: Vec<(Drive, DriveAlignment)> = Vec::new();
+    let mut lines = Vec::new();
+    for (d, folder) in folders.iter().enumerate() {
+        let drive = Drive::open(folder)?;
+        let alignment =
+            align_drive(&drive, args.source, window, 1.0).with_context(|| format!("aligning {}", folder.display()))?;
+        let classes = classify_frames(drive.poses(), config);
+        let split = split_of(&drive.meta().name, &args.test_drives);
+        let drive_samples = sample_drive(&classes, d, split, config);
+        let turning = drive_samples.iter().filter(|s| s.class == FrameClass::Turning).count();
+        lines.push(format!(
+            "{}: {} frames, {} samples ({} turning), {}, DTW distance {:.3} m",
+            drive.meta().name,
+            drive.len(),
+            drive_samples.len(),
+            turning,
+            split.name(),
+            alignment.distance()
+        ));
+        drives.push(DatasetDrive {
+            name: drive.meta().name.clone(),
+            path: folder.display().to_string(),
+            split,
+            frames: drive.len(),
+            dtw_distance_m: alignment.distance(),
+            corrected_labels: 0,
+        });
+        samples.extend(drive_samples);
+        opened.push((drive, alignment));
+    }
+
+    // Every frame some sequence uses gets a route image and a label.
+    let needed: BTreeSet<(usize, usize)> =
+        samples.iter().flat_map(|s| s.frames.iter().map(move |&f| (s.drive, f))).collect();
+    let needed: Vec<(usize, usize)> = needed.into_iter().collect();
+    let bar = ProgressBar::new(needed.len() as u64);
+    bar.set_style(
+        ProgressStyle::with_template("   prepare [{bar:40}] {pos}/{len} frames {elapsed}")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let corrected: Vec<bool> = needed
+        .par_iter()
+        .map(|&(d, f)| -> anyhow::Result<bool> {
+            let (drive, alignment) = &opened[d];
+            let offset = frame_offset(args.offset_level, yaw_sigma_rad, config.seed, d, f);
+            let piece = route_window(
+                &alignment.route_m,
+                alignment.frame_route_index[f],
+                route_config.route_behind_m,
+                route_config.route_ahead_m,
+            );
+            let route_image = render_local_route(roads, piece, &planar(drive, f), &offset, route_config)?;
+            let (label, was_corrected) = frame_label(drive, f, label_config)?;
+            let route_png = png_bytes(|c| route_image.write_to(c, ImageFormat::Png))?;
+            let label_png = png_bytes(|c| label.ids().write_to(c, ImageFormat::Png))?;
+            for (rel, bytes) in [(layout::route_image(d, f), route_png), (layout::label(d, f), label_png)] {
+                let path = dir.join(&rel);
+                if let Some(parent) = path.parent() {
+                    std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
+                }
+                write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+            }
+            bar.inc(1);
+            Ok(was_corrected)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    bar.finish();
+    for (&(d, _), &c) in needed.iter().zip(&corrected) {
+        drives[d].corrected_labels += usize::from(c);
+    }
+
+    let mut offsets = String::from("drive,frame,dx_m,dy_m,dyaw_rad\n");
+    for &(d, f) in &needed {
+        let o = frame_offset(args.offset_level, yaw_sigma_rad, config.seed, d, f);
+        offsets.push_str(&format!("{d},{f},{},{},{}\n", o.dx_m, o.dy_m, o.dyaw_rad));
+    }
+    write_atomic(&dir.join("offsets.csv"), offsets.as_bytes()).context("writing offsets.csv")?;
+    write_atomic(&dir.join(layout::MANIFEST_CSV), manifest_csv(&samples).as_bytes()).context("writing the manifest")?;
+    let count = |split| samples.iter().filter(|s| s.split == split).count();
+    let toml_text = toml::to_string(&DatasetToml {
+        format_version: 1,
+        input_height: route_config.height,
+        input_width: route_config.width,
+        offset_level: args.offset_level,
+        yaw_sigma_deg: args.yaw_sigma_deg,
+        source: args.source.to_string(),
+        dataset: config,
+        route: route_config,
+        label: label_config,
+        samples_train: count(deepgoal_core::dataset::Split::Train),
+        samples_test: count(deepgoal_core::dataset::Split::Test),
+        drives: &drives,
+    })
+    .context("encoding dataset.toml")?;
+    write_atomic(&dir.join(layout::DATASET_TOML), toml_text.as_bytes()).context("writing dataset.toml")?;
+
+    if args.preview > 0 {
+        write_previews(dir, &opened, &samples, args.preview)?;
+    }
+    lines.push(format!(
+        "{} samples ({} train, {} test), {} frames rendered",
+        samples.len(),
+        count(deepgoal_core::dataset::Split::Train),
+        count(deepgoal_core::dataset::Split::Test),
+        needed.len()
+    ));
+    Ok(lines.join("\n"))
+}
+
+/// Panels of `n` samples, alternating turning and straight, spread over the dataset: the
+/// camera frame with the label overlaid and the route image inset top-left.
+fn write_previews(dir: &Path, opened: &[(Drive, DriveAlignment)], samples: &[Sample], n: usize) -> anyhow::Result<()> {
+    let preview_dir = dir.join("preview");
+    std::fs::create_dir_all(&preview_dir).with_context(|| format!("creating {}", preview_dir.display()))?;
+    let by_class = |class| samples.iter().filter(move |s| s.class == class).collect::<Vec<_>>();
+    let (turning, straight) = (by_class(FrameClass::Turning), by_class(FrameClass::Straight));
+    let mut chosen = Vec::new();
+    for k in 0..n {
+        let pool = if k % 2 == 0 && !turning.is_empty() || straight.is_empty() { &turning } else { &straight };
+        if pool.is_empty() {
+            break;
+        }
+        let m = k / 2;
+        let per = n.div_ceil(2);
+        chosen.push(pool[((m as f64 + 0.5) / per as f64 * pool.len() as f64) as usize % pool.len()]);
+    }
+    for (k, s) in chosen.into_iter().enumerate() {
+        let drive = &opened[s.drive].0;
+        let camera = drive.frame_image(s.frame)?;
+        let label_path = dir.join(layout::label(s.drive, s.frame));
+        let label = image::open(&label_path).with_context(|| format!("reading {}", label_path.display()))?.to_luma8();
+        let route_path = dir.join(layout::route_image(s.drive, s.frame));
+        let route = image::open(&route_path).with_context(|| format!("reading {}", route_path.display()))?.to_rgb8();
+        let panel = preview_panel(&camera, &label, &route);
+        let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}.png", s.class, drive.meta().name, s.frame));
+        let bytes = png_bytes(|c| panel.write_to(c, ImageFormat::Png))?;
+        write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+/// The camera frame with the label tinted over it (intention green, obstacle red, unknown
+/// darkened) and the route image inset in the top-left corner with a white frame.
+pub fn preview_panel(camera: &RgbImage, label: &GrayImage, route: &RgbImage) -> RgbImage {
+    let mut out = camera.clone();
+    for (u, v, px) in out.enumerate_pixels_mut() {
+        let Some(id) = label.get_pixel_checked(u, v) else { continue };
+        let tint = |c: [u8; 3], t: [f32; 3], a: f32| {
+            [0, 1, 2].map(|k| (f32::from(c[k]) * (1.0 - a) + t[k] * a).round().clamp(0.0, 255.0) as u8)
+        };
+        px.0 = match Class::try_from(id.0[0]) {
+            Ok(Class::Intention) => tint(px.0, [40.0, 220.0, 60.0], 0.45),
+            Ok(Class::Obstacle) => tint(px.0, [230.0, 40.0, 40.0], 0.35),
+            Ok(Class::Unknown) => tint(px.0, [0.0, 0.0, 0.0], 0.25),
+            _ => px.0,
+        };
+    }
+    // Inset: one third of the frame's width, keeping the route image's aspect.
+    let inset_w = (out.width() / 3).max(1);
+    let inset_h = (u64::from(inset_w) * u64::from(route.height()) / u64::from(route.width().max(1))).max(1) as u32;
+    let inset = image::imageops::resize(route, inset_w, inset_h, image::imageops::FilterType::Triangle);
+    for (u, v, px) in inset.enumerate_pixels() {
+        if let Some(dst) = out.get_pixel_mut_checked(u + 2, v + 2) {
+            *dst = *px;
+        }
+    }
+    for u in 0..inset_w + 4 {
+        for v in [0, 1, inset_h + 2, inset_h + 3] {
+            if let Some(dst) = out.get_pixel_mut_checked(u, v) {
+                dst.0 = [255, 255, 255];
+            }
+        }
+    }
+    for v in 0..inset_h + 4 {
+        for u in [0, 1, inset_w + 2, inset_w + 3] {
+            if let Some(dst) = out.get_pixel_mut_checked(u, v) {
+                dst.0 = [255, 255, 255];
+            }
+        }
+    }
+    out
 }
