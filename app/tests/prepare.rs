@@ -109,3 +109,53 @@ fn prepare_refuses_an_existing_output_and_a_folder_without_drives() {
         std::fs::read_dir(tmp.path()).unwrap().filter_map(Result::ok).map(|e| e.file_name()).collect();
     assert!(leftovers.iter().all(|n| !n.to_string_lossy().contains("partial")), "{leftovers:?}");
 }
+
+#[test]
+fn prepare_uses_a_corrected_label_instead_of_generating_one() {
+    use deepgoal_core::drive::Drive;
+    use deepgoal_core::label::{Class, LabelMap, Provenance, Source, write_label};
+    let tmp = tempfile::tempdir().unwrap();
+    simulate(tmp.path());
+    let drive_dir = tmp.path().join("drives/drive_00");
+    let used_frames = |out: &Path| -> Vec<usize> {
+        let manifest = std::fs::read_to_string(out.join("manifest.csv")).unwrap();
+        let mut used: Vec<usize> = manifest
+            .lines()
+            .skip(1)
+            .flat_map(|r| r.split(',').nth(3).unwrap().split(';').map(|f| f.parse().unwrap()).collect::<Vec<usize>>())
+            .collect();
+        used.sort_unstable();
+        used.dedup();
+        used
+    };
+    let before = tmp.path().join("before");
+    ok(&["prepare", "--drives", drive_dir.to_str().unwrap(), "--out", before.to_str().unwrap()]);
+    let used = used_frames(&before);
+    assert!(used.len() >= 2, "{used:?}");
+    let (corrected_frame, generated_frame) = (used[0], used[1]);
+
+    let drive = Drive::open(&drive_dir).unwrap();
+    let (w, h) = (drive.camera().width(), drive.camera().height());
+    // An annotator marked a whole frame obstacle (unmistakable in the output) ...
+    let all_obstacle = LabelMap::filled(w, h, Class::Obstacle);
+    let person =
+        Provenance { source: Source::Corrected, editor: "annotator".into(), time: "2026-12-13T12:00:00Z".into() };
+    write_label(&drive_dir, corrected_frame, &all_obstacle, &person).unwrap();
+    // ... while a stale generated label is regenerated, not taken.
+    let machine = Provenance { source: Source::Generated, editor: "old tool".into(), time: String::new() };
+    write_label(&drive_dir, generated_frame, &all_obstacle, &machine).unwrap();
+
+    let after = tmp.path().join("after");
+    ok(&["prepare", "--drives", drive_dir.to_str().unwrap(), "--out", after.to_str().unwrap()]);
+    assert_eq!(used_frames(&after), used, "the same samples");
+    for (frame, expect_corrected) in [(corrected_frame, true), (generated_frame, false)] {
+        let ids = image::open(after.join(format!("drive_000/labels/{frame:06}.png"))).unwrap().to_luma8();
+        let obstacle_everywhere = ids.pixels().all(|p| p.0[0] == Class::Obstacle.id());
+        assert_eq!(obstacle_everywhere, expect_corrected, "frame {frame}");
+        let generated = std::fs::read(before.join(format!("drive_000/labels/{frame:06}.png"))).unwrap();
+        let now = std::fs::read(after.join(format!("drive_000/labels/{frame:06}.png"))).unwrap();
+        assert_eq!(generated == now, !expect_corrected, "frame {frame}");
+    }
+    let toml = std::fs::read_to_string(after.join("dataset.toml")).unwrap();
+    assert!(toml.contains("corrected_labels = 1"), "{toml}");
+}
