@@ -18,16 +18,7 @@ fn street_with_a_box() -> World {
     let way =
         Way { osm_id: 1, class: RoadClass::Residential, oneway: Oneway::No, lanes: 2, width_m: 7.0, nodes: vec![0, 1] };
     let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
-    let config = WorldConfig {
-        tree_spacing_m: 0.0,
-        pole_spacing_m: 0.0,
-        parked_cars_per_km: 0.0,
-        moving_cars_per_km: 0.0,
-        pedestrians_per_km: 0.0,
-        cyclists_per_km: 0.0,
-        procedural_buildings: false,
-        ..WorldConfig::default()
-    };
+    let config = WorldConfig::bare();
     let mut world = World::build(&map, &config, 1);
     let pose = Pose2::new(15.0, 1.75, 0.0);
     world.prisms.push(Prism::oriented_box(pose, 1.0, 1.0, 0.0, 1.5, [0.8, 0.05, 0.05], ObjectKind::Car));

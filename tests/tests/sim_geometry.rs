@@ -25,16 +25,7 @@ fn straight_road_world() -> World {
         nodes: vec![0, 1],
     };
     let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
-    let config = WorldConfig {
-        tree_spacing_m: 0.0,
-        pole_spacing_m: 0.0,
-        parked_cars_per_km: 0.0,
-        moving_cars_per_km: 0.0,
-        pedestrians_per_km: 0.0,
-        cyclists_per_km: 0.0,
-        procedural_buildings: false,
-        ..WorldConfig::default()
-    };
+    let config = WorldConfig::bare();
     let mut world = World::build(&map, &config, 1);
     world.prisms.push(Prism::oriented_box(
         Pose2::new(15.0, 1.75, 0.0),

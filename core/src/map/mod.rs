@@ -127,7 +127,7 @@ pub struct RoadMap {
 }
 
 /// Twice the signed area of a polygon (shoelace), positive when counter-clockwise.
-fn doubled_signed_area_m2(polygon: &[Point2<f64>]) -> f64 {
+pub(crate) fn doubled_signed_area_m2(polygon: &[Point2<f64>]) -> f64 {
     let n = polygon.len();
     (0..n)
         .map(|i| {

@@ -47,6 +47,23 @@ pub struct WorldConfig {
     pub procedural_buildings: bool,
 }
 
+impl WorldConfig {
+    /// Roads, sidewalks and map buildings only: no trees, poles, parked or moving road users,
+    /// no procedural buildings (layouts for tests that place their own objects).
+    pub fn bare() -> Self {
+        Self {
+            tree_spacing_m: 0.0,
+            pole_spacing_m: 0.0,
+            parked_cars_per_km: 0.0,
+            moving_cars_per_km: 0.0,
+            pedestrians_per_km: 0.0,
+            cyclists_per_km: 0.0,
+            procedural_buildings: false,
+            ..Self::default()
+        }
+    }
+}
+
 impl Default for WorldConfig {
     fn default() -> Self {
         Self {
@@ -159,7 +176,11 @@ impl Prism {
         let n = footprint.len().max(1) as f64;
         let centre = Point2::from(footprint.iter().fold(Vector2::zeros(), |acc, p| acc + p.coords) / n);
         let radius_m = footprint.iter().map(|p| (p - centre).norm()).fold(0.0, f64::max);
-        let footprint = if signed_area(&footprint) < 0.0 { footprint.into_iter().rev().collect() } else { footprint };
+        let footprint = if crate::map::doubled_signed_area_m2(&footprint) < 0.0 {
+            footprint.into_iter().rev().collect()
+        } else {
+            footprint
+        };
         Self { footprint, z0_m, z1_m, rgb, kind, centre, radius_m }
     }
 
@@ -1015,17 +1036,6 @@ fn circle(c: Point2<f64>, r: f64, n: usize) -> Vec<Point2<f64>> {
             c + Vector2::new(a.cos(), a.sin()) * r
         })
         .collect()
-}
-
-/// Twice the signed area of a polygon (positive when counter-clockwise).
-pub fn signed_area(poly: &[Point2<f64>]) -> f64 {
-    let n = poly.len();
-    (0..n)
-        .map(|i| {
-            let (a, b) = (poly[i], poly[(i + 1) % n]);
-            a.x * b.y - b.x * a.y
-        })
-        .sum()
 }
 
 /// Even-odd point-in-polygon test.
