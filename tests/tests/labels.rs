@@ -87,3 +87,40 @@ fn on_the_demo_drive_the_intention_region_lies_on_the_road() {
     let last = label_frame(&drive, drive.len() - 1, &LabelConfig::default()).unwrap();
     assert!(!last.strip.reaches_horizon() && last.map.count(Class::Intention) == 0, "no future, no intention");
 }
+
+/// The world knows where the road is: on the demo drive, the intention region's pixels
+/// back-project onto carriageway (asphalt or markings), not sidewalk or grass.
+#[test]
+fn on_the_demo_drive_the_intention_region_is_on_the_carriageway_in_the_world() {
+    use deepgoal_core::map::osm::{MapOptions, read_osm};
+    use deepgoal_core::sim::world::Surface;
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let drive = Drive::open(&root.join("assets/demo")).unwrap();
+    let map = read_osm(&root.join("assets/maps/helsinki.osm.pbf"), &MapOptions::default()).unwrap();
+    // The demo's world: the README's seed 7 (see tests/demo_drive.rs).
+    let world = World::build(&map, &deepgoal_core::sim::SimConfig::default().world, 7);
+    let camera = drive.camera();
+    let mut shares = Vec::new();
+    for t in (0..250).step_by(25) {
+        let label = label_frame(&drive, t, &LabelConfig::default()).unwrap();
+        let iso = drive.poses()[t].pose.to_isometry();
+        let (mut road, mut total) = (0usize, 0usize);
+        for (u, v, p) in label.map.mask(Class::Intention).enumerate_pixels() {
+            if p.0[0] == 0 {
+                continue;
+            }
+            let Some(ground) = camera.back_project_ground(f64::from(u) + 0.5, f64::from(v) + 0.5) else { continue };
+            let m = iso * ground;
+            total += 1;
+            road += usize::from(matches!(world.surface_at(Point2::new(m.x, m.y)), Surface::Asphalt | Surface::Marking));
+        }
+        assert!(total > 1000, "frame {t}: {total} intention pixels");
+        let share = road as f64 / total as f64;
+        // The simulated driver cuts corners a little in tight turns (pure pursuit), so the
+        // swept strip can graze the inner kerb there (frame 150: 83 %).
+        assert!(share > 0.8, "frame {t}: {:.1} % of the intention is on the carriageway", 100.0 * share);
+        shares.push(share);
+    }
+    let mean = shares.iter().sum::<f64>() / shares.len() as f64;
+    assert!(mean > 0.97, "on average {:.1} % of the intention is on the carriageway", 100.0 * mean);
+}
