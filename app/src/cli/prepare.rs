@@ -2,7 +2,9 @@
 //! sequences, manifest), and `--preview N` panels like the paper's figures.
 //!
 //! Everything is written into a hidden sibling folder and renamed onto `--out` at the end,
-//! so an interrupted run leaves no half dataset behind.
+//! so an interrupted run leaves no half dataset behind. The per-frame images are plain writes
+//! (a killed process cannot half-rename the folder); the manifest and `dataset.toml` are
+//! written atomically last, so a folder with a manifest is complete.
 
 use anyhow::{Context, bail};
 use clap::Args;
@@ -262,7 +264,9 @@ fn prepare_into(
                 if let Some(parent) = path.parent() {
                     std::fs::create_dir_all(parent).with_context(|| format!("creating {}", parent.display()))?;
                 }
-                write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+                // Plain writes: the whole folder is staged and renamed at the end, so a
+                // per-file fsync (two per file, ~40 k for the paper's drives) buys nothing.
+                std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
             }
             bar.inc(1);
             Ok(was_corrected)
