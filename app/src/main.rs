@@ -3,6 +3,7 @@
 mod cli;
 mod demo;
 mod gui;
+mod overlay;
 
 use clap::Parser;
 

@@ -14,12 +14,12 @@ use deepgoal_core::dataset::{
 use deepgoal_core::drive::Drive;
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
-use deepgoal_core::label::{Class, LabelConfig, LabelMap};
+use deepgoal_core::label::{LabelConfig, LabelMap};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::local::{
     LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window,
 };
-use image::{GrayImage, ImageFormat, RgbImage};
+use image::ImageFormat;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -339,52 +339,10 @@ fn write_previews(dir: &Path, opened: &[(Drive, DriveAlignment)], samples: &[Sam
         let label = image::open(&label_path).with_context(|| format!("reading {}", label_path.display()))?.to_luma8();
         let route_path = dir.join(layout::route_image(s.drive, s.frame));
         let route = image::open(&route_path).with_context(|| format!("reading {}", route_path.display()))?.to_rgb8();
-        let panel = preview_panel(&camera, &label, &route);
+        let panel = crate::overlay::compose(&camera, Some(&label), Some(&route));
         let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}.png", s.class, drive.meta().name, s.frame));
         let bytes = png_bytes(|c| panel.write_to(c, ImageFormat::Png))?;
         write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
-}
-
-/// The camera frame with the label tinted over it (intention green, obstacle red, unknown
-/// darkened) and the route image inset in the top-left corner with a white frame.
-pub fn preview_panel(camera: &RgbImage, label: &GrayImage, route: &RgbImage) -> RgbImage {
-    let mut out = camera.clone();
-    for (u, v, px) in out.enumerate_pixels_mut() {
-        let Some(id) = label.get_pixel_checked(u, v) else { continue };
-        let tint = |c: [u8; 3], t: [f32; 3], a: f32| {
-            [0, 1, 2].map(|k| (f32::from(c[k]) * (1.0 - a) + t[k] * a).round().clamp(0.0, 255.0) as u8)
-        };
-        px.0 = match Class::try_from(id.0[0]) {
-            Ok(Class::Intention) => tint(px.0, [40.0, 220.0, 60.0], 0.45),
-            Ok(Class::Obstacle) => tint(px.0, [230.0, 40.0, 40.0], 0.35),
-            Ok(Class::Unknown) => tint(px.0, [0.0, 0.0, 0.0], 0.25),
-            _ => px.0,
-        };
-    }
-    // Inset: one third of the frame's width, keeping the route image's aspect.
-    let inset_w = (out.width() / 3).max(1);
-    let inset_h = (u64::from(inset_w) * u64::from(route.height()) / u64::from(route.width().max(1))).max(1) as u32;
-    let inset = image::imageops::resize(route, inset_w, inset_h, image::imageops::FilterType::Triangle);
-    for (u, v, px) in inset.enumerate_pixels() {
-        if let Some(dst) = out.get_pixel_mut_checked(u + 2, v + 2) {
-            *dst = *px;
-        }
-    }
-    for u in 0..inset_w + 4 {
-        for v in [0, 1, inset_h + 2, inset_h + 3] {
-            if let Some(dst) = out.get_pixel_mut_checked(u, v) {
-                dst.0 = [255, 255, 255];
-            }
-        }
-    }
-    for v in 0..inset_h + 4 {
-        for u in [0, 1, inset_w + 2, inset_w + 3] {
-            if let Some(dst) = out.get_pixel_mut_checked(u, v) {
-                dst.0 = [255, 255, 255];
-            }
-        }
-    }
-    out
 }

@@ -3,6 +3,9 @@
 
 use anyhow::Context;
 use deepgoal_core::drive::Drive;
+use deepgoal_core::label::{LabelConfig, label_frame};
+use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
+use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route, route_window};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -21,7 +24,41 @@ pub fn run(drive: Option<PathBuf>) -> anyhow::Result<()> {
         .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))
 }
 
-type Decoded = (usize, Result<egui::ColorImage, String>);
+type Decoded = (Job, Result<egui::ColorImage, String>);
+
+/// What the worker draws for one frame: the frame and which overlays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+struct Job {
+    frame: usize,
+    label: bool,
+    route: bool,
+}
+
+/// The frame of `job` with its overlays: the demonstrated intention label (generated from
+/// the drive's future poses and laser) and the local route inset.
+fn draw(drive: &Drive, alignment: Option<&DriveAlignment>, job: Job) -> Result<egui::ColorImage, String> {
+    let image = drive.frame_image(job.frame).map_err(|e| e.to_string())?;
+    let label = if job.label {
+        Some(label_frame(drive, job.frame, &LabelConfig::default()).map_err(|e| e.to_string())?.map.ids().clone())
+    } else {
+        None
+    };
+    let route = match (job.route, alignment) {
+        (true, Some(a)) => {
+            let config = LocalRouteConfig::default();
+            let piece =
+                route_window(&a.route_m, a.frame_route_index[job.frame], config.route_behind_m, config.route_ahead_m);
+            let pose = drive.poses()[job.frame].pose.to_pose2();
+            Some(
+                render_local_route(&RoadLayer::empty(), piece, &pose, &RouteOffset::default(), &config)
+                    .map_err(|e| e.to_string())?,
+            )
+        }
+        _ => None,
+    };
+    let out = crate::overlay::compose(&image, label.as_ref(), route.as_ref());
+    Ok(egui::ColorImage::from_rgb([out.width() as usize, out.height() as usize], out.as_raw()))
+}
 
 /// Plays a drive's frames.
 struct Player {
@@ -30,31 +67,32 @@ struct Player {
     playing: bool,
     speed: f32,
     elapsed_s: f64,
-    texture: Option<(usize, egui::TextureHandle)>,
-    requested: Option<usize>,
+    texture: Option<(Job, egui::TextureHandle)>,
+    requested: Option<Job>,
+    show_label: bool,
+    show_route: bool,
     error: Option<String>,
-    to_worker: Sender<usize>,
+    to_worker: Sender<Job>,
     from_worker: Receiver<Decoded>,
 }
 
 impl Player {
     fn new(cc: &eframe::CreationContext<'_>, drive: Drive) -> Self {
         let drive = Arc::new(drive);
-        let (to_worker, jobs) = channel::<usize>();
+        let (to_worker, jobs) = channel::<Job>();
         let (results, from_worker) = channel::<Decoded>();
         let worker_drive = drive.clone();
         let ctx = cc.egui_ctx.clone();
         std::thread::spawn(move || {
-            while let Ok(mut i) = jobs.recv() {
+            // A drive without a usable route shows no inset.
+            let alignment = align_drive(&worker_drive, Source::Poses, Window::Full, 1.0).ok();
+            while let Ok(mut job) = jobs.recv() {
                 // Only the newest request matters when scrubbing fast.
                 while let Ok(newer) = jobs.try_recv() {
-                    i = newer;
+                    job = newer;
                 }
-                let decoded = worker_drive
-                    .frame_image(i)
-                    .map_err(|e| e.to_string())
-                    .map(|img| egui::ColorImage::from_rgb([img.width() as usize, img.height() as usize], img.as_raw()));
-                if results.send((i, decoded)).is_err() {
+                let decoded = draw(&worker_drive, alignment.as_ref(), job);
+                if results.send((job, decoded)).is_err() {
                     break;
                 }
                 ctx.request_repaint();
@@ -68,6 +106,8 @@ impl Player {
             elapsed_s: 0.0,
             texture: None,
             requested: None,
+            show_label: true,
+            show_route: true,
             error: None,
             to_worker,
             from_worker,
@@ -94,6 +134,12 @@ impl Player {
             }
             if i.key_pressed(egui::Key::Home) {
                 self.frame = 0;
+            }
+            if i.key_pressed(egui::Key::L) {
+                self.show_label = !self.show_label;
+            }
+            if i.key_pressed(egui::Key::R) {
+                self.show_route = !self.show_route;
             }
             if i.key_pressed(egui::Key::End) {
                 self.frame = self.drive.len().saturating_sub(1);
@@ -131,9 +177,10 @@ impl Player {
             }
             self.requested = None;
         }
-        let shown = self.texture.as_ref().map(|(i, _)| *i);
-        if shown != Some(self.frame) && self.requested != Some(self.frame) && self.to_worker.send(self.frame).is_ok() {
-            self.requested = Some(self.frame);
+        let want = Job { frame: self.frame, label: self.show_label, route: self.show_route };
+        let shown = self.texture.as_ref().map(|(j, _)| *j);
+        if shown != Some(want) && self.requested != Some(want) && self.to_worker.send(want).is_ok() {
+            self.requested = Some(want);
         }
     }
 }
@@ -152,6 +199,8 @@ impl eframe::App for Player {
                 let last = self.drive.len().saturating_sub(1);
                 ui.add(egui::Slider::new(&mut self.frame, 0..=last).text("frame"));
                 ui.add(egui::Slider::new(&mut self.speed, 0.25..=4.0).logarithmic(true).text("speed"));
+                ui.checkbox(&mut self.show_label, "label (L)");
+                ui.checkbox(&mut self.show_route, "route (R)");
                 let t = self.drive.poses().get(self.frame).map_or(0.0, |p| p.t_s);
                 ui.label(format!("t = {t:.1} s  ·  {}", self.drive.source_name()));
             });
@@ -168,5 +217,26 @@ impl eframe::App for Player {
                 ui.spinner();
             }
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overlays_tint_the_road_and_inset_the_route() {
+        let drive = crate::demo::demo_drive().unwrap();
+        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).unwrap();
+        let plain = draw(&drive, Some(&alignment), Job { frame: 40, label: false, route: false }).unwrap();
+        let both = draw(&drive, Some(&alignment), Job { frame: 40, label: true, route: true }).unwrap();
+        assert_eq!(plain.size, both.size);
+        let [w, h] = plain.size;
+        // Bottom centre: on the demonstrated path, tinted green.
+        let (p, q) = (plain.pixels[(h - 10) * w + w / 2], both.pixels[(h - 10) * w + w / 2]);
+        assert!(q.g() > p.g() && q.r() < p.r(), "intention tint: {p:?} -> {q:?}");
+        // Top-left corner: the white frame of the route inset.
+        assert_eq!(both.pixels[0], egui::Color32::WHITE);
+        assert_ne!(plain.pixels[0], egui::Color32::WHITE);
     }
 }
