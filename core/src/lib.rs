@@ -7,5 +7,6 @@ pub mod fsio;
 pub mod geometry;
 pub mod label;
 pub mod map;
+pub mod motion;
 pub mod route;
 pub mod sim;
