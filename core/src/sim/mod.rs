@@ -124,9 +124,10 @@ impl<'w> FrameRenderer<'w> {
         Self { world, renderer: Renderer::new(world, camera), laser, ego: None }
     }
 
-    /// Leaves out moving agents that overlap the recording vehicle's footprint (its
-    /// `length_m` ahead of the origin, `width_m` across, with a margin): other road users
-    /// would have braked, and sensors inside an agent's box see its inside.
+    /// Leaves out moving agents (whole, body and cabin together) that overlap the recording
+    /// vehicle's footprint (1 m behind the origin to `length_m` − 1 m ahead, `width_m` across,
+    /// plus a small margin): other road users would have braked, and sensors inside an
+    /// agent's box see its inside.
     pub fn with_ego(mut self, vehicle: VehicleMeta) -> Self {
         self.ego = Some(vehicle);
         self
@@ -135,19 +136,19 @@ impl<'w> FrameRenderer<'w> {
     /// Camera image and laser scan at `pose` and world time `t_s`.
     pub fn render(&mut self, pose: &Pose3, t_s: f64, illumination: &Illumination, seed: u32) -> SensorFrame {
         let radius = render::DRAW_DISTANCE_M.max(self.laser.max_range_m() + 10.0);
-        let mut scene = self.world.scene_at(nalgebra::Point2::new(pose.x_m, pose.y_m), radius, t_s);
-        if let Some(ego) = &self.ego {
-            let planar = crate::geometry::Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad);
-            scene.dynamic.retain(|prism| !overlaps_ego(prism, &planar, ego));
-        }
+        let planar = crate::geometry::Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad);
+        let scene = self.world.scene_at_keeping(planar.position(), radius, t_s, |agent| {
+            self.ego.as_ref().is_none_or(|ego| !agent.iter().any(|prism| overlaps_ego(prism, &planar, ego)))
+        });
         let image = self.renderer.render_scene(&scene, pose, illumination, seed);
         let scan = laser::cast_scan(&self.laser, &scene, pose, seed ^ 0x1a5e);
         SensorFrame { image, scan }
     }
 }
 
-/// Margin around the recording vehicle within which agents are left out, metres.
-const EGO_MARGIN_M: f64 = 0.5;
+/// Margin around the recording vehicle within which agents are left out, metres: a little
+/// more than touching, so a car stopped close ahead stays.
+const EGO_MARGIN_M: f64 = 0.1;
 
 /// Whether `prism` overlaps the vehicle footprint at `pose` (grown by [`EGO_MARGIN_M`]).
 fn overlaps_ego(prism: &world::Prism, pose: &crate::geometry::Pose2, ego: &VehicleMeta) -> bool {

@@ -572,13 +572,27 @@ impl World {
 
     /// Everything solid near `p` at time `t_s`: static prisms, agents, crowns.
     pub fn scene_at(&self, p: Point2<f64>, radius_m: f64, t_s: f64) -> Scene<'_> {
+        self.scene_at_keeping(p, radius_m, t_s, |_| true)
+    }
+
+    /// [`World::scene_at`] with only the moving agents whose prisms (all of one agent at
+    /// once) pass `keep_agent`.
+    pub fn scene_at_keeping(
+        &self,
+        p: Point2<f64>,
+        radius_m: f64,
+        t_s: f64,
+        keep_agent: impl Fn(&[Prism]) -> bool,
+    ) -> Scene<'_> {
         let (static_ids, crown_ids) = self.objects_near(p, radius_m);
         let mut prisms: Vec<&Prism> = static_ids.iter().map(|&i| &self.prisms[i]).collect();
         let dynamic: Vec<Prism> = self
             .agents
             .iter()
             .filter(|a| (a.pose_at(t_s).position() - p).norm() < radius_m)
-            .flat_map(|a| a.prisms_at(t_s))
+            .map(|a| a.prisms_at(t_s))
+            .filter(|agent| keep_agent(agent))
+            .flatten()
             .collect();
         prisms.retain(|pr| pr.radius_m < 4.0 * radius_m);
         Scene { statics: prisms, dynamic, crowns: crown_ids.iter().map(|&i| self.crowns[i]).collect() }
