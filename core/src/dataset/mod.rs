@@ -27,7 +27,7 @@ pub enum DatasetError {
         problem: String,
     },
     /// A manifest could not be read.
-    #[error("{}{}: {message}", path.display(), line.map(|l| format!(" line {l}")).unwrap_or_default())]
+    #[error("{}", crate::drive::located(path, *line, message))]
     Manifest {
         /// The manifest file.
         path: PathBuf,
@@ -35,14 +35,6 @@ pub enum DatasetError {
         line: Option<usize>,
         /// What is wrong.
         message: String,
-    },
-    /// The file system refused.
-    #[error("{}: {source}", path.display())]
-    Io {
-        /// The file or folder.
-        path: PathBuf,
-        /// The underlying error.
-        source: std::io::Error,
     },
 }
 

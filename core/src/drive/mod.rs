@@ -245,7 +245,7 @@ fn shown(path: &Path) -> Cow<'_, str> {
 }
 
 /// "file line N: message", or "file: message" when the line is unknown.
-fn located(path: &Path, line: Option<usize>, message: &str) -> String {
+pub(crate) fn located(path: &Path, line: Option<usize>, message: &str) -> String {
     match line {
         Some(line) => format!("{} line {line}: {message}", shown(path)),
         None => format!("{}: {message}", shown(path)),

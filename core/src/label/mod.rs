@@ -16,12 +16,12 @@ mod obstacles;
 mod raster;
 mod strip;
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use nalgebra::Point3;
 use thiserror::Error;
 
-use crate::drive::{Drive, DriveError};
+use crate::drive::{Drive, DriveError, located};
 use crate::geometry::{Camera, Laser, Pose2};
 
 pub use class::{Class, ClassIdAt, LabelMap, UnknownClassId};
@@ -109,14 +109,6 @@ pub enum LabelError {
         /// The underlying error.
         source: std::io::Error,
     },
-}
-
-/// "file line N: message", or "file: message" when the line is unknown.
-fn located(path: &Path, line: Option<usize>, message: &str) -> String {
-    match line {
-        Some(line) => format!("{} line {line}: {message}", path.display()),
-        None => format!("{}: {message}", path.display()),
-    }
 }
 
 /// Rear overhang assumed behind the vehicle origin (the rear axle), metres.
