@@ -8,5 +8,6 @@ pub mod geometry;
 pub mod label;
 pub mod map;
 pub mod motion;
+pub mod net;
 pub mod route;
 pub mod sim;

@@ -1,0 +1,151 @@
+//! A prepared dataset (`deepgoal prepare`) in memory at the network's input size: per frame the
+//! camera and route planes and the intention target as bytes, the e2e command from the
+//! demonstration, and the manifest's k-frame samples. Shared by the trainer and evaluation.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+
+use image::RgbImage;
+use serde::Deserialize;
+
+use super::input::{image_planes, intention_target};
+use super::{NetConfig, NetError};
+use crate::dataset::{DatasetDrive, Sample, Split, layout, parse_manifest};
+use crate::drive::Drive;
+use crate::label::LabelMap;
+use crate::motion::{human_curvature, speed_mps};
+
+/// Travel over which the e2e target's curvature is measured, metres (motion's default).
+const COMMAND_LOOKAHEAD_M: f64 = 5.0;
+
+/// One frame at the input size, channel-major bytes.
+#[derive(Debug, Clone)]
+pub struct FrameData {
+    /// Camera RGB, `3 × H × W`, 0–255.
+    pub camera: Vec<u8>,
+    /// Route image RGB, `3 × H × W`, 0–255.
+    pub route: Vec<u8>,
+    /// Intention share per pixel, `H × W`, 0–255.
+    pub target: Vec<u8>,
+    /// The demonstrated (speed m/s, yaw rate rad/s), where the drive has enough travel left.
+    pub command: Option<[f32; 2]>,
+}
+
+/// What the loader reads from `dataset.toml` (the rest is for people).
+#[derive(Debug, Deserialize)]
+struct DatasetIndex {
+    drives: Vec<DatasetDrive>,
+}
+
+/// The samples of one split and every frame they read.
+#[derive(Debug, Clone)]
+pub struct TrainingSet {
+    /// The dataset folder.
+    pub dir: PathBuf,
+    /// Input rows.
+    pub height: usize,
+    /// Input columns.
+    pub width: usize,
+    /// The manifest rows of the split (possibly a deterministic subset).
+    pub samples: Vec<Sample>,
+    frames: HashMap<(usize, usize), FrameData>,
+}
+
+fn dataset_error(path: &Path, message: impl std::fmt::Display) -> NetError {
+    NetError::Dataset { path: path.to_path_buf(), message: message.to_string() }
+}
+
+fn to_bytes(planes: &[f32]) -> Vec<u8> {
+    planes.iter().map(|v| ((v + 1.0) * 127.5).round().clamp(0.0, 255.0) as u8).collect()
+}
+
+fn read_rgb(path: &Path) -> Result<RgbImage, NetError> {
+    Ok(image::open(path).map_err(|e| dataset_error(path, e))?.to_rgb8())
+}
+
+fn read_frame(dir: &Path, drive: &Drive, d: usize, f: usize, config: &NetConfig) -> Result<FrameData, NetError> {
+    let camera = drive.frame_image(f).map_err(|e| dataset_error(&drive.file_path(""), e))?;
+    let route = read_rgb(&dir.join(layout::route_image(d, f)))?;
+    let label_path = dir.join(layout::label(d, f));
+    let ids = image::open(&label_path).map_err(|e| dataset_error(&label_path, e))?.to_luma8();
+    let label = LabelMap::from_ids(ids).map_err(|e| dataset_error(&label_path, e))?;
+    let poses = drive.poses();
+    let command = speed_mps(poses, f)
+        .zip(human_curvature(poses, f, COMMAND_LOOKAHEAD_M))
+        .map(|(v, k)| [v as f32, (k * v) as f32]);
+    Ok(FrameData {
+        camera: to_bytes(&image_planes(&camera, config).data),
+        route: to_bytes(&image_planes(&route, config).data),
+        target: intention_target(&label, config).iter().map(|v| (v * 255.0).round() as u8).collect(),
+        command,
+    })
+}
+
+impl TrainingSet {
+    /// Loads the samples of `split` (at most `limit`, evenly spread, when given) and their
+    /// frames, resized to `config`'s input size.
+    pub fn load(dir: &Path, config: &NetConfig, split: Split, limit: Option<usize>) -> Result<Self, NetError> {
+        let index_path = dir.join(layout::DATASET_TOML);
+        let text = std::fs::read_to_string(&index_path).map_err(|e| dataset_error(&index_path, e))?;
+        let index: DatasetIndex = toml::from_str(&text).map_err(|e| dataset_error(&index_path, e))?;
+        let manifest_path = dir.join(layout::MANIFEST_CSV);
+        let text = std::fs::read_to_string(&manifest_path).map_err(|e| dataset_error(&manifest_path, e))?;
+        let mut samples: Vec<Sample> = parse_manifest(&text, &manifest_path)
+            .map_err(|e| dataset_error(&manifest_path, e))?
+            .into_iter()
+            .filter(|s| s.split == split)
+            .collect();
+        if let Some(limit) = limit.filter(|&l| l < samples.len()) {
+            let n = samples.len();
+            samples = (0..limit).map(|i| samples[i * n / limit].clone()).collect();
+        }
+        if let Some(s) = samples.iter().find(|s| s.drive >= index.drives.len()) {
+            return Err(dataset_error(
+                &manifest_path,
+                format!(
+                    "sample of frame {} names drive {}, dataset.toml lists {}",
+                    s.frame,
+                    s.drive,
+                    index.drives.len()
+                ),
+            ));
+        }
+        let mut needed: Vec<(usize, usize)> =
+            samples.iter().flat_map(|s| s.frames.iter().map(|&f| (s.drive, f))).collect();
+        needed.sort_unstable();
+        needed.dedup();
+        let mut drives = HashMap::new();
+        for &(d, _) in &needed {
+            if let std::collections::hash_map::Entry::Vacant(e) = drives.entry(d) {
+                let listed = Path::new(&index.drives[d].path);
+                let path = if listed.exists() { listed.to_path_buf() } else { dir.join(listed) };
+                e.insert(Drive::open(&path).map_err(|e| dataset_error(&index_path, e))?);
+            }
+        }
+        let load = |&(d, f): &(usize, usize)| read_frame(dir, &drives[&d], d, f, config).map(|data| ((d, f), data));
+        #[cfg(feature = "parallel")]
+        let frames: Result<HashMap<_, _>, NetError> = {
+            use rayon::prelude::*;
+            needed.par_iter().map(load).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let frames: Result<HashMap<_, _>, NetError> = needed.iter().map(load).collect();
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            height: config.input_height,
+            width: config.input_width,
+            samples,
+            frames: frames?,
+        })
+    }
+
+    /// Frame `f` of drive `d` (every frame a sample reads is loaded).
+    pub fn frame(&self, d: usize, f: usize) -> &FrameData {
+        &self.frames[&(d, f)]
+    }
+
+    /// Frames held in memory.
+    pub fn frame_count(&self) -> usize {
+        self.frames.len()
+    }
+}

@@ -1,0 +1,106 @@
+//! What the network reads and writes, as images: the camera frame and the route image resized to
+//! the input size and mapped to [−1, 1]; the training target from a label; the predicted
+//! probability back to a mask at camera resolution (DESIGN.md §5).
+
+use image::imageops::{self, FilterType};
+use image::{GrayImage, Luma, RgbImage};
+
+use super::ops::Tensor;
+use super::{ModelKind, NetConfig};
+use crate::label::{Class, LabelMap};
+
+/// Threshold on the probability: the intention mask is `p > 0.5` (DESIGN.md §5).
+pub const MASK_THRESHOLD: f32 = 0.5;
+
+/// Appends an RGB image, resized to `height × width` (bilinear), as three planes in [−1, 1].
+fn push_planes(image: &RgbImage, height: usize, width: usize, out: &mut Vec<f32>) {
+    let resized;
+    let image = if (image.height() as usize, image.width() as usize) == (height, width) {
+        image
+    } else {
+        resized = imageops::resize(image, width as u32, height as u32, FilterType::Triangle);
+        &resized
+    };
+    for c in 0..3 {
+        out.extend(image.pixels().map(|p| f32::from(p.0[c]) / 127.5 - 1.0));
+    }
+}
+
+/// The generator's input for one frame: camera planes, then route planes unless pix2pix.
+pub fn generator_input(kind: ModelKind, config: &NetConfig, camera: &RgbImage, route: &RgbImage) -> Tensor {
+    let (h, w) = (config.input_height, config.input_width);
+    let mut data = Vec::with_capacity(kind.input_channels() * h * w);
+    push_planes(camera, h, w, &mut data);
+    if kind.input_channels() == 6 {
+        push_planes(route, h, w, &mut data);
+    }
+    Tensor::from_data(kind.input_channels(), h, w, data)
+}
+
+/// Camera and route planes apart (the e2e baseline reads them through separate CNNs).
+pub fn image_planes(image: &RgbImage, config: &NetConfig) -> Tensor {
+    let mut data = Vec::with_capacity(3 * config.input_height * config.input_width);
+    push_planes(image, config.input_height, config.input_width, &mut data);
+    Tensor::from_data(3, config.input_height, config.input_width, data)
+}
+
+/// The training target: for each input pixel the share of label pixels it covers that are
+/// intention (area-averaged), in [0, 1].
+pub fn intention_target(label: &LabelMap, config: &NetConfig) -> Vec<f32> {
+    let mask = label.mask(Class::Intention);
+    let small = imageops::resize(&mask, config.input_width as u32, config.input_height as u32, FilterType::Triangle);
+    small.pixels().map(|p| f32::from(p.0[0]) / 255.0).collect()
+}
+
+/// The predicted probability (`1 × H × W`) resized to `width × height` (bilinear), as 0–255.
+pub fn probability_image(probability: &Tensor, width: u32, height: u32) -> GrayImage {
+    let small = GrayImage::from_fn(probability.width as u32, probability.height as u32, |x, y| {
+        let p = probability.data[y as usize * probability.width + x as usize];
+        Luma([(p.clamp(0.0, 1.0) * 255.0).round() as u8])
+    });
+    imageops::resize(&small, width, height, FilterType::Triangle)
+}
+
+/// The intention mask at `width × height`: probability above [`MASK_THRESHOLD`] → 255.
+pub fn intention_mask(probability: &Tensor, width: u32, height: u32) -> GrayImage {
+    let mut image = probability_image(probability, width, height);
+    let cut = (MASK_THRESHOLD * 255.0) as u8;
+    image.pixels_mut().for_each(|p| p.0[0] = if p.0[0] > cut { 255 } else { 0 });
+    image
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Rgb;
+
+    #[test]
+    fn inputs_are_resized_and_mapped_to_minus_one_one() {
+        let config = NetConfig::demo();
+        let camera = RgbImage::from_pixel(648, 314, Rgb([255, 0, 128]));
+        let route = RgbImage::from_pixel(256, 128, Rgb([0, 255, 0]));
+        let x = generator_input(ModelKind::Basic, &config, &camera, &route);
+        assert_eq!((x.channels, x.height, x.width), (6, 128, 256));
+        assert_eq!((x.plane(0)[0], x.plane(1)[0], x.plane(3)[5], x.plane(4)[5]), (1.0, -1.0, -1.0, 1.0));
+        assert!((x.plane(2)[7] - 0.0039).abs() < 1e-3);
+        assert_eq!(generator_input(ModelKind::Pix2pix, &config, &camera, &route).channels, 3);
+    }
+
+    #[test]
+    fn the_target_is_the_intention_share_and_the_mask_thresholds_it() {
+        let config = NetConfig { input_height: 4, input_width: 8, depth: 2, ..NetConfig::demo() };
+        let mut ids = GrayImage::from_pixel(16, 8, Luma([Class::Free.id()]));
+        for v in 4..8 {
+            for u in 0..16 {
+                ids.put_pixel(u, v, Luma([Class::Intention.id()]));
+            }
+        }
+        let target = intention_target(&LabelMap::from_ids(ids).unwrap(), &config);
+        assert_eq!(target.len(), 32);
+        assert!(target[..8].iter().all(|&t| t == 0.0) && target[24..].iter().all(|&t| t == 1.0), "{target:?}");
+        let p = Tensor::from_data(1, 4, 8, target);
+        let mask = intention_mask(&p, 16, 8);
+        assert_eq!(mask.get_pixel(3, 7).0[0], 255);
+        assert_eq!(mask.get_pixel(3, 0).0[0], 0);
+    }
+}

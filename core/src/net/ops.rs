@@ -1,0 +1,553 @@
+//! The portable engine's kernels: a CHW tensor of one image and the layers the generator and
+//! the e2e baseline use, with convolutions lowered to `gemm` (pure Rust, SIMD, native and wasm).
+//!
+//! Transposed convolutions run as four per-phase 2×2 convolutions and the generator's last
+//! layer (upsample → pad → conv to one channel) as one gemm on the low-resolution input plus a
+//! 16-tap gather; both give the same numbers as the direct forms (tests below).
+
+use rand::Rng;
+
+/// One image's activations: `channels × height × width`, row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tensor {
+    /// Channels.
+    pub channels: usize,
+    /// Rows.
+    pub height: usize,
+    /// Columns.
+    pub width: usize,
+    /// Values, `data[(c * height + y) * width + x]`.
+    pub data: Vec<f32>,
+}
+
+impl Tensor {
+    /// A tensor of zeros.
+    pub fn zeros(channels: usize, height: usize, width: usize) -> Self {
+        Self { channels, height, width, data: vec![0.0; channels * height * width] }
+    }
+
+    /// A tensor from its values; panics when the length does not match (a programming error).
+    pub fn from_data(channels: usize, height: usize, width: usize, data: Vec<f32>) -> Self {
+        assert_eq!(data.len(), channels * height * width, "tensor data length");
+        Self { channels, height, width, data }
+    }
+
+    /// Values of one pixel per channel plane.
+    pub fn plane_len(&self) -> usize {
+        self.height * self.width
+    }
+
+    /// One channel's plane.
+    pub fn plane(&self, c: usize) -> &[f32] {
+        let n = self.plane_len();
+        &self.data[c * n..(c + 1) * n]
+    }
+
+    /// Channel-wise concatenation (the U-Net skip, the ConvLSTM's `[x, h]`).
+    pub fn concat(&self, other: &Tensor) -> Tensor {
+        assert_eq!((self.height, self.width), (other.height, other.width), "concat sizes");
+        let mut data = Vec::with_capacity(self.data.len() + other.data.len());
+        data.extend_from_slice(&self.data);
+        data.extend_from_slice(&other.data);
+        Tensor::from_data(self.channels + other.channels, self.height, self.width, data)
+    }
+
+    /// `max(x, slope·x)` in place.
+    pub fn leaky_relu(&mut self, slope: f32) {
+        self.data.iter_mut().for_each(|v| *v = v.max(*v * slope));
+    }
+
+    /// `max(x, 0)` in place.
+    pub fn relu(&mut self) {
+        self.data.iter_mut().for_each(|v| *v = v.max(0.0));
+    }
+
+    /// `tanh` in place.
+    pub fn tanh(&mut self) {
+        self.data.iter_mut().for_each(|v| *v = v.tanh());
+    }
+
+    /// Instance normalisation without affine parameters (PyTorch `InstanceNorm2d`, eps 1e-5):
+    /// each channel to zero mean and unit (biased) variance over its plane.
+    pub fn instance_norm(&mut self) {
+        let n = self.plane_len();
+        for plane in self.data.chunks_exact_mut(n) {
+            let mean = plane.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
+            let var = plane.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n as f64;
+            let scale = (1.0 / (var + 1e-5).sqrt()) as f32;
+            let mean = mean as f32;
+            plane.iter_mut().for_each(|v| *v = (*v - mean) * scale);
+        }
+    }
+
+    /// Inverted dropout (zero with probability `p`, scale the rest by 1 / (1 − p)), as the
+    /// trainer's `dropout(train = true)`.
+    pub fn dropout(&mut self, p: f32, rng: &mut impl Rng) {
+        let keep_scale = 1.0 / (1.0 - p);
+        self.data.iter_mut().for_each(|v| *v = if rng.random::<f32>() < p { 0.0 } else { *v * keep_scale });
+    }
+}
+
+/// `out (m×n) = a (m×k) · b (k×n)`, all row-major.
+pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
+    assert!(a.len() == m * k && b.len() == k * n && out.len() == m * n, "matmul sizes");
+    if m == 0 || n == 0 {
+        return;
+    }
+    if k == 0 {
+        out.fill(0.0);
+        return;
+    }
+    // SAFETY: the three slices hold exactly the m×k, k×n and m×n row-major matrices the
+    // strides describe (asserted above), and `out` does not alias the inputs (&mut).
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            out.as_mut_ptr(),
+            1,
+            n as isize,
+            false,
+            a.as_ptr(),
+            1,
+            k as isize,
+            b.as_ptr(),
+            1,
+            n as isize,
+            0.0,
+            1.0,
+            false,
+            false,
+            false,
+            parallelism(m * n * k),
+        );
+    }
+}
+
+/// Threads for one gemm: small products stay on the calling thread.
+fn parallelism(work: usize) -> gemm::Parallelism {
+    #[cfg(feature = "parallel")]
+    if work >= 1 << 18 {
+        return gemm::Parallelism::Rayon(0);
+    }
+    let _ = work;
+    gemm::Parallelism::None
+}
+
+/// Lowers a convolution's input to columns: row `(c, ty, tx)`, column `(oy, ox)` holds
+/// `x[c][oy·stride + offsets_y[ty]][ox·stride + offsets_x[tx]]`, zero outside the image.
+fn im2col(x: &Tensor, stride: usize, offsets_y: &[isize], offsets_x: &[isize], out_h: usize, out_w: usize) -> Vec<f32> {
+    let n = out_h * out_w;
+    let mut cols = vec![0.0f32; x.channels * offsets_y.len() * offsets_x.len() * n];
+    let mut rows = cols.chunks_exact_mut(n);
+    for c in 0..x.channels {
+        let plane = x.plane(c);
+        for &dy in offsets_y {
+            for &dx in offsets_x {
+                let row = rows.next().expect("im2col rows");
+                for oy in 0..out_h {
+                    let iy = (oy * stride) as isize + dy;
+                    if iy < 0 || iy >= x.height as isize {
+                        continue;
+                    }
+                    let src = &plane[iy as usize * x.width..(iy as usize + 1) * x.width];
+                    let dst = &mut row[oy * out_w..(oy + 1) * out_w];
+                    // Columns whose source lies inside the image: ox ∈ [lo, hi).
+                    let lo = if dx < 0 { ((-dx) as usize).div_ceil(stride) } else { 0 };
+                    let hi = ((x.width as isize - dx).max(0) as usize).div_ceil(stride).min(out_w);
+                    if lo >= hi {
+                        continue;
+                    }
+                    if stride == 1 {
+                        let start = (lo as isize + dx) as usize;
+                        dst[lo..hi].copy_from_slice(&src[start..start + (hi - lo)]);
+                    } else {
+                        for (ox, d) in dst.iter_mut().enumerate().take(hi).skip(lo) {
+                            *d = src[((ox * stride) as isize + dx) as usize];
+                        }
+                    }
+                }
+            }
+        }
+    }
+    cols
+}
+
+/// A 2-D convolution with optional bias; weights in PyTorch's `[out, in, kh, kw]` layout.
+#[derive(Debug, Clone)]
+pub struct Conv2d {
+    out_channels: usize,
+    in_channels: usize,
+    kernel_h: usize,
+    kernel_w: usize,
+    stride: usize,
+    pad_h: usize,
+    pad_w: usize,
+    weight: Vec<f32>,
+    bias: Option<Vec<f32>>,
+}
+
+impl Conv2d {
+    /// A convolution from PyTorch-layout weights `[out, in, kh, kw]`, symmetric padding.
+    pub fn new(shape: [usize; 4], weight: Vec<f32>, bias: Option<Vec<f32>>, stride: usize, pad: [usize; 2]) -> Self {
+        let [out_channels, in_channels, kernel_h, kernel_w] = shape;
+        assert_eq!(weight.len(), shape.iter().product::<usize>(), "conv weight length");
+        assert!(bias.as_ref().is_none_or(|b| b.len() == out_channels), "conv bias length");
+        Self { out_channels, in_channels, kernel_h, kernel_w, stride, pad_h: pad[0], pad_w: pad[1], weight, bias }
+    }
+
+    /// The same convolution restricted to kernel rows `row0..row0 + rows` and columns
+    /// `col0..col0 + cols`, padding reduced to match: identical output wherever the dropped taps
+    /// only ever meet padding (the ConvLSTM on a 1×2 bottleneck, DESIGN.md §5).
+    pub fn cropped(&self, row0: usize, rows: usize, col0: usize, cols: usize) -> Self {
+        assert!(
+            row0 + rows <= self.kernel_h && col0 + cols <= self.kernel_w && row0 <= self.pad_h && col0 <= self.pad_w
+        );
+        let mut weight = Vec::with_capacity(self.out_channels * self.in_channels * rows * cols);
+        for oc_ic in 0..self.out_channels * self.in_channels {
+            let taps = &self.weight[oc_ic * self.kernel_h * self.kernel_w..][..self.kernel_h * self.kernel_w];
+            for ky in row0..row0 + rows {
+                weight.extend_from_slice(&taps[ky * self.kernel_w + col0..ky * self.kernel_w + col0 + cols]);
+            }
+        }
+        Self {
+            kernel_h: rows,
+            kernel_w: cols,
+            pad_h: self.pad_h - row0,
+            pad_w: self.pad_w - col0,
+            weight,
+            ..self.clone()
+        }
+    }
+
+    /// Output channels.
+    pub fn out_channels(&self) -> usize {
+        self.out_channels
+    }
+
+    /// Output rows and columns for an `h`×`w` input.
+    pub fn output_size(&self, h: usize, w: usize) -> (usize, usize) {
+        ((h + 2 * self.pad_h - self.kernel_h) / self.stride + 1, (w + 2 * self.pad_w - self.kernel_w) / self.stride + 1)
+    }
+
+    /// The convolution of `x`.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        assert_eq!(x.channels, self.in_channels, "conv input channels");
+        let (out_h, out_w) = self.output_size(x.height, x.width);
+        let offsets = |k: usize, pad: usize| (0..k).map(|t| t as isize - pad as isize).collect::<Vec<_>>();
+        let cols = im2col(
+            x,
+            self.stride,
+            &offsets(self.kernel_h, self.pad_h),
+            &offsets(self.kernel_w, self.pad_w),
+            out_h,
+            out_w,
+        );
+        let mut out = Tensor::zeros(self.out_channels, out_h, out_w);
+        let k = self.in_channels * self.kernel_h * self.kernel_w;
+        matmul(self.out_channels, out_h * out_w, k, &self.weight, &cols, &mut out.data);
+        if let Some(bias) = &self.bias {
+            let n = out.plane_len();
+            for (plane, b) in out.data.chunks_exact_mut(n).zip(bias) {
+                plane.iter_mut().for_each(|v| *v += b);
+            }
+        }
+        out
+    }
+}
+
+/// `ConvTranspose2d(k = 4, stride 2, padding 1, no bias)`: doubles the size. Run as four 2×2
+/// convolutions, one per output phase (row parity, column parity).
+#[derive(Debug, Clone)]
+pub struct ConvTranspose2d {
+    out_channels: usize,
+    in_channels: usize,
+    /// Per phase `2·py + px`: the `[out, in·2·2]` weight matrix of its 2×2 convolution.
+    phases: [Vec<f32>; 4],
+}
+
+/// For output parity 0 the taps are kernel rows 3 and 1 at input offsets −1 and 0; for parity 1
+/// rows 2 and 0 at offsets 0 and +1 (from `oy = 2·iy − 1 + ky`).
+const PHASE_TAPS: [[(usize, isize); 2]; 2] = [[(3, -1), (1, 0)], [(2, 0), (0, 1)]];
+
+impl ConvTranspose2d {
+    /// From PyTorch-layout weights `[in, out, 4, 4]`.
+    pub fn new(in_channels: usize, out_channels: usize, weight: &[f32]) -> Self {
+        assert_eq!(weight.len(), in_channels * out_channels * 16, "conv-transpose weight length");
+        let phase = |py: usize, px: usize| {
+            let mut m = Vec::with_capacity(out_channels * in_channels * 4);
+            for oc in 0..out_channels {
+                for ic in 0..in_channels {
+                    for &(ky, _) in &PHASE_TAPS[py] {
+                        for &(kx, _) in &PHASE_TAPS[px] {
+                            m.push(weight[((ic * out_channels + oc) * 4 + ky) * 4 + kx]);
+                        }
+                    }
+                }
+            }
+            m
+        };
+        Self { out_channels, in_channels, phases: [phase(0, 0), phase(0, 1), phase(1, 0), phase(1, 1)] }
+    }
+
+    /// The transposed convolution of `x`: `2h × 2w`.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        assert_eq!(x.channels, self.in_channels, "conv-transpose input channels");
+        let (h, w) = (x.height, x.width);
+        let mut out = Tensor::zeros(self.out_channels, 2 * h, 2 * w);
+        let mut phase_out = vec![0.0f32; self.out_channels * h * w];
+        for (py, taps_y) in PHASE_TAPS.iter().enumerate() {
+            for (px, taps_x) in PHASE_TAPS.iter().enumerate() {
+                let dy: Vec<isize> = taps_y.iter().map(|t| t.1).collect();
+                let dx: Vec<isize> = taps_x.iter().map(|t| t.1).collect();
+                let cols = im2col(x, 1, &dy, &dx, h, w);
+                matmul(
+                    self.out_channels,
+                    h * w,
+                    self.in_channels * 4,
+                    &self.phases[2 * py + px],
+                    &cols,
+                    &mut phase_out,
+                );
+                for oc in 0..self.out_channels {
+                    for iy in 0..h {
+                        let src = &phase_out[(oc * h + iy) * w..][..w];
+                        let row = &mut out.data[(oc * 2 * h + 2 * iy + py) * 2 * w..][..2 * w];
+                        for (ix, &v) in src.iter().enumerate() {
+                            row[2 * ix + px] = v;
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// The generator's output layer: `Upsample(×2, nearest) → ZeroPad(1, 0, 1, 0) → Conv2d(c → 1,
+/// k4, p1) + bias`, before tanh. Computed as one gemm of the 16 taps' channel sums on the
+/// low-resolution input, then a gather: the upsampled image repeats each input pixel 2×2.
+#[derive(Debug, Clone)]
+pub struct UpsampleConvOut {
+    in_channels: usize,
+    /// `[16 taps, in]`.
+    taps: Vec<f32>,
+    bias: f32,
+}
+
+impl UpsampleConvOut {
+    /// From PyTorch-layout weights `[1, in, 4, 4]` and the bias.
+    pub fn new(in_channels: usize, weight: &[f32], bias: f32) -> Self {
+        assert_eq!(weight.len(), in_channels * 16, "output conv weight length");
+        let mut taps = vec![0.0; 16 * in_channels];
+        for ic in 0..in_channels {
+            for t in 0..16 {
+                taps[t * in_channels + ic] = weight[ic * 16 + t];
+            }
+        }
+        Self { in_channels, taps, bias }
+    }
+
+    /// One channel at twice the input size.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        assert_eq!(x.channels, self.in_channels, "output conv input channels");
+        let (h, w) = (x.height, x.width);
+        let mut sums = vec![0.0f32; 16 * h * w];
+        matmul(16, h * w, self.in_channels, &self.taps, &x.data, &mut sums);
+        let (out_h, out_w) = (2 * h, 2 * w);
+        let mut out = Tensor::from_data(1, out_h, out_w, vec![self.bias; out_h * out_w]);
+        // Total padding before the conv: 1 (ZeroPad) + 1 (conv) on top/left, 0 + 1 bottom/right.
+        for ky in 0..4 {
+            for kx in 0..4 {
+                let plane = &sums[(ky * 4 + kx) * h * w..][..h * w];
+                for oy in 0..out_h {
+                    let uy = oy as isize + ky as isize - 2;
+                    if uy < 0 || uy >= out_h as isize {
+                        continue;
+                    }
+                    let src = &plane[(uy as usize / 2) * w..][..w];
+                    let row = &mut out.data[oy * out_w..][..out_w];
+                    let lo = 2usize.saturating_sub(kx);
+                    let hi = (out_w + 2 - kx).min(out_w);
+                    for (ox, v) in row.iter_mut().enumerate().take(hi).skip(lo) {
+                        *v += src[(ox + kx - 2) / 2];
+                    }
+                }
+            }
+        }
+        out
+    }
+}
+
+/// A fully connected layer, PyTorch layout `[out, in]`.
+#[derive(Debug, Clone)]
+pub struct Linear {
+    out_features: usize,
+    in_features: usize,
+    weight: Vec<f32>,
+    bias: Vec<f32>,
+}
+
+impl Linear {
+    /// From weights `[out, in]` and bias `[out]`.
+    pub fn new(out_features: usize, in_features: usize, weight: Vec<f32>, bias: Vec<f32>) -> Self {
+        assert!(weight.len() == out_features * in_features && bias.len() == out_features, "linear sizes");
+        Self { out_features, in_features, weight, bias }
+    }
+
+    /// `W·x + b`.
+    pub fn forward(&self, x: &[f32]) -> Vec<f32> {
+        assert_eq!(x.len(), self.in_features, "linear input length");
+        let mut out = vec![0.0; self.out_features];
+        matmul(self.out_features, 1, self.in_features, &self.weight, x, &mut out);
+        out.iter_mut().zip(&self.bias).for_each(|(v, b)| *v += b);
+        out
+    }
+}
+
+/// Logistic sigmoid.
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    fn random(rng: &mut ChaCha8Rng, n: usize) -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+    }
+
+    /// The convolution straight from its definition.
+    fn conv_direct(x: &Tensor, w: &[f32], shape: [usize; 4], stride: usize, pad: usize) -> Tensor {
+        let [oc_n, ic_n, kh, kw] = shape;
+        let out_h = (x.height + 2 * pad - kh) / stride + 1;
+        let out_w = (x.width + 2 * pad - kw) / stride + 1;
+        let mut out = Tensor::zeros(oc_n, out_h, out_w);
+        for oc in 0..oc_n {
+            for oy in 0..out_h {
+                for ox in 0..out_w {
+                    let mut acc = 0.0;
+                    for ic in 0..ic_n {
+                        for ky in 0..kh {
+                            for kx in 0..kw {
+                                let iy = (oy * stride + ky) as isize - pad as isize;
+                                let ix = (ox * stride + kx) as isize - pad as isize;
+                                if iy >= 0 && ix >= 0 && (iy as usize) < x.height && (ix as usize) < x.width {
+                                    acc += w[((oc * ic_n + ic) * kh + ky) * kw + kx]
+                                        * x.data[(ic * x.height + iy as usize) * x.width + ix as usize];
+                                }
+                            }
+                        }
+                    }
+                    out.data[(oc * out_h + oy) * out_w + ox] = acc;
+                }
+            }
+        }
+        out
+    }
+
+    fn assert_close(a: &[f32], b: &[f32]) {
+        assert_eq!(a.len(), b.len());
+        let worst = a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max);
+        assert!(worst < 1e-4, "max difference {worst}");
+    }
+
+    #[test]
+    fn gemm_convolution_matches_the_definition_for_strided_and_same_padding() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        for (shape, stride, pad, h, w) in
+            [([5, 3, 4, 4], 2, 1, 8, 12), ([4, 2, 3, 3], 1, 1, 5, 7), ([3, 2, 5, 5], 2, 0, 13, 11)]
+        {
+            let x = Tensor::from_data(shape[1], h, w, random(&mut rng, shape[1] * h * w));
+            let weight = random(&mut rng, shape.iter().product());
+            let conv = Conv2d::new(shape, weight.clone(), None, stride, [pad, pad]);
+            assert_close(&conv.forward(&x).data, &conv_direct(&x, &weight, shape, stride, pad).data);
+        }
+    }
+
+    #[test]
+    fn cropped_kernel_gives_the_same_output_on_a_one_by_two_input() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let shape = [6, 4, 5, 5];
+        let conv = Conv2d::new(shape, random(&mut rng, shape.iter().product()), Some(random(&mut rng, 6)), 1, [2, 2]);
+        let x = Tensor::from_data(4, 1, 2, random(&mut rng, 8));
+        let (r0, rows, c0, cols) = super::super::config::reachable_taps(5, 1, 2);
+        assert_close(&conv.cropped(r0, rows, c0, cols).forward(&x).data, &conv.forward(&x).data);
+    }
+
+    /// ConvTranspose2d(k4, s2, p1) from its definition: every input pixel scatters its kernel.
+    fn conv_transpose_direct(x: &Tensor, w: &[f32], oc_n: usize) -> Tensor {
+        let (h, wd) = (x.height, x.width);
+        let mut out = Tensor::zeros(oc_n, 2 * h, 2 * wd);
+        for ic in 0..x.channels {
+            for iy in 0..h {
+                for ix in 0..wd {
+                    let v = x.data[(ic * h + iy) * wd + ix];
+                    for oc in 0..oc_n {
+                        for ky in 0..4 {
+                            for kx in 0..4 {
+                                let oy = (2 * iy + ky) as isize - 1;
+                                let ox = (2 * ix + kx) as isize - 1;
+                                if oy >= 0 && ox >= 0 && (oy as usize) < 2 * h && (ox as usize) < 2 * wd {
+                                    out.data[(oc * 2 * h + oy as usize) * 2 * wd + ox as usize] +=
+                                        v * w[((ic * oc_n + oc) * 4 + ky) * 4 + kx];
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn per_phase_transposed_convolution_matches_the_scatter_definition() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (ic, oc, h, w) = (3, 5, 3, 4);
+        let x = Tensor::from_data(ic, h, w, random(&mut rng, ic * h * w));
+        let weight = random(&mut rng, ic * oc * 16);
+        let fast = ConvTranspose2d::new(ic, oc, &weight).forward(&x);
+        assert_close(&fast.data, &conv_transpose_direct(&x, &weight, oc).data);
+    }
+
+    #[test]
+    fn output_layer_matches_upsample_pad_then_convolve() {
+        let mut rng = ChaCha8Rng::seed_from_u64(4);
+        let (ic, h, w) = (3, 4, 6);
+        let x = Tensor::from_data(ic, h, w, random(&mut rng, ic * h * w));
+        let weight = random(&mut rng, ic * 16);
+        // Upsample ×2 and zero-pad one row on top and one column on the left, then conv k4 p1.
+        let mut padded = Tensor::zeros(ic, 2 * h + 1, 2 * w + 1);
+        for c in 0..ic {
+            for y in 0..2 * h {
+                for xx in 0..2 * w {
+                    padded.data[(c * (2 * h + 1) + y + 1) * (2 * w + 1) + xx + 1] =
+                        x.data[(c * h + y / 2) * w + xx / 2];
+                }
+            }
+        }
+        let mut direct = conv_direct(&padded, &weight, [1, ic, 4, 4], 1, 1);
+        direct.data.iter_mut().for_each(|v| *v += 0.25);
+        let fast = UpsampleConvOut::new(ic, &weight, 0.25).forward(&x);
+        assert_eq!((fast.height, fast.width), (direct.height, direct.width));
+        assert_close(&fast.data, &direct.data);
+    }
+
+    #[test]
+    fn instance_norm_gives_zero_mean_unit_variance_per_channel() {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut x = Tensor::from_data(2, 3, 5, random(&mut rng, 30).iter().map(|v| v * 4.0 + 3.0).collect());
+        x.instance_norm();
+        for c in 0..2 {
+            let p = x.plane(c);
+            let mean: f32 = p.iter().sum::<f32>() / 15.0;
+            let var: f32 = p.iter().map(|v| (v - mean).powi(2)).sum::<f32>() / 15.0;
+            assert!(mean.abs() < 1e-5 && (var - 1.0).abs() < 1e-3, "mean {mean} var {var}");
+        }
+    }
+}

@@ -1,0 +1,148 @@
+//! Streaming prediction along a drive, as the GUI runs it (DESIGN.md §5): each frame's encoder
+//! output is computed once and cached; the ConvLSTM reruns from zero over the last k cached
+//! bottlenecks and the last one is decoded, identical to the training window [t − k + 1, t].
+//! Near the start of a drive the window is shorter (frames before 0 do not exist).
+
+use std::collections::VecDeque;
+
+use super::e2e::{Command, E2eNet};
+use super::generator::{Encoded, Generator};
+use super::ops::Tensor;
+
+/// Per-frame values of the last `window` frames, keyed by frame index.
+#[derive(Debug, Clone)]
+pub struct FrameCache<T> {
+    window: usize,
+    entries: VecDeque<(usize, T)>,
+}
+
+impl<T> FrameCache<T> {
+    /// An empty cache for windows of `window` frames (at least 1).
+    pub fn new(window: usize) -> Self {
+        Self { window: window.max(1), entries: VecDeque::new() }
+    }
+
+    /// The window ending at frame `t`: `max(0, t − k + 1) ..= t`.
+    pub fn window_of(&self, t: usize) -> std::ops::RangeInclusive<usize> {
+        t.saturating_sub(self.window - 1)..=t
+    }
+
+    /// Values of the window ending at `t`, oldest first; computes the missing ones with `make`
+    /// and forgets those outside the window.
+    pub fn fill<E>(&mut self, t: usize, mut make: impl FnMut(usize) -> Result<T, E>) -> Result<Vec<&T>, E> {
+        let window = self.window_of(t);
+        self.entries.retain(|(f, _)| window.contains(f));
+        for frame in window.clone() {
+            if !self.entries.iter().any(|(f, _)| *f == frame) {
+                let value = make(frame)?;
+                self.entries.push_back((frame, value));
+            }
+        }
+        self.entries.make_contiguous().sort_by_key(|(f, _)| *f);
+        Ok(self.entries.iter().map(|(_, v)| v).collect())
+    }
+
+    /// Frames currently cached.
+    pub fn len(&self) -> usize {
+        self.entries.len()
+    }
+
+    /// Whether nothing is cached.
+    pub fn is_empty(&self) -> bool {
+        self.entries.is_empty()
+    }
+
+    /// Forgets everything (new drive, new weights, new route).
+    pub fn clear(&mut self) {
+        self.entries.clear();
+    }
+}
+
+/// The generator along a drive, dropout off (the GUI's stable display).
+#[derive(Debug, Clone)]
+pub struct StreamingGenerator {
+    generator: Generator,
+    cache: FrameCache<Encoded>,
+}
+
+impl StreamingGenerator {
+    /// Streams `generator`.
+    pub fn new(generator: Generator) -> Self {
+        let window = generator.window();
+        Self { generator, cache: FrameCache::new(window) }
+    }
+
+    /// The network.
+    pub fn generator(&self) -> &Generator {
+        &self.generator
+    }
+
+    /// The intention probability of frame `t`; `input_of(f)` gives frame f's input tensor.
+    pub fn predict<E>(&mut self, t: usize, mut input_of: impl FnMut(usize) -> Result<Tensor, E>) -> Result<Tensor, E> {
+        let generator = &self.generator;
+        let window = self.cache.fill(t, |f| Ok(generator.encode(&input_of(f)?, None)))?;
+        let bottleneck = generator.temporal_bottleneck(&window);
+        Ok(generator.decode(window.last().expect("the window holds t"), &bottleneck, None))
+    }
+
+    /// Forgets the cached encodings (their inputs changed).
+    pub fn clear(&mut self) {
+        self.cache.clear();
+    }
+}
+
+/// The e2e baseline along a drive.
+#[derive(Debug, Clone)]
+pub struct StreamingE2e {
+    net: E2eNet,
+    cache: FrameCache<Vec<f32>>,
+}
+
+impl StreamingE2e {
+    /// Streams `net`.
+    pub fn new(net: E2eNet) -> Self {
+        let window = net.config().frames;
+        Self { net, cache: FrameCache::new(window) }
+    }
+
+    /// The command of frame `t`; `input_of(f)` gives frame f's (camera, route) planes.
+    pub fn predict<E>(
+        &mut self,
+        t: usize,
+        mut input_of: impl FnMut(usize) -> Result<(Tensor, Tensor), E>,
+    ) -> Result<Command, E> {
+        let net = &self.net;
+        let window = self.cache.fill(t, |f| {
+            let (camera, route) = input_of(f)?;
+            Ok(net.features(&camera, &route))
+        })?;
+        let window: Vec<Vec<f32>> = window.into_iter().cloned().collect();
+        Ok(net.command(&window))
+    }
+
+    /// Forgets the cached features.
+    pub fn clear(&mut self) {
+        self.cache.clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cache_computes_each_frame_once_and_keeps_only_the_window() {
+        let mut cache = FrameCache::new(4);
+        let made = std::cell::RefCell::new(Vec::new());
+        let mut make = |f: usize| -> Result<usize, ()> {
+            made.borrow_mut().push(f);
+            Ok(f * 10)
+        };
+        assert_eq!(cache.fill(1, &mut make).unwrap(), [&0, &10], "a short window at the start");
+        assert_eq!(cache.fill(5, &mut make).unwrap(), [&20, &30, &40, &50]);
+        assert_eq!(cache.fill(6, &mut make).unwrap(), [&30, &40, &50, &60]);
+        assert_eq!(*made.borrow(), [0, 1, 2, 3, 4, 5, 6], "no frame computed twice");
+        assert_eq!(cache.fill(4, &mut make).unwrap(), [&10, &20, &30, &40], "stepping back refills");
+        assert_eq!(cache.len(), 4);
+    }
+}

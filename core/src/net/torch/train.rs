@@ -1,0 +1,407 @@
+//! Training (paper §Training, DESIGN.md §5): cgan_basic and pix2pix with one D step then one G
+//! step per batch (cGAN loss, least-squares by default, + λ·L1); cgan_lstm fine-tuned from a
+//! basic run with the encoder frozen, the loss summed over the k steps; the e2e baseline by
+//! regression of (v, ω). Seeded: the same seed, data and config give the same weights.
+
+use std::collections::BTreeMap;
+
+use rand::SeedableRng;
+use rand::seq::SliceRandom;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::{Device, Kind, Reduction, Tensor, nn};
+
+use super::adam::{Adam, AdamConfig};
+use super::models::{Discriminator, TorchGenerator};
+use super::{TorchNet, export, import, prefix_of};
+use crate::dataset::Sample;
+use crate::net::data::TrainingSet;
+use crate::net::e2e::{SPEED_SCALE_MPS, YAW_RATE_SCALE_RAD_S};
+use crate::net::{ModelKind, NetConfig, NetError, Weights};
+
+/// The adversarial term's form.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum GanLoss {
+    /// Least-squares GAN (the authors' code; the default).
+    LeastSquares,
+    /// The paper's log form (binary cross-entropy on logits).
+    Vanilla,
+}
+
+/// How one run trains.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainConfig {
+    /// Which network.
+    pub model: ModelKind,
+    /// Epochs (passes over the training samples).
+    pub epochs: usize,
+    /// Samples per batch.
+    pub batch_size: usize,
+    /// Adam learning rate (G and D alike for the GANs).
+    pub lr: f64,
+    /// Weight of the L1 term (λ = 100).
+    pub lambda_l1: f64,
+    /// Adversarial loss form.
+    pub gan_loss: GanLoss,
+    /// Seed of the shuffling, the init and the dropout masks.
+    pub seed: u64,
+    /// Stop each epoch after this many batches (tiny runs, CI).
+    pub max_batches_per_epoch: Option<usize>,
+    /// libtorch threads.
+    pub threads: usize,
+}
+
+impl TrainConfig {
+    /// The paper's setting for `model`: Adam 2e-4 (1e-4 for the lstm fine-tune, 1e-3 for e2e,
+    /// tuned), batch 12 (3 sequences of 4 frames for lstm and e2e), λ = 100, least squares.
+    pub fn defaults(model: ModelKind) -> Self {
+        let (lr, batch_size) = match model {
+            ModelKind::Basic | ModelKind::Pix2pix => (2e-4, 12),
+            ModelKind::Lstm => (1e-4, 3),
+            ModelKind::E2e => (1e-3, 12),
+        };
+        Self {
+            model,
+            epochs: 10,
+            batch_size,
+            lr,
+            lambda_l1: 100.0,
+            gan_loss: GanLoss::LeastSquares,
+            seed: 1,
+            max_batches_per_epoch: None,
+            threads: 2,
+        }
+    }
+
+    fn validate(&self) -> Result<(), NetError> {
+        if self.batch_size == 0 || self.epochs == 0 || self.threads == 0 || self.lr <= 0.0 || self.lambda_l1 < 0.0 {
+            return Err(NetError::Config(format!("train config: {self:?} has a zero or negative value")));
+        }
+        Ok(())
+    }
+}
+
+/// Losses of one batch.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct StepLosses {
+    /// Discriminator loss (GANs).
+    pub d: f64,
+    /// Generator's adversarial term (GANs).
+    pub g_gan: f64,
+    /// L1 term, summed over the steps of a sequence (GANs).
+    pub l1: f64,
+    /// Mean squared error of the scaled (v, ω) (e2e).
+    pub command: f64,
+}
+
+/// Metadata keys of a checkpoint.
+const EPOCH_KEY: &str = "deepgoal.train.epochs_done";
+const STEP_KEY: &str = "deepgoal.train.batches_done";
+const CONFIG_KEY: &str = "deepgoal.train.config";
+
+/// A training run in memory.
+pub struct Trainer {
+    config: TrainConfig,
+    net_config: NetConfig,
+    net_vs: nn::VarStore,
+    net: TorchNet,
+    critic: Option<(nn::VarStore, Discriminator, Adam)>,
+    optimizer: Adam,
+    frozen_encoder: bool,
+    /// Epochs completed.
+    pub epochs_done: usize,
+    /// Batches completed over all epochs.
+    pub batches_done: usize,
+}
+
+impl std::fmt::Debug for Trainer {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer").field("config", &self.config).field("epochs_done", &self.epochs_done).finish()
+    }
+}
+
+impl Trainer {
+    /// A fresh run. cgan_lstm needs `init`: a basic run's weights or checkpoint, whose encoder
+    /// it freezes (the discriminator too, when the file has one).
+    pub fn new(config: TrainConfig, net_config: NetConfig, init: Option<&Weights>) -> Result<Self, NetError> {
+        config.validate()?;
+        tch::set_num_threads(config.threads as i32);
+        tch::manual_seed(config.seed as i64);
+        let net_vs = nn::VarStore::new(Device::Cpu);
+        let net = TorchNet::new(&net_vs, config.model, &net_config)?;
+        let critic_vs = nn::VarStore::new(Device::Cpu);
+        let critic = match config.model {
+            ModelKind::E2e => None,
+            kind => Some(Discriminator::new(&(critic_vs.root() / "d"), 1 + kind.input_channels(), &net_config)),
+        };
+        let frozen_encoder = config.model == ModelKind::Lstm;
+        match (config.model, init) {
+            (ModelKind::Lstm, None) => {
+                return Err(NetError::Config("cgan_lstm fine-tunes a basic run: give its weights (--init)".into()));
+            }
+            (_, Some(init)) => {
+                if init.config.depth != net_config.depth || init.config.base_width != net_config.base_width {
+                    return Err(NetError::Weights {
+                        origin: init.origin.clone(),
+                        message: "config differs from the run's".into(),
+                    });
+                }
+                import(&net_vs, init, prefix_of(config.model), &["g.lstm."])?;
+                if init.has("d.out.weight") {
+                    import(&critic_vs, init, "d.", &[])?;
+                }
+            }
+            (_, None) => {}
+        }
+        if frozen_encoder {
+            for (name, t) in net_vs.variables() {
+                if name.starts_with("g.enc.") {
+                    let _ = t.set_requires_grad(false);
+                }
+            }
+        }
+        let adam = |vs: &nn::VarStore| match config.model {
+            ModelKind::E2e => Adam::new(vs, AdamConfig { lr: config.lr, beta1: 0.9, beta2: 0.999, eps: 1e-8 }),
+            _ => Adam::new(vs, AdamConfig::gan(config.lr)),
+        };
+        let optimizer = adam(&net_vs);
+        let critic = critic.map(|d| {
+            let opt = adam(&critic_vs);
+            (critic_vs, d, opt)
+        });
+        Ok(Self { config, net_config, net_vs, net, critic, optimizer, frozen_encoder, epochs_done: 0, batches_done: 0 })
+    }
+
+    /// Continues the run a checkpoint describes.
+    pub fn resume(checkpoint: &Weights) -> Result<Self, NetError> {
+        let fail = |message: String| NetError::Weights { origin: checkpoint.origin.clone(), message };
+        let text =
+            checkpoint.extra.get(CONFIG_KEY).ok_or_else(|| fail(format!("no '{CONFIG_KEY}': not a checkpoint")))?;
+        let config: TrainConfig = toml::from_str(text).map_err(|e| fail(e.to_string()))?;
+        let number = |key: &str| -> Result<usize, NetError> {
+            checkpoint.extra.get(key).and_then(|v| v.parse().ok()).ok_or_else(|| fail(format!("no number '{key}'")))
+        };
+        let (epochs, batches) = (number(EPOCH_KEY)?, number(STEP_KEY)?);
+        let init = if config.model == ModelKind::Lstm { Some(checkpoint) } else { None };
+        let mut trainer = Self::new(config, checkpoint.config.clone(), init)?;
+        import(&trainer.net_vs, checkpoint, prefix_of(trainer.config.model), &[])?;
+        trainer.optimizer.restore(checkpoint, "adam.net.", batches as i64)?;
+        if let Some((vs, _, opt)) = &mut trainer.critic {
+            import(vs, checkpoint, "d.", &[])?;
+            opt.restore(checkpoint, "adam.d.", batches as i64)?;
+        }
+        trainer.epochs_done = epochs;
+        trainer.batches_done = batches;
+        Ok(trainer)
+    }
+
+    /// The run's settings.
+    pub fn config(&self) -> &TrainConfig {
+        &self.config
+    }
+
+    /// The network's settings.
+    pub fn net_config(&self) -> &NetConfig {
+        &self.net_config
+    }
+
+    /// The samples an epoch can train on (e2e needs a demonstrated command at the last frame).
+    pub fn usable<'a>(&self, data: &'a TrainingSet) -> Vec<&'a Sample> {
+        data.samples
+            .iter()
+            .filter(|s| self.config.model != ModelKind::E2e || data.frame(s.drive, s.frame).command.is_some())
+            .collect()
+    }
+
+    /// Batches one epoch will run.
+    pub fn batches_per_epoch(&self, data: &TrainingSet) -> usize {
+        let n = self.usable(data).len() / self.config.batch_size;
+        self.config.max_batches_per_epoch.map_or(n, |m| n.min(m))
+    }
+
+    /// Trains one epoch; `on_batch` sees each batch's losses. Shuffling is seeded by the
+    /// run's seed and the epoch, dropout by the seed and the batch count.
+    pub fn train_epoch(
+        &mut self,
+        data: &TrainingSet,
+        mut on_batch: impl FnMut(&StepLosses),
+    ) -> Result<StepLosses, NetError> {
+        let mut order = self.usable(data);
+        if order.len() < self.config.batch_size {
+            return Err(NetError::Dataset {
+                path: data.dir.clone(),
+                message: format!("{} usable samples, fewer than one batch of {}", order.len(), self.config.batch_size),
+            });
+        }
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(self.config.seed ^ (self.epochs_done as u64).wrapping_mul(0x9e37_79b9_7f4a_7c15));
+        order.shuffle(&mut rng);
+        let batches = self.batches_per_epoch(data);
+        let mut sum = StepLosses::default();
+        for chunk in order.chunks_exact(self.config.batch_size).take(batches) {
+            tch::manual_seed((self.config.seed as i64).wrapping_add(1 + self.batches_done as i64));
+            let losses = self.train_batch(data, chunk);
+            on_batch(&losses);
+            sum.d += losses.d;
+            sum.g_gan += losses.g_gan;
+            sum.l1 += losses.l1;
+            sum.command += losses.command;
+            self.batches_done += 1;
+        }
+        self.epochs_done += 1;
+        let n = batches.max(1) as f64;
+        Ok(StepLosses { d: sum.d / n, g_gan: sum.g_gan / n, l1: sum.l1 / n, command: sum.command / n })
+    }
+
+    fn train_batch(&mut self, data: &TrainingSet, batch: &[&Sample]) -> StepLosses {
+        let sequential = self.config.model.is_sequential();
+        let camera = batch_planes(data, batch, sequential, Plane::Camera);
+        match (&self.net, &mut self.critic) {
+            (TorchNet::E2e(net), _) => {
+                let route = batch_planes(data, batch, sequential, Plane::Route);
+                let targets: Vec<f32> = batch
+                    .iter()
+                    .flat_map(|s| {
+                        let [v, omega] = data.frame(s.drive, s.frame).command.expect("usable samples have a command");
+                        [v / SPEED_SCALE_MPS, omega / YAW_RATE_SCALE_RAD_S]
+                    })
+                    .collect();
+                let target = Tensor::from_slice(&targets).view([batch.len() as i64, 2]);
+                let loss = net.forward(&camera, &route).mse_loss(&target, Reduction::Mean);
+                self.optimizer.zero_grad();
+                loss.backward();
+                self.optimizer.step();
+                StepLosses { command: loss.double_value(&[]), ..Default::default() }
+            }
+            (TorchNet::Generator(generator), Some((_, critic, critic_opt))) => {
+                let input = if generator.kind.input_channels() == 6 {
+                    Tensor::cat(&[camera, batch_planes(data, batch, sequential, Plane::Route)], 2)
+                } else {
+                    camera
+                };
+                let real = batch_planes(data, batch, sequential, Plane::Target);
+                gan_step(
+                    generator,
+                    critic,
+                    critic_opt,
+                    &mut self.optimizer,
+                    &self.config,
+                    &input,
+                    &real,
+                    self.frozen_encoder,
+                )
+            }
+            (TorchNet::Generator(_), None) => unreachable!("GANs have a critic"),
+        }
+    }
+
+    /// The network alone, as the weight file the engines load; `extra` goes into its metadata.
+    pub fn weights(&self, extra: BTreeMap<String, String>) -> Weights {
+        TorchNet::weights(&self.net_vs, self.config.model, &self.net_config, extra)
+    }
+
+    /// Everything a resume needs: both networks, both optimizers' moments, the counters.
+    pub fn checkpoint(&self) -> Weights {
+        let mut tensors = export(&self.net_vs, prefix_of(self.config.model));
+        tensors.extend(self.optimizer.state("adam.net."));
+        if let Some((vs, _, opt)) = &self.critic {
+            tensors.extend(export(vs, "d."));
+            tensors.extend(opt.state("adam.d."));
+        }
+        let extra = BTreeMap::from([
+            (EPOCH_KEY.to_string(), self.epochs_done.to_string()),
+            (STEP_KEY.to_string(), self.batches_done.to_string()),
+            (CONFIG_KEY.to_string(), toml::to_string(&self.config).expect("a TrainConfig serializes")),
+        ]);
+        Weights::new(self.config.model, self.net_config.clone(), tensors, extra)
+    }
+
+    /// The generator's output probability in [0, 1] for `[b, t, c, H, W]` inputs, dropout off
+    /// (sample predictions during training).
+    pub fn predict(&self, input: &Tensor) -> Option<Tensor> {
+        match &self.net {
+            TorchNet::Generator(g) => Some(tch::no_grad(|| (g.forward_sequence(input, false, false) + 1.0) * 0.5)),
+            TorchNet::E2e(_) => None,
+        }
+    }
+}
+
+/// Which bytes of a frame a batch tensor holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Plane {
+    /// Camera RGB.
+    Camera,
+    /// Route image RGB.
+    Route,
+    /// Intention target.
+    Target,
+}
+
+/// `[b, t, c, H, W]` in [−1, 1] for a batch: t = k for sequential models, else 1 (the last frame).
+pub fn batch_planes(data: &TrainingSet, batch: &[&Sample], sequential: bool, plane: Plane) -> Tensor {
+    let (h, w) = (data.height as i64, data.width as i64);
+    let channels = if plane == Plane::Target { 1 } else { 3 };
+    let mut values = Vec::new();
+    let mut t = 0;
+    for s in batch {
+        let frames = if sequential { &s.frames[..] } else { &s.frames[s.frames.len() - 1..] };
+        t = frames.len() as i64;
+        for &f in frames {
+            let frame = data.frame(s.drive, f);
+            let bytes = match plane {
+                Plane::Camera => &frame.camera,
+                Plane::Route => &frame.route,
+                Plane::Target => &frame.target,
+            };
+            values.extend(bytes.iter().map(|&v| f32::from(v) / 127.5 - 1.0));
+        }
+    }
+    Tensor::from_slice(&values).view([batch.len() as i64, t, channels, h, w])
+}
+
+fn adversarial(logits: &Tensor, real: bool, form: GanLoss) -> Tensor {
+    let target = if real { logits.ones_like() } else { logits.zeros_like() };
+    match form {
+        GanLoss::LeastSquares => logits.mse_loss(&target, Reduction::Mean),
+        GanLoss::Vanilla => logits.binary_cross_entropy_with_logits::<Tensor>(&target, None, None, Reduction::Mean),
+    }
+}
+
+/// One D step then one G step on a batch of `[b, t, c, H, W]` inputs and `[b, t, 1, H, W]`
+/// targets (in [−1, 1]).
+#[allow(clippy::too_many_arguments)]
+fn gan_step(
+    generator: &TorchGenerator,
+    critic: &Discriminator,
+    critic_opt: &mut Adam,
+    g_opt: &mut Adam,
+    config: &TrainConfig,
+    input: &Tensor,
+    real: &Tensor,
+    frozen_encoder: bool,
+) -> StepLosses {
+    let s = input.size();
+    let frames = s[0] * s[1];
+    let condition = input.view([frames, s[2], s[3], s[4]]);
+    let fake = generator.forward_sequence(input, true, frozen_encoder);
+    let fake_frames = fake.view([frames, 1, s[3], s[4]]);
+    let real_frames = real.view([frames, 1, s[3], s[4]]);
+
+    let d_real = critic.forward(&Tensor::cat(&[&real_frames, &condition], 1));
+    let d_fake = critic.forward(&Tensor::cat(&[&fake_frames.detach(), &condition], 1));
+    let d_loss = (adversarial(&d_real, true, config.gan_loss) + adversarial(&d_fake, false, config.gan_loss)) * 0.5;
+    critic_opt.zero_grad();
+    d_loss.backward();
+    critic_opt.step();
+
+    let g_gan = adversarial(&critic.forward(&Tensor::cat(&[&fake_frames, &condition], 1)), true, config.gan_loss);
+    // L1 per step (mean over batch and pixels), summed over the k steps (DESIGN.md §5).
+    let l1 = (&fake - real).abs().mean_dim([0i64, 2, 3, 4].as_slice(), false, Kind::Float).sum(Kind::Float);
+    let g_loss = &g_gan + &l1 * config.lambda_l1;
+    g_opt.zero_grad();
+    g_loss.backward();
+    g_opt.step();
+    StepLosses { d: d_loss.double_value(&[]), g_gan: g_gan.double_value(&[]), l1: l1.double_value(&[]), command: 0.0 }
+}
