@@ -21,6 +21,13 @@ fn collect(dir: &Path, root: &Path, out: &mut Vec<(String, PathBuf)>) {
 }
 
 fn main() {
+    // With `train`, an rpath to the libtorch torch-sys linked (../shared/notes/libtorch.md).
+    println!("cargo:rerun-if-env-changed=LIBTORCH");
+    if std::env::var_os("CARGO_FEATURE_TRAIN").is_some()
+        && let Some(libtorch) = std::env::var_os("LIBTORCH")
+    {
+        println!("cargo:rustc-link-arg=-Wl,-rpath,{}", Path::new(&libtorch).join("lib").display());
+    }
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
     let demo = manifest.join("../assets/demo");
     println!("cargo:rerun-if-changed={}", demo.display());

@@ -2,8 +2,11 @@
 
 mod align;
 mod contact_sheet;
+mod predict;
 mod prepare;
 mod simulate;
+#[cfg(feature = "train")]
+mod train;
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
@@ -30,6 +33,11 @@ pub enum Command {
     Align(align::AlignArgs),
     /// Prepare a training dataset: route images, labels and k-frame sequences.
     Prepare(prepare::PrepareArgs),
+    /// Train a network on a prepared dataset (built with --features train).
+    #[cfg(feature = "train")]
+    Train(train::TrainArgs),
+    /// Run a weight file along a drive: intention masks, or e2e commands.
+    Predict(predict::PredictArgs),
 }
 
 /// Runs one subcommand.
@@ -39,5 +47,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::ContactSheet(args) => contact_sheet::run(&args),
         Command::Align(args) => align::run(&args),
         Command::Prepare(args) => prepare::run(&args),
+        #[cfg(feature = "train")]
+        Command::Train(args) => train::run(&args),
+        Command::Predict(args) => predict::run(&args),
     }
 }

@@ -13,12 +13,9 @@ use deepgoal_core::dataset::{
 };
 use deepgoal_core::drive::Drive;
 use deepgoal_core::fsio::write_atomic;
-use deepgoal_core::geometry::Pose2;
 use deepgoal_core::label::{LabelConfig, LabelMap};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
-use deepgoal_core::route::local::{
-    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window,
-};
+use deepgoal_core::route::local::{LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, frame_route_image};
 use image::ImageFormat;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -129,12 +126,6 @@ fn png_bytes(write: impl FnOnce(&mut Cursor<Vec<u8>>) -> image::ImageResult<()>)
     let mut cursor = Cursor::new(Vec::new());
     write(&mut cursor)?;
     Ok(cursor.into_inner())
-}
-
-/// The planar pose of frame `i`.
-fn planar(drive: &Drive, i: usize) -> Pose2 {
-    let p = &drive.poses()[i].pose;
-    Pose2::new(p.x_m, p.y_m, p.yaw_rad)
 }
 
 /// The label of frame `i`: a corrected one from the drive when there is one, else generated.
@@ -249,13 +240,7 @@ fn prepare_into(
         .map(|&(d, f)| -> anyhow::Result<bool> {
             let (drive, alignment) = &opened[d];
             let offset = frame_offset(args.offset_level, yaw_sigma_rad, config.seed, d, f);
-            let piece = route_window(
-                &alignment.route_m,
-                alignment.frame_route_index[f],
-                route_config.route_behind_m,
-                route_config.route_ahead_m,
-            );
-            let route_image = render_local_route(roads, piece, &planar(drive, f), &offset, route_config)?;
+            let route_image = frame_route_image(roads, alignment, drive, f, &offset, route_config)?;
             let (label, was_corrected) = frame_label(drive, f, label_config)?;
             let route_png = png_bytes(|c| route_image.write_to(c, ImageFormat::Png))?;
             let label_png = png_bytes(|c| label.ids().write_to(c, ImageFormat::Png))?;

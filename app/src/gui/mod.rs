@@ -5,7 +5,7 @@ use anyhow::Context;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::label::{LabelConfig, label_frame};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route, route_window};
+use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image};
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::mpsc::{Receiver, Sender, channel};
@@ -46,11 +46,8 @@ fn draw(drive: &Drive, alignment: Option<&DriveAlignment>, job: Job) -> Result<e
     let route = match (job.route, alignment) {
         (true, Some(a)) => {
             let config = LocalRouteConfig::default();
-            let piece =
-                route_window(&a.route_m, a.frame_route_index[job.frame], config.route_behind_m, config.route_ahead_m);
-            let pose = drive.poses()[job.frame].pose.to_pose2();
             Some(
-                render_local_route(&RoadLayer::empty(), piece, &pose, &RouteOffset::default(), &config)
+                frame_route_image(&RoadLayer::empty(), a, drive, job.frame, &RouteOffset::default(), &config)
                     .map_err(|e| e.to_string())?,
             )
         }

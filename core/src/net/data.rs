@@ -82,9 +82,16 @@ fn read_frame(dir: &Path, drive: &Drive, d: usize, f: usize, config: &NetConfig)
 }
 
 impl TrainingSet {
-    /// Loads the samples of `split` (at most `limit`, evenly spread, when given) and their
-    /// frames, resized to `config`'s input size.
-    pub fn load(dir: &Path, config: &NetConfig, split: Split, limit: Option<usize>) -> Result<Self, NetError> {
+    /// Loads the samples of `split` (at most `limit`, evenly spread, when given) and the frames
+    /// they read (all k with `whole_windows`, else only each sample's last), resized to
+    /// `config`'s input size.
+    pub fn load(
+        dir: &Path,
+        config: &NetConfig,
+        split: Split,
+        limit: Option<usize>,
+        whole_windows: bool,
+    ) -> Result<Self, NetError> {
         let index_path = dir.join(layout::DATASET_TOML);
         let text = std::fs::read_to_string(&index_path).map_err(|e| dataset_error(&index_path, e))?;
         let index: DatasetIndex = toml::from_str(&text).map_err(|e| dataset_error(&index_path, e))?;
@@ -110,8 +117,11 @@ impl TrainingSet {
                 ),
             ));
         }
-        let mut needed: Vec<(usize, usize)> =
-            samples.iter().flat_map(|s| s.frames.iter().map(|&f| (s.drive, f))).collect();
+        let mut needed: Vec<(usize, usize)> = if whole_windows {
+            samples.iter().flat_map(|s| s.frames.iter().map(|&f| (s.drive, f))).collect()
+        } else {
+            samples.iter().map(|s| (s.drive, s.frame)).collect()
+        };
         needed.sort_unstable();
         needed.dedup();
         let mut drives = HashMap::new();

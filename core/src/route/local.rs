@@ -392,6 +392,26 @@ fn distance_to_segment(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -> f64 {
     (p - (a + ab * t)).norm()
 }
 
+/// The route image of frame `frame` of an aligned drive: the window of the aligned route
+/// around the frame's route index, drawn around the frame's pose (what `prepare`, `predict` and
+/// the GUI all show the network).
+pub fn frame_route_image(
+    roads: &RoadLayer,
+    alignment: &super::align::DriveAlignment,
+    drive: &crate::drive::Drive,
+    frame: usize,
+    offset: &RouteOffset,
+    config: &LocalRouteConfig,
+) -> Result<RgbImage, LocalRouteError> {
+    let piece = route_window(
+        &alignment.route_m,
+        alignment.frame_route_index[frame],
+        config.route_behind_m,
+        config.route_ahead_m,
+    );
+    render_local_route(roads, piece, &drive.poses()[frame].pose.to_pose2(), offset, config)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -197,6 +197,11 @@ impl Trainer {
         Ok(trainer)
     }
 
+    /// Raises (or lowers) the number of epochs of a resumed run.
+    pub fn set_epochs(&mut self, epochs: usize) {
+        self.config.epochs = epochs.max(1);
+    }
+
     /// The run's settings.
     pub fn config(&self) -> &TrainConfig {
         &self.config
