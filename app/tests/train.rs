@@ -1,0 +1,171 @@
+//! `deepgoal train` end to end on a tiny config (feature `train`): simulate → prepare → train
+//! every model for two batches, resume, repeat, fine-tune lstm from basic, predict.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use deepgoal_core::net::{ModelKind, Weights};
+
+fn deepgoal(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_deepgoal")).args(args).output().expect("the deepgoal binary runs")
+}
+
+fn ok(args: &[&str]) -> String {
+    let out = deepgoal(args);
+    let text = String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "deepgoal {args:?} failed:\n{text}");
+    text
+}
+
+fn fails(args: &[&str]) -> String {
+    let out = deepgoal(args);
+    assert!(!out.status.success(), "deepgoal {args:?} should fail");
+    String::from_utf8_lossy(&out.stderr).to_string()
+}
+
+const TINY: &str = "input_height = 64\ninput_width = 128\nbase_width = 4\nmax_width = 16\ndepth = 6\n\
+dropout = 0.5\nencoder_dropout_from = 4\ndecoder_dropout_blocks = 3\nlstm_hidden = 16\nlstm_kernel = 5\nframes = 4\n";
+
+struct Fixture {
+    _tmp: tempfile::TempDir,
+    root: PathBuf,
+}
+
+impl Fixture {
+    fn new() -> Self {
+        let tmp = tempfile::tempdir().unwrap();
+        let root = tmp.path().to_path_buf();
+        let drives = root.join("drives");
+        let s = |p: &Path| p.to_str().unwrap().to_string();
+        ok(&[
+            "simulate",
+            "--map",
+            "builtin:grid",
+            "--drives",
+            "2",
+            "--frames",
+            "40",
+            "--seed",
+            "5",
+            "--out",
+            &s(&drives),
+        ]);
+        ok(&[
+            "prepare",
+            "--drives",
+            &s(&drives),
+            "--map",
+            "builtin:grid",
+            "--out",
+            &s(&root.join("ds")),
+            "--test-drives",
+            "drive_01",
+            "--input-size",
+            "64,128",
+        ]);
+        std::fs::write(root.join("tiny.toml"), TINY).unwrap();
+        Self { _tmp: tmp, root }
+    }
+
+    fn path(&self, name: &str) -> String {
+        self.root.join(name).to_str().unwrap().to_string()
+    }
+
+    fn train(&self, model: &str, out: &str, extra: &[&str]) -> String {
+        let (ds, config, out) = (self.path("ds"), self.path("tiny.toml"), self.path(out));
+        let mut args = vec!["train", "--model", model, "--dataset", &ds, "--config", &config, "--out", &out];
+        args.extend_from_slice(&["--batch-size", "2", "--max-batches", "2", "--threads", "1"]);
+        args.extend_from_slice(extra);
+        ok(&args)
+    }
+}
+
+fn weights(dir: &str) -> Weights {
+    Weights::read(&Path::new(dir).join("weights.safetensors")).unwrap()
+}
+
+fn same_tensors(a: &Weights, b: &Weights) -> bool {
+    let (a, b) = (a.sorted(), b.sorted());
+    a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| x.name == y.name && x.values == y.values)
+}
+
+#[test]
+fn every_model_trains_resumes_repeats_and_predicts() {
+    let fx = Fixture::new();
+    let log = fx.train("basic", "a", &["--epochs", "1"]);
+    assert!(log.contains("epoch 1:"), "{log}");
+    for file in
+        ["weights.safetensors", "checkpoint.safetensors", "steps.csv", "log.csv", "losses.png", "samples/epoch_001.png"]
+    {
+        assert!(fx.root.join("a").join(file).exists(), "{file} written");
+    }
+    let first = weights(&fx.path("a"));
+    assert_eq!((first.kind, first.config.base_width), (ModelKind::Basic, 4));
+
+    // Resume for a second epoch = training two epochs in one go, bit for bit.
+    let log = ok(&["train", "--resume", "--epochs", "2", "--dataset", &fx.path("ds"), "--out", &fx.path("a")]);
+    assert!(log.contains("resuming") && log.contains("epoch 2:"), "{log}");
+    fx.train("basic", "b", &["--epochs", "2"]);
+    let (resumed, straight) = (weights(&fx.path("a")), weights(&fx.path("b")));
+    assert!(!same_tensors(&first, &resumed), "the second epoch changed the weights");
+    assert!(same_tensors(&resumed, &straight), "resume reproduces an uninterrupted run");
+    let steps = std::fs::read_to_string(fx.root.join("a/steps.csv")).unwrap();
+    assert_eq!(steps.lines().count(), 1 + 4, "two batches per epoch, two epochs");
+
+    // cgan_lstm from the basic checkpoint: the encoder stays frozen, the rest moves.
+    let init = fx.path("a/checkpoint.safetensors");
+    fx.train("lstm", "lstm", &["--epochs", "1", "--init", &init]);
+    let lstm = weights(&fx.path("lstm"));
+    let get = |w: &Weights, name: &str| w.sorted().into_iter().find(|t| t.name == name).unwrap().values.clone();
+    assert_eq!(get(&lstm, "g.enc.0.weight"), get(&resumed, "g.enc.0.weight"), "encoder frozen");
+    assert_ne!(get(&lstm, "g.dec.0.weight"), get(&resumed, "g.dec.0.weight"), "decoder trained");
+    assert!(lstm.has("g.lstm.weight"));
+
+    fx.train("pix2pix", "p2p", &["--epochs", "1"]);
+    assert_eq!(weights(&fx.path("p2p")).kind, ModelKind::Pix2pix);
+    fx.train("e2e", "e2e", &["--epochs", "1"]);
+
+    // The portable engine runs what the trainer wrote.
+    let drive = fx.path("drives/drive_00");
+    ok(&["predict", "--drive", &drive, "--weights", &fx.path("lstm/weights.safetensors"), "--out", &fx.path("masks")]);
+    assert_eq!(std::fs::read_dir(fx.root.join("masks")).unwrap().count(), 40, "a mask per frame");
+    let mask = image::open(fx.root.join("masks/000039.png")).unwrap().to_luma8();
+    assert!(mask.pixels().all(|p| p.0[0] == 0 || p.0[0] == 255), "masks are binary");
+    ok(&["predict", "--drive", &drive, "--weights", &fx.path("e2e/weights.safetensors"), "--out", &fx.path("cmd")]);
+    let csv = std::fs::read_to_string(fx.root.join("cmd/commands.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 41, "a command per frame");
+}
+
+#[test]
+fn training_refuses_bad_runs_with_the_reason() {
+    let fx = Fixture::new();
+    let err = fails(&["train", "--resume", "--dataset", &fx.path("ds"), "--out", &fx.path("none")]);
+    assert!(err.contains("checkpoint"), "{err}");
+    let err = fails(&[
+        "train",
+        "--model",
+        "lstm",
+        "--dataset",
+        &fx.path("ds"),
+        "--config",
+        &fx.path("tiny.toml"),
+        "--out",
+        &fx.path("l"),
+    ]);
+    assert!(err.contains("--init"), "{err}");
+    fx.train("basic", "a", &["--epochs", "1"]);
+    let err = fails(&[
+        "train",
+        "--model",
+        "basic",
+        "--dataset",
+        &fx.path("ds"),
+        "--config",
+        &fx.path("tiny.toml"),
+        "--out",
+        &fx.path("a"),
+    ]);
+    assert!(err.contains("--resume"), "{err}");
+    let err = fails(&["train", "--model", "basic", "--dataset", &fx.path("drives"), "--out", &fx.path("x")]);
+    assert!(err.contains("dataset.toml"), "{err}");
+}
