@@ -3,6 +3,7 @@
 
 pub mod dataset;
 pub mod drive;
+pub mod eval;
 pub mod fsio;
 pub mod geometry;
 pub mod label;

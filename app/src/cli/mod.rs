@@ -2,6 +2,7 @@
 
 mod align;
 mod contact_sheet;
+mod eval_branches;
 mod predict;
 mod prepare;
 mod simulate;
@@ -38,6 +39,8 @@ pub enum Command {
     Train(train::TrainArgs),
     /// Run a weight file along a drive: intention masks, or e2e commands.
     Predict(predict::PredictArgs),
+    /// Branch-following at junctions: does the intention follow the route it is shown?
+    EvalBranches(eval_branches::EvalBranchesArgs),
 }
 
 /// Runs one subcommand.
@@ -50,5 +53,6 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         #[cfg(feature = "train")]
         Command::Train(args) => train::run(&args),
         Command::Predict(args) => predict::run(&args),
+        Command::EvalBranches(args) => eval_branches::run(&args),
     }
 }

@@ -76,7 +76,7 @@ const SAMPLE_FRAMES: usize = 4;
 fn net_config(spec: &str) -> anyhow::Result<NetConfig> {
     if Path::new(spec).is_file() {
         let text = std::fs::read_to_string(spec).with_context(|| format!("reading {spec}"))?;
-        return NetConfig::from_toml(&text).with_context(|| format!("{spec}"));
+        return NetConfig::from_toml(&text).with_context(|| spec.to_string());
     }
     Ok(NetConfig::preset(spec)?)
 }

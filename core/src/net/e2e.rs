@@ -70,6 +70,34 @@ pub fn check_input(convs: &[ConvSpec], h: usize, w: usize) -> Result<(), NetErro
     Ok(())
 }
 
+/// Every parameter of the e2e network at `config`: name and shape.
+pub fn parameter_shapes(config: &NetConfig) -> Vec<(String, Vec<usize>)> {
+    let (h, w) = (config.input_height, config.input_width);
+    let mut out = Vec::new();
+    for (prefix, specs) in [("e2e.cam", &CAMERA_CONVS[..]), ("e2e.route", &ROUTE_CONVS[..])] {
+        let mut channels = 3;
+        for (i, s) in specs.iter().enumerate() {
+            out.push((format!("{prefix}.{i}.weight"), vec![s.out_channels, channels, s.kernel, s.kernel]));
+            out.push((format!("{prefix}.{i}.bias"), vec![s.out_channels]));
+            channels = s.out_channels;
+        }
+    }
+    let features = CAMERA_FEATURES + ROUTE_FEATURES;
+    let linears = [
+        ("e2e.cam_fc", CAMERA_FEATURES, flattened_size(&CAMERA_CONVS, h, w)),
+        ("e2e.route_fc", ROUTE_FEATURES, flattened_size(&ROUTE_CONVS, h, w)),
+        ("e2e.lstm.ih", 4 * LSTM_HIDDEN, features),
+        ("e2e.lstm.hh", 4 * LSTM_HIDDEN, LSTM_HIDDEN),
+        ("e2e.head.0", HEAD_HIDDEN, LSTM_HIDDEN),
+        ("e2e.head.1", 2, HEAD_HIDDEN),
+    ];
+    for (name, o, i) in linears {
+        out.push((format!("{name}.weight"), vec![o, i]));
+        out.push((format!("{name}.bias"), vec![o]));
+    }
+    out
+}
+
 /// The predicted command of one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Command {
@@ -202,6 +230,16 @@ mod tests {
         // 128 → 62 → 29 → 13 → 11 → 9 rows, 256 → 126 → 61 → 29 → 27 → 25 columns.
         assert_eq!(flattened_size(&CAMERA_CONVS, 128, 256), 64 * 9 * 25);
         assert!(check_input(&CAMERA_CONVS, 16, 32).is_err());
+    }
+
+    #[test]
+    fn random_e2e_weights_load_and_give_a_command() {
+        let config = NetConfig { input_height: 64, input_width: 128, depth: 6, ..NetConfig::demo() };
+        let net = E2eNet::from_weights(&Weights::random(ModelKind::E2e, &config, 2)).unwrap();
+        let x = Tensor::from_data(3, 64, 128, vec![0.1; 3 * 64 * 128]);
+        let features = net.features(&x, &x);
+        assert_eq!(features.len(), CAMERA_FEATURES + ROUTE_FEATURES);
+        assert!(net.command(&[features.clone(), features]).speed_mps.is_finite());
     }
 
     #[test]

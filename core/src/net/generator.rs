@@ -54,6 +54,29 @@ impl ConvLstm {
     }
 }
 
+/// Every parameter of the generator of `kind` at `config`: name and shape, as the trainer names
+/// them (`g.enc.i.weight`, `g.dec.j.weight`, `g.out.*`, `g.lstm.*`).
+pub fn parameter_shapes(kind: ModelKind, config: &NetConfig) -> Vec<(String, Vec<usize>)> {
+    let mut out = Vec::new();
+    let mut channels = kind.input_channels();
+    for i in 0..config.depth {
+        out.push((format!("g.enc.{i}.weight"), vec![config.encoder_width(i), channels, 4, 4]));
+        channels = config.encoder_width(i);
+    }
+    for j in 0..config.depth - 1 {
+        let (input, output) = config.decoder_channels(j);
+        out.push((format!("g.dec.{j}.weight"), vec![input, output, 4, 4]));
+    }
+    out.push(("g.out.weight".into(), vec![1, config.output_channels_in(), 4, 4]));
+    out.push(("g.out.bias".into(), vec![1]));
+    if kind == ModelKind::Lstm {
+        let (hidden, k) = (config.lstm_hidden, config.lstm_kernel);
+        out.push(("g.lstm.weight".into(), vec![4 * hidden, channels + hidden, k, k]));
+        out.push(("g.lstm.bias".into(), vec![4 * hidden]));
+    }
+    out
+}
+
 /// The generator of a `basic`, `lstm` or `pix2pix` weight file.
 #[derive(Debug, Clone)]
 pub struct Generator {
@@ -194,5 +217,40 @@ impl Generator {
         let window: Vec<&Encoded> = encoded.iter().collect();
         let bottleneck = self.temporal_bottleneck(&window);
         self.decode(window.last().expect("at least one input"), &bottleneck, dropout)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn random_weights_of_every_generator_kind_load_and_predict_a_probability() {
+        let config = NetConfig {
+            input_height: 32,
+            input_width: 64,
+            depth: 5,
+            base_width: 4,
+            max_width: 16,
+            lstm_hidden: 16,
+            ..NetConfig::demo()
+        };
+        for kind in [ModelKind::Basic, ModelKind::Lstm, ModelKind::Pix2pix] {
+            let generator = Generator::from_weights(&Weights::random(kind, &config, 1)).unwrap();
+            let input = Tensor::from_data(kind.input_channels(), 32, 64, vec![0.25; kind.input_channels() * 32 * 64]);
+            let p = generator.predict(&[input.clone(), input], None);
+            assert_eq!((p.channels, p.height, p.width), (1, 32, 64));
+            assert!(p.data.iter().all(|v| (0.0..=1.0).contains(v)));
+        }
+    }
+
+    #[test]
+    fn a_weight_file_of_another_config_is_refused_naming_the_tensor() {
+        let mut weights = Weights::random(ModelKind::Basic, &NetConfig::demo(), 1);
+        weights.config.base_width = 32;
+        weights.config.max_width = 256;
+        weights.config.lstm_hidden = 256;
+        let err = Generator::from_weights(&weights).unwrap_err().to_string();
+        assert!(err.contains("g.enc.0.weight") && err.contains("shape"), "{err}");
     }
 }

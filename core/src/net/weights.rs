@@ -46,6 +46,27 @@ impl Weights {
         Self { origin: "memory".into(), kind, config, extra, tensors }
     }
 
+    /// Random weights of `kind` at `config` (N(0, 0.02), as the trainer's init): benchmarks and
+    /// tests of the portable engine without a trained file.
+    pub fn random(kind: ModelKind, config: &NetConfig, seed: u64) -> Self {
+        use rand::SeedableRng;
+        use rand_distr::Distribution;
+        let shapes = match kind {
+            ModelKind::E2e => super::e2e::parameter_shapes(config),
+            _ => super::generator::parameter_shapes(kind, config),
+        };
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        let normal = rand_distr::Normal::new(0.0f32, 0.02).expect("a valid normal");
+        let tensors = shapes
+            .into_iter()
+            .map(|(name, shape)| {
+                let values = (0..shape.iter().product::<usize>()).map(|_| normal.sample(&mut rng)).collect();
+                NamedTensor { name, shape, values }
+            })
+            .collect();
+        Self::new(kind, config.clone(), tensors, BTreeMap::new())
+    }
+
     /// Reads a weight file.
     pub fn read(path: &Path) -> Result<Self, NetError> {
         let bytes = std::fs::read(path)
