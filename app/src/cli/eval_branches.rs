@@ -1,5 +1,5 @@
 //! `deepgoal eval-branches`: the multi-modality test at junctions (DESIGN.md §7). Along a
-//! (held-out) drive, at every junction 8–25 m ahead with at least two branches on the road, the
+//! (held-out) drive, at every junction 8–20 m ahead (the labels reach 25 m, so at least 5 m of every branch is visible) with at least two branches on the road, the
 //! network sees each branch's fake route in turn; it follows the branch when that branch's
 //! exclusive intention region is the one its prediction covers most.
 
@@ -8,16 +8,20 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
-use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, summary};
+use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, lane_path, right_of, summary};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
 use deepgoal_core::label::LabelConfig;
 use deepgoal_core::net::input::{generator_input, intention_mask};
 use deepgoal_core::net::{Generator, Weights};
+use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
+use deepgoal_core::route::fake::Branch;
 use deepgoal_core::route::fake::{FakeRoute, FakeRouteConfig, JunctionSet, junction_choice};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route};
-use image::GrayImage;
+use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route, route_window};
+use image::{GrayImage, Rgb, RgbImage};
 use nalgebra::Point2;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
 use super::simulate::load_map;
@@ -41,11 +45,18 @@ pub struct EvalBranchesArgs {
     #[arg(long, default_value_t = 8.0)]
     pub min_ahead_m: f64,
     /// Farthest junction considered, metres ahead along the road.
-    #[arg(long, default_value_t = 25.0)]
+    #[arg(long, default_value_t = 20.0)]
     pub max_ahead_m: f64,
     /// Draw the map's roads grey under the route, as `prepare --map` did.
     #[arg(long)]
     pub roads: bool,
+    /// Run the generator with dropout on, as in training (the paper's setting), seeded.
+    #[arg(long)]
+    pub dropout: bool,
+    /// Write a panel per trial here: the camera with each branch's exclusive region tinted
+    /// (left blue, straight green, right red), the prediction, and the route image shown.
+    #[arg(long)]
+    pub panels: Option<PathBuf>,
     /// Write every trial here (CSV).
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -55,31 +66,75 @@ pub struct EvalBranchesArgs {
 struct Junction {
     frame: usize,
     routes: Vec<FakeRoute>,
+    centre_lines: Vec<Vec<Point2<f64>>>,
     regions: Vec<GrayImage>,
 }
 
-/// The route the network is shown for a branch: the last `behind_m` driven, then the branch.
-fn shown_route(drive: &Drive, t: usize, route: &FakeRoute, behind_m: f64) -> Vec<Point2<f64>> {
-    let mut behind = Vec::new();
-    let mut travelled = 0.0;
-    let mut prev = drive.poses()[t].pose.to_pose2().position();
-    for p in drive.poses()[..t].iter().rev() {
-        let here = p.pose.to_pose2().position();
-        travelled += (here - prev).norm();
-        if travelled > behind_m {
-            break;
-        }
-        behind.push(here);
-        prev = here;
+/// Farthest the aligned route may pass from the junction node for a frame to be judged, metres.
+const NODE_TOLERANCE_M: f64 = 3.0;
+
+/// Branch `route`'s centre line from the vehicle: the aligned route up to the junction, then the
+/// fake route after it; `None` when the aligned route does not reach the junction node.
+fn centre_line(
+    alignment: &DriveAlignment,
+    t: usize,
+    node: Point2<f64>,
+    distance_m: f64,
+    route: &FakeRoute,
+) -> Option<Vec<Point2<f64>>> {
+    let approach = route_window(&alignment.route_m, alignment.frame_route_index[t], 0.0, distance_m);
+    if (approach.last()? - node).norm() > NODE_TOLERANCE_M {
+        return None;
     }
-    behind.reverse();
-    behind.extend(route.points_m.iter().copied());
-    behind
+    let mut line = approach.to_vec();
+    // Fake route points lie 1 m apart from the vehicle: those past the junction.
+    line.extend(route.points_m.iter().skip(distance_m.ceil() as usize + 1).copied());
+    Some(line)
+}
+
+/// Camera with the exclusive regions tinted | camera with the prediction | the route image.
+fn trial_panel(camera: &RgbImage, junction: &Junction, prediction: &GrayImage, route: &RgbImage) -> RgbImage {
+    let (w, h) = camera.dimensions();
+    let mut out = RgbImage::new(2 * w + route.width(), h.max(route.height()));
+    let tint = |p: &mut Rgb<u8>, c: [u8; 3]| {
+        for k in 0..3 {
+            p.0[k] = ((u16::from(p.0[k]) + u16::from(c[k])) / 2) as u8;
+        }
+    };
+    let mut regions = camera.clone();
+    for (x, y, p) in regions.enumerate_pixels_mut() {
+        let inside: Vec<usize> =
+            (0..junction.regions.len()).filter(|&b| junction.regions[b].get_pixel(x, y).0[0] != 0).collect();
+        if let [b] = inside[..] {
+            tint(
+                p,
+                match junction.routes[b].branch {
+                    Branch::Left => [0, 80, 255],
+                    Branch::Straight => [0, 220, 0],
+                    Branch::Right => [255, 0, 0],
+                },
+            );
+        } else if inside.len() > 1 {
+            tint(p, [255, 255, 255]);
+        }
+    }
+    let mut predicted = camera.clone();
+    for (x, y, p) in predicted.enumerate_pixels_mut() {
+        if prediction.get_pixel(x, y).0[0] != 0 {
+            tint(p, [255, 0, 255]);
+        }
+    }
+    image::imageops::replace(&mut out, &regions, 0, 0);
+    image::imageops::replace(&mut out, &predicted, i64::from(w), 0);
+    image::imageops::replace(&mut out, route, i64::from(2 * w), 0);
+    out
 }
 
 /// Runs `deepgoal eval-branches`.
 pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let drive = Drive::open(&args.drive)?;
+    let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)
+        .with_context(|| format!("aligning {}", args.drive.display()))?;
     let map = load_map(&args.map)?;
     let junctions = JunctionSet::new(&map);
     let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
@@ -89,6 +144,9 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let width_m = drive.meta().vehicle.width_m;
     let pose = |t: usize| -> Pose2 { drive.poses()[t].pose.to_pose2() };
 
+    let route_image_of = |points: &[Point2<f64>], f: usize| {
+        render_local_route(&roads, points, &pose(f), &RouteOffset::default(), &route_config)
+    };
     let found: Vec<Junction> = (0..drive.len())
         .step_by(args.every.max(1))
         .collect::<Vec<_>>()
@@ -99,15 +157,23 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             if routes.len() < 2 {
                 return None;
             }
-            let regions: Vec<GrayImage> = routes
+            let node = map.nodes[choice.node];
+            let centre_lines: Vec<Vec<Point2<f64>>> =
+                routes.iter().map(|r| centre_line(&alignment, t, node, choice.distance_m, r)).collect::<Option<_>>()?;
+            let first = &centre_lines[0];
+            let right_m = right_of(&pose(t), first[0], *first.get(1)?);
+            let regions: Vec<GrayImage> = centre_lines
                 .iter()
-                .map(|r| branch_region(drive.camera(), &pose(t), r, label.horizon_m, width_m, label.sample_step_m))
+                .map(|c| {
+                    let lane = lane_path(c, right_m);
+                    branch_region(drive.camera(), &pose(t), &lane, label.horizon_m, width_m, label.sample_step_m)
+                })
                 .collect::<Result<_, _>>()
                 .ok()?;
             // A branch the camera cannot tell apart from the others cannot be judged.
             let blank = GrayImage::new(1, 1);
             let judged = exclusive_cover(regions.first().unwrap_or(&blank), &regions).iter().all(Option::is_some);
-            judged.then_some(Junction { frame: t, routes, regions })
+            judged.then_some(Junction { frame: t, routes, centre_lines, regions })
         })
         .collect();
     println!("{}: {} junction frames with 2+ branches on the road", args.drive.display(), found.len());
@@ -121,8 +187,11 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             .map(|j| -> anyhow::Result<Vec<BranchTrial>> {
                 let branches: Vec<_> = j.routes.iter().map(|r| r.branch).collect();
                 let mut out = Vec::new();
-                for route in &j.routes {
-                    let points = shown_route(&drive, j.frame, route, route_config.route_behind_m);
+                for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
+                    // As in training: the aligned route's last metres behind, then the branch.
+                    let here = alignment.frame_route_index[j.frame];
+                    let mut points = route_window(&alignment.route_m, here, route_config.route_behind_m, 0.0).to_vec();
+                    points.extend(centre.iter().skip(1).copied());
                     let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
                     let inputs = window
                         .map(|f| -> anyhow::Result<_> {
@@ -131,9 +200,17 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
                             Ok(generator_input(kind, &config, &drive.frame_image(f)?, &route_image))
                         })
                         .collect::<anyhow::Result<Vec<_>>>()?;
-                    let probability = generator.predict(&inputs, None);
+                    let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
+                    let probability = generator.predict(&inputs, args.dropout.then_some(&mut rng));
                     let mask = intention_mask(&probability, drive.camera().width(), drive.camera().height());
                     let scores = exclusive_cover(&mask, &j.regions);
+                    if let Some(dir) = &args.panels {
+                        let camera = drive.frame_image(j.frame)?;
+                        let panel = trial_panel(&camera, j, &mask, &route_image_of(&points, j.frame)?);
+                        let path = dir.join(format!("{:06}_{}.png", j.frame, route.branch.name()));
+                        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+                        panel.save(&path).with_context(|| format!("writing {}", path.display()))?;
+                    }
                     out.push(BranchTrial { frame: j.frame, branches: branches.clone(), shown: route.branch, scores });
                 }
                 Ok(out)
@@ -144,8 +221,9 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             .collect();
         let (share, chance) = summary(&trials);
         println!(
-            "{} ({kind}): branch-following {:.1} % over {} trials at {} junction frames (chance {:.1} %)",
+            "{} ({kind}, dropout {}): branch-following {:.1} % over {} trials at {} junction frames (chance {:.1} %)",
             path.display(),
+            if args.dropout { "on" } else { "off" },
             100.0 * share,
             trials.len(),
             found.len(),

@@ -5,30 +5,83 @@
 //! conditioning (a model without the route still scores high IoU straight ahead).
 
 use image::GrayImage;
-use nalgebra::Point2;
+use nalgebra::{Point2, Vector2};
 
 use crate::geometry::{Camera, Pose2};
 use crate::label::{IntentionStrip, LabelError, intention_mask};
-use crate::route::fake::{Branch, FakeRoute};
+use crate::route::fake::Branch;
 
-/// The intention region of a fake route seen from `pose`: the strip a vehicle of `width_m`
-/// would sweep following the route's points for `horizon_m` (the labels' geometry).
+/// Signed distance of `pose` to the right of the line through `a` towards `b`, metres.
+pub fn right_of(pose: &Pose2, a: Point2<f64>, b: Point2<f64>) -> f64 {
+    let along = (b - a).normalize();
+    let here = pose.position() - a;
+    -(along.x * here.y - along.y * here.x)
+}
+
+/// A centre line moved `right_m` to its right all along (a lane on the right stays on the right
+/// after a turn): fake routes follow road centre lines, the demonstrations labels come from
+/// drive in a lane.
+pub fn lane_path(centre_line: &[Point2<f64>], right_m: f64) -> Vec<Point2<f64>> {
+    let last = centre_line.len().saturating_sub(1);
+    (0..centre_line.len())
+        .map(|i| {
+            let d = centre_line[(i + 1).min(last)] - centre_line[i.saturating_sub(1)];
+            let n = d.norm();
+            if n < 1e-9 { centre_line[i] } else { centre_line[i] + Vector2::new(d.y, -d.x) / n * right_m }
+        })
+        .collect()
+}
+
+/// Pure-pursuit lookahead of the demonstrations' driver at turning speed (~4 m/s), metres.
+pub const PURSUIT_LOOKAHEAD_M: f64 = 5.0;
+/// The tightest curvature the driver steers, 1/m.
+pub const PURSUIT_MAX_CURVATURE_PER_M: f64 = 0.2;
+
+/// Drives a kinematic vehicle from `pose` along `path_m` by pure pursuit (lookahead, curvature
+/// limit as the simulator's driver) for `length_m`, one pose every `step_m`: a branch's path as
+/// a human would drive it, cutting corners the way the demonstrations do.
+pub fn pursue(pose: &Pose2, path_m: &[Point2<f64>], length_m: f64, step_m: f64) -> Vec<Pose2> {
+    let mut track = vec![*pose];
+    let mut here = *pose;
+    let mut progress = 0;
+    let steps = (length_m / step_m).ceil() as usize;
+    for _ in 0..steps {
+        // Nearest path point at or after the last, then the first one a lookahead away.
+        while progress + 1 < path_m.len()
+            && (path_m[progress + 1] - here.position()).norm() <= (path_m[progress] - here.position()).norm()
+        {
+            progress += 1;
+        }
+        let Some(target) = path_m[progress..].iter().find(|p| (*p - here.position()).norm() >= PURSUIT_LOOKAHEAD_M)
+        else {
+            break;
+        };
+        let d = target - here.position();
+        let (c, s) = (here.yaw_rad.cos(), here.yaw_rad.sin());
+        let (x, y) = (d.x * c + d.y * s, -d.x * s + d.y * c);
+        let curvature = (2.0 * y / (x * x + y * y)).clamp(-PURSUIT_MAX_CURVATURE_PER_M, PURSUIT_MAX_CURVATURE_PER_M);
+        let yaw_mid = here.yaw_rad + 0.5 * curvature * step_m;
+        here = Pose2::new(
+            here.x_m + step_m * yaw_mid.cos(),
+            here.y_m + step_m * yaw_mid.sin(),
+            here.yaw_rad + curvature * step_m,
+        );
+        track.push(here);
+    }
+    track
+}
+
+/// The intention region of a path seen from `pose`: the strip a vehicle of `width_m` sweeps
+/// driving it by [`pursue`] for `horizon_m` (the labels' geometry).
 pub fn branch_region(
     camera: &Camera,
     pose: &Pose2,
-    route: &FakeRoute,
+    path_m: &[Point2<f64>],
     horizon_m: f64,
     width_m: f64,
     step_m: f64,
 ) -> Result<GrayImage, LabelError> {
-    let mut track = vec![*pose];
-    let points: Vec<Point2<f64>> =
-        route.points_m.iter().copied().filter(|p| (p - pose.position()).norm() > 0.5).collect();
-    for (i, p) in points.iter().enumerate() {
-        let from = if i == 0 { pose.position() } else { points[i - 1] };
-        let d = p - from;
-        track.push(Pose2::new(p.x, p.y, d.y.atan2(d.x)));
-    }
+    let track = pursue(pose, path_m, horizon_m + PURSUIT_LOOKAHEAD_M, step_m);
     // The strip is drawn relative to the first pose, the vehicle's.
     let strip = IntentionStrip::from_track(&track, horizon_m, width_m, step_m)?;
     Ok(intention_mask(camera, &strip))
@@ -112,6 +165,33 @@ mod tests {
         assert!(!trial(Branch::Left).followed());
         let (share, chance) = summary(&[trial(Branch::Right), trial(Branch::Left)]);
         assert_eq!((share, chance), (0.5, 0.5));
+    }
+
+    #[test]
+    fn the_lane_path_keeps_the_vehicles_offset_right_of_the_centre_line_through_a_turn() {
+        // Centre line east along y = 0, then north at x = 10; the vehicle 2 m right of it (y = −2).
+        let mut line: Vec<Point2<f64>> = (0..=10).map(|x| Point2::new(f64::from(x), 0.0)).collect();
+        line.extend((1..=10).map(|y| Point2::new(10.0, f64::from(y))));
+        let pose = Pose2::new(0.0, -2.0, 0.0);
+        let right_m = right_of(&pose, line[0], line[1]);
+        assert!((right_m - 2.0).abs() < 1e-9);
+        let lane = lane_path(&line, right_m);
+        assert!((lane[0] - Point2::new(0.0, -2.0)).norm() < 1e-9, "{:?}", lane[0]);
+        let last = lane.last().unwrap();
+        assert!((last - Point2::new(12.0, 10.0)).norm() < 1e-9, "right of a road heading north is east: {last:?}");
+    }
+
+    #[test]
+    fn pursuit_follows_a_straight_path_and_cuts_a_right_angle_inside_it() {
+        let mut line: Vec<Point2<f64>> = (0..=20).map(|x| Point2::new(f64::from(x), 0.0)).collect();
+        let straight = pursue(&Pose2::new(0.0, 0.0, 0.0), &line, 10.0, 0.25);
+        assert!(straight.iter().all(|p| p.y_m.abs() < 1e-9) && (straight.last().unwrap().x_m - 10.0).abs() < 1e-6);
+        line.extend((1..=20).map(|y| Point2::new(20.0, f64::from(y))));
+        let turn = pursue(&Pose2::new(0.0, 0.0, 0.0), &line, 40.0, 0.25);
+        let end = turn.last().unwrap();
+        assert!((end.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 0.1, "ends heading north: {end:?}");
+        assert!(turn.iter().all(|p| p.x_m < 21.0), "settles back onto the new road");
+        assert!(turn.iter().any(|p| p.x_m < 19.0 && p.y_m > 1.0), "cuts the corner");
     }
 
     #[test]
