@@ -97,8 +97,8 @@ fn trial_panel(camera: &RgbImage, junction: &Junction, prediction: &GrayImage, r
     let (w, h) = camera.dimensions();
     let mut out = RgbImage::new(2 * w + route.width(), h.max(route.height()));
     let tint = |p: &mut Rgb<u8>, c: [u8; 3]| {
-        for k in 0..3 {
-            p.0[k] = ((u16::from(p.0[k]) + u16::from(c[k])) / 2) as u8;
+        for (v, c) in p.0.iter_mut().zip(c) {
+            *v = ((u16::from(*v) + u16::from(c)) / 2) as u8;
         }
     };
     let mut regions = camera.clone();
