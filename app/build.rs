@@ -1,4 +1,5 @@
-//! Embeds the demo drive folder (assets/demo) into the binary as a table of files.
+//! Embeds the demo drive folder (assets/demo) and the shipped weights (assets/weights) into the
+//! binary as tables of files.
 
 use std::fs;
 use std::io::Write;
@@ -29,17 +30,24 @@ fn main() {
         println!("cargo:rustc-link-arg=-Wl,-rpath,{}", Path::new(&libtorch).join("lib").display());
     }
     let manifest = PathBuf::from(std::env::var("CARGO_MANIFEST_DIR").expect("cargo sets CARGO_MANIFEST_DIR"));
-    let demo = manifest.join("../assets/demo");
-    println!("cargo:rerun-if-changed={}", demo.display());
+    let out_dir = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR"));
+    let assets = manifest.join("../assets");
+    embed(&assets.join("demo"), "DEMO_FILES", "every file of the demo drive", &out_dir.join("demo_files.rs"));
+    // The shipped weights (assets/weights/*.safetensors; the folder may not exist yet).
+    embed(&assets.join("weights"), "WEIGHT_FILES", "every shipped weight file", &out_dir.join("weight_files.rs"));
+}
+
+/// Writes a table `name: &[(relative path, bytes)]` of the files under `dir`.
+fn embed(dir: &Path, name: &str, what: &str, out: &Path) {
+    println!("cargo:rerun-if-changed={}", dir.display());
     let mut files = Vec::new();
-    collect(&demo, &demo, &mut files);
-    let out = PathBuf::from(std::env::var("OUT_DIR").expect("cargo sets OUT_DIR")).join("demo_files.rs");
-    let mut f = fs::File::create(&out).expect("OUT_DIR is writable");
-    writeln!(f, "/// (relative path, content) of every file of the demo drive.").unwrap();
-    writeln!(f, "pub static DEMO_FILES: &[(&str, &[u8])] = &[").unwrap();
-    for (name, path) in &files {
+    collect(dir, dir, &mut files);
+    let mut f = fs::File::create(out).expect("OUT_DIR is writable");
+    writeln!(f, "/// (relative path, content) of {what}.").unwrap();
+    writeln!(f, "pub static {name}: &[(&str, &[u8])] = &[").unwrap();
+    for (rel, path) in &files {
         println!("cargo:rerun-if-changed={}", path.display());
-        writeln!(f, "    ({name:?}, include_bytes!({:?})),", path.display().to_string()).unwrap();
+        writeln!(f, "    ({rel:?}, include_bytes!({:?})),", path.display().to_string()).unwrap();
     }
     writeln!(f, "];").unwrap();
 }

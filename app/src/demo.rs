@@ -1,9 +1,32 @@
-//! The demo drive embedded in the binary (assets/demo), so the GUI opens with no files.
+//! What the binary embeds so the GUI opens with no files: the demo drive (assets/demo), the
+//! Helsinki map it was made on (its route images show the roads, as in training) and the
+//! shipped weights (assets/weights).
 
 use deepgoal_core::drive::{Drive, DriveError};
+use deepgoal_core::map::{MapError, MapOptions, RoadMap, read_osm_pbf};
+use deepgoal_core::net::{NetError, Weights};
 use std::collections::BTreeMap;
+use std::path::Path;
 
 include!(concat!(env!("OUT_DIR"), "/demo_files.rs"));
+include!(concat!(env!("OUT_DIR"), "/weight_files.rs"));
+
+/// The map extract the demo drive was simulated on.
+static HELSINKI_PBF: &[u8] = include_bytes!("../../assets/maps/helsinki.osm.pbf");
+
+/// The road map of the demo drive.
+pub fn demo_map() -> Result<RoadMap, MapError> {
+    read_osm_pbf(HELSINKI_PBF, Path::new("embedded assets/maps/helsinki.osm.pbf"), &MapOptions::default())
+}
+
+/// The shipped weights of `kind` (`basic`, `lstm`, …), when the binary embeds them.
+pub fn shipped_weights(kind: &str) -> Option<Result<Weights, NetError>> {
+    let file = format!("{kind}.safetensors");
+    WEIGHT_FILES
+        .iter()
+        .find(|(name, _)| *name == file)
+        .map(|(name, bytes)| Weights::from_bytes(bytes, &format!("embedded assets/weights/{name}")))
+}
 
 /// The embedded demo drive.
 pub fn demo_drive() -> Result<Drive, DriveError> {

@@ -10,7 +10,7 @@ use clap::Parser;
 fn main() -> anyhow::Result<()> {
     let args = cli::Cli::parse();
     match args.command {
-        None => gui::run(args.drive),
+        None => gui::run(args.drive, args.map),
         Some(command) => cli::run(command),
     }
 }

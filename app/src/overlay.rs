@@ -6,11 +6,24 @@ use deepgoal_core::label::Class;
 use image::{GrayImage, RgbImage};
 
 /// The camera frame with the label tinted over it (intention green, obstacle red, unknown
-/// darkened) and the route image inset in the top-left corner with a white frame.
-pub fn compose(camera: &RgbImage, label: Option<&GrayImage>, route: Option<&RgbImage>) -> RgbImage {
+/// darkened), a predicted intention mask in magenta, and the route image inset in the top-left
+/// corner with a white frame.
+pub fn compose(
+    camera: &RgbImage,
+    label: Option<&GrayImage>,
+    intention: Option<&GrayImage>,
+    route: Option<&RgbImage>,
+) -> RgbImage {
     let mut out = camera.clone();
     if let Some(label) = label {
         tint_label(&mut out, label);
+    }
+    if let Some(mask) = intention {
+        for (u, v, px) in out.enumerate_pixels_mut() {
+            if mask.get_pixel_checked(u, v).is_some_and(|m| m.0[0] != 0) {
+                px.0 = [0, 1, 2].map(|k| ((u16::from(px.0[k]) + [230u16, 40, 230][k]) / 2) as u8);
+            }
+        }
     }
     if let Some(route) = route {
         inset(&mut out, route);

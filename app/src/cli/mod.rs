@@ -6,6 +6,8 @@ mod eval_branches;
 mod predict;
 mod prepare;
 mod simulate;
+
+pub use simulate::load_map;
 #[cfg(feature = "train")]
 mod train;
 
@@ -19,6 +21,10 @@ pub struct Cli {
     /// Drive folder to open in the GUI (default: the embedded demo drive).
     #[arg(long)]
     pub drive: Option<PathBuf>,
+    /// Road map of that drive (.osm/.osm.pbf or builtin:grid): roads under the route, as the
+    /// network was trained with.
+    #[arg(long)]
+    pub map: Option<String>,
     #[command(subcommand)]
     pub command: Option<Command>,
 }

@@ -324,7 +324,7 @@ fn write_previews(dir: &Path, opened: &[(Drive, DriveAlignment)], samples: &[Sam
         let label = image::open(&label_path).with_context(|| format!("reading {}", label_path.display()))?.to_luma8();
         let route_path = dir.join(layout::route_image(s.drive, s.frame));
         let route = image::open(&route_path).with_context(|| format!("reading {}", route_path.display()))?.to_rgb8();
-        let panel = crate::overlay::compose(&camera, Some(&label), Some(&route));
+        let panel = crate::overlay::compose(&camera, Some(&label), None, Some(&route));
         let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}.png", s.class, drive.meta().name, s.frame));
         let bytes = png_bytes(|c| panel.write_to(c, ImageFormat::Png))?;
         write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;

@@ -191,7 +191,18 @@ fn provenance(args: &TrainArgs, config: &TrainConfig, batches: usize) -> BTreeMa
         ("deepgoal.train_config".into(), toml::to_string(config).unwrap_or_default()),
         ("deepgoal.batches".into(), batches.to_string()),
         ("deepgoal.version".into(), env!("CARGO_PKG_VERSION").into()),
+        ("deepgoal.commit".into(), commit()),
     ])
+}
+
+/// The commit of the working directory's repository, or `unknown` outside one.
+fn commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map_or_else(|| "unknown".into(), |o| String::from_utf8_lossy(&o.stdout).trim().to_string())
 }
 
 const STEPS_HEADER: &str = "batch,d,g_gan,l1,command";
