@@ -90,6 +90,11 @@ impl Tensor {
 
 /// `out (m×n) = a (m×k) · b (k×n)`, all row-major.
 pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
+    gemm_into(m, n, k, a, b, out, true);
+}
+
+/// [`matmul`], on threads when `threads` and the product is large enough.
+fn gemm_into(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32], threads: bool) {
     assert!(a.len() == m * k && b.len() == k * n && out.len() == m * n, "matmul sizes");
     if m == 0 || n == 0 {
         return;
@@ -120,7 +125,7 @@ pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32
             false,
             false,
             false,
-            parallelism(m * n * k),
+            if threads { parallelism(m * n * k) } else { gemm::Parallelism::None },
         );
     }
 }
@@ -137,12 +142,14 @@ fn parallelism(work: usize) -> gemm::Parallelism {
 
 /// Lowers a convolution's input to columns: row `(c, ty, tx)`, column `(oy, ox)` holds
 /// `x[c][oy·stride + offsets_y[ty]][ox·stride + offsets_x[tx]]`, zero outside the image.
+/// Channels are lowered in parallel (the gemm after it is too).
 fn im2col(x: &Tensor, stride: usize, offsets_y: &[isize], offsets_x: &[isize], out_h: usize, out_w: usize) -> Vec<f32> {
     let n = out_h * out_w;
-    let mut cols = vec![0.0f32; x.channels * offsets_y.len() * offsets_x.len() * n];
-    let mut rows = cols.chunks_exact_mut(n);
-    for c in 0..x.channels {
+    let per_channel = offsets_y.len() * offsets_x.len() * n;
+    let mut cols = vec![0.0f32; x.channels * per_channel];
+    let fill = |(c, rows): (usize, &mut [f32])| {
         let plane = x.plane(c);
+        let mut rows = rows.chunks_exact_mut(n);
         for &dy in offsets_y {
             for &dx in offsets_x {
                 let row = rows.next().expect("im2col rows");
@@ -170,7 +177,14 @@ fn im2col(x: &Tensor, stride: usize, offsets_y: &[isize], offsets_x: &[isize], o
                 }
             }
         }
+    };
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        cols.par_chunks_exact_mut(per_channel.max(1)).enumerate().for_each(fill);
     }
+    #[cfg(not(feature = "parallel"))]
+    cols.chunks_exact_mut(per_channel.max(1)).enumerate().for_each(fill);
     cols
 }
 
@@ -296,27 +310,29 @@ impl ConvTranspose2d {
         assert_eq!(x.channels, self.in_channels, "conv-transpose input channels");
         let (h, w) = (x.height, x.width);
         let mut out = Tensor::zeros(self.out_channels, 2 * h, 2 * w);
-        let mut phase_out = vec![0.0f32; self.out_channels * h * w];
-        for (py, taps_y) in PHASE_TAPS.iter().enumerate() {
-            for (px, taps_x) in PHASE_TAPS.iter().enumerate() {
-                let dy: Vec<isize> = taps_y.iter().map(|t| t.1).collect();
-                let dx: Vec<isize> = taps_x.iter().map(|t| t.1).collect();
-                let cols = im2col(x, 1, &dy, &dx, h, w);
-                matmul(
-                    self.out_channels,
-                    h * w,
-                    self.in_channels * 4,
-                    &self.phases[2 * py + px],
-                    &cols,
-                    &mut phase_out,
-                );
-                for oc in 0..self.out_channels {
-                    for iy in 0..h {
-                        let src = &phase_out[(oc * h + iy) * w..][..w];
-                        let row = &mut out.data[(oc * 2 * h + 2 * iy + py) * 2 * w..][..2 * w];
-                        for (ix, &v) in src.iter().enumerate() {
-                            row[2 * ix + px] = v;
-                        }
+        // The four phases are independent: one task each, gemm on the task's thread.
+        let phase = |p: usize| {
+            let offsets = |taps: &[(usize, isize); 2]| taps.iter().map(|t| t.1).collect::<Vec<isize>>();
+            let cols = im2col(x, 1, &offsets(&PHASE_TAPS[p / 2]), &offsets(&PHASE_TAPS[p % 2]), h, w);
+            let mut phase_out = vec![0.0f32; self.out_channels * h * w];
+            gemm_into(self.out_channels, h * w, self.in_channels * 4, &self.phases[p], &cols, &mut phase_out, false);
+            phase_out
+        };
+        #[cfg(feature = "parallel")]
+        let phases: Vec<Vec<f32>> = {
+            use rayon::prelude::*;
+            (0..4).into_par_iter().map(phase).collect()
+        };
+        #[cfg(not(feature = "parallel"))]
+        let phases: Vec<Vec<f32>> = (0..4).map(phase).collect();
+        for (p, phase_out) in phases.iter().enumerate() {
+            let (py, px) = (p / 2, p % 2);
+            for oc in 0..self.out_channels {
+                for iy in 0..h {
+                    let src = &phase_out[(oc * h + iy) * w..][..w];
+                    let row = &mut out.data[(oc * 2 * h + 2 * iy + py) * 2 * w..][..2 * w];
+                    for (ix, &v) in src.iter().enumerate() {
+                        row[2 * ix + px] = v;
                     }
                 }
             }
