@@ -7,6 +7,9 @@ use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::fsio::write_atomic;
+use deepgoal_core::motion::{human_curvature, speed_mps};
+use deepgoal_core::net::data::COMMAND_LOOKAHEAD_M as E2E_LOOKAHEAD_M;
+use deepgoal_core::net::e2e::MIN_CURVATURE_SPEED_MPS;
 use deepgoal_core::net::input::{generator_input, image_planes, intention_mask};
 use deepgoal_core::net::stream::{StreamingE2e, StreamingGenerator};
 use deepgoal_core::net::{E2eNet, Generator, ModelKind, Weights};
@@ -64,15 +67,38 @@ pub fn run(args: &PredictArgs) -> anyhow::Result<()> {
         let net = E2eNet::from_weights(&weights)?;
         let config = net.config().clone();
         let mut stream = StreamingE2e::new(net);
-        let mut csv = String::from("frame,speed_mps,yaw_rate_rad_s,curvature_per_m\n");
+        let mut csv = String::from("frame,speed_mps,yaw_rate_rad_s,curvature_per_m,human_curvature_per_m\n");
+        let mut errors = Vec::new();
         for t in 0..drive.len() {
             let command = stream.predict(t, |f| {
                 let (camera, route) = images(f)?;
                 Ok::<_, anyhow::Error>((image_planes(&camera, &config), image_planes(&route, &config)))
             })?;
-            let curvature = command.curvature_per_m().map_or(String::new(), |k| k.to_string());
-            csv.push_str(&format!("{t},{},{},{curvature}\n", command.speed_mps, command.yaw_rate_rad_s));
+            // The demonstrated curvature over the same lookahead as the e2e training target.
+            let human = human_curvature(drive.poses(), t, E2E_LOOKAHEAD_M);
+            let predicted = command.curvature_per_m();
+            let moving = speed_mps(drive.poses(), t).is_some_and(|v| v >= f64::from(MIN_CURVATURE_SPEED_MPS));
+            if let (Some(k), Some(h), true) = (predicted, human, moving) {
+                errors.push((f64::from(k) - h).abs());
+            }
+            let show = |k: Option<f64>| k.map_or(String::new(), |k| k.to_string());
+            csv.push_str(&format!(
+                "{t},{},{},{},{}\n",
+                command.speed_mps,
+                command.yaw_rate_rad_s,
+                show(predicted.map(f64::from)),
+                show(human)
+            ));
             bar.inc(1);
+        }
+        if !errors.is_empty() {
+            errors.sort_by(f64::total_cmp);
+            let mean = errors.iter().sum::<f64>() / errors.len() as f64;
+            println!(
+                "e2e curvature error over {} moving frames: mean {mean:.4} 1/m, median {:.4} 1/m",
+                errors.len(),
+                errors[errors.len() / 2]
+            );
         }
         let path = args.out.join("commands.csv");
         write_atomic(&path, csv.as_bytes()).with_context(|| format!("writing {}", path.display()))?;

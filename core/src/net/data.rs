@@ -16,7 +16,7 @@ use crate::label::LabelMap;
 use crate::motion::{human_curvature, speed_mps};
 
 /// Travel over which the e2e target's curvature is measured, metres (motion's default).
-const COMMAND_LOOKAHEAD_M: f64 = 5.0;
+pub const COMMAND_LOOKAHEAD_M: f64 = 5.0;
 
 /// One frame at the input size, channel-major bytes.
 #[derive(Debug, Clone)]
