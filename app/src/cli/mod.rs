@@ -3,6 +3,7 @@
 mod align;
 mod contact_sheet;
 mod eval_branches;
+mod eval_intention;
 mod predict;
 mod prepare;
 mod simulate;
@@ -47,6 +48,8 @@ pub enum Command {
     Predict(predict::PredictArgs),
     /// Branch-following at junctions: does the intention follow the route it is shown?
     EvalBranches(eval_branches::EvalBranchesArgs),
+    /// Intention metrics (IoU, cover_rate, Δyaw) on a dataset's test samples.
+    EvalIntention(eval_intention::EvalIntentionArgs),
 }
 
 /// Runs one subcommand.
@@ -60,5 +63,6 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Train(args) => train::run(&args),
         Command::Predict(args) => predict::run(&args),
         Command::EvalBranches(args) => eval_branches::run(&args),
+        Command::EvalIntention(args) => eval_intention::run(&args),
     }
 }

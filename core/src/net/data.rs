@@ -31,6 +31,18 @@ pub struct FrameData {
     pub command: Option<[f32; 2]>,
 }
 
+impl FrameData {
+    /// The generator's input tensor of this frame (camera, then route unless pix2pix).
+    pub fn generator_input(&self, kind: super::ModelKind, height: usize, width: usize) -> super::ops::Tensor {
+        let planes = |b: &[u8]| b.iter().map(|&v| f32::from(v) / 127.5 - 1.0).collect::<Vec<f32>>();
+        let mut data = planes(&self.camera);
+        if kind.input_channels() == 6 {
+            data.extend(planes(&self.route));
+        }
+        super::ops::Tensor::from_data(kind.input_channels(), height, width, data)
+    }
+}
+
 /// What the loader reads from `dataset.toml` (the rest is for people).
 #[derive(Debug, Deserialize)]
 struct DatasetIndex {

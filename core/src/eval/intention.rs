@@ -1,0 +1,128 @@
+//! The paper's intention metrics (§Experiments, DESIGN.md §7), at camera resolution with a 2 px
+//! border excluded: IoU of the predicted and demonstrated regions; cover_rate, the share of the
+//! predicted centre line inside the demonstrated region; Δyaw, the angle between the two centre
+//! lines' least-squares directions, degrees. A centre line is the per-row midpoint of a region.
+
+use image::GrayImage;
+
+/// Pixels along each edge left out of every metric.
+pub const BORDER_PX: u32 = 2;
+
+/// The metrics of one frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IntentionScores {
+    /// Intersection over union.
+    pub iou: f64,
+    /// Share of the predicted centre line's points inside the demonstrated region (`None`: the
+    /// prediction is empty).
+    pub cover_rate: Option<f64>,
+    /// Angle between the two centre lines, degrees (`None`: a region spans fewer than 2 rows).
+    pub delta_yaw_deg: Option<f64>,
+}
+
+/// Per-row midpoints `(row, column)` of a mask's non-zero pixels inside the border.
+pub fn centre_line(mask: &GrayImage) -> Vec<(f64, f64)> {
+    let (w, h) = mask.dimensions();
+    (BORDER_PX..h.saturating_sub(BORDER_PX))
+        .filter_map(|y| {
+            let mut cols = (BORDER_PX..w.saturating_sub(BORDER_PX)).filter(|&x| mask.get_pixel(x, y).0[0] != 0);
+            let first = cols.next()?;
+            let last = cols.last().unwrap_or(first);
+            Some((f64::from(y), (f64::from(first) + f64::from(last)) / 2.0))
+        })
+        .collect()
+}
+
+/// Angle of the least-squares line through centre-line points to the image horizontal, degrees
+/// in [0, 180): the fit is column = a·row + b (the lines run up the image), direction (a, −1).
+pub fn direction_deg(points: &[(f64, f64)]) -> Option<f64> {
+    if points.len() < 2 {
+        return None;
+    }
+    let n = points.len() as f64;
+    let (my, mx) = points.iter().fold((0.0, 0.0), |(a, b), (y, x)| (a + y / n, b + x / n));
+    let (syy, syx) = points.iter().fold((0.0, 0.0), |(a, b), (y, x)| (a + (y - my).powi(2), b + (y - my) * (x - mx)));
+    if syy <= 0.0 {
+        return None;
+    }
+    let slope = syx / syy;
+    // Going up the image (row decreasing) the column changes by −slope per row.
+    Some((1.0f64).atan2(-slope).to_degrees().rem_euclid(180.0))
+}
+
+/// The metrics of a predicted mask against the demonstrated one (same size, 0 / non-zero).
+pub fn score(prediction: &GrayImage, demonstrated: &GrayImage) -> IntentionScores {
+    let (w, h) = prediction.dimensions();
+    let (mut inter, mut union) = (0usize, 0usize);
+    for y in BORDER_PX..h.saturating_sub(BORDER_PX) {
+        for x in BORDER_PX..w.saturating_sub(BORDER_PX) {
+            let (p, d) = (prediction.get_pixel(x, y).0[0] != 0, demonstrated.get_pixel(x, y).0[0] != 0);
+            inter += usize::from(p && d);
+            union += usize::from(p || d);
+        }
+    }
+    let iou = if union == 0 { 1.0 } else { inter as f64 / union as f64 };
+    let predicted_line = centre_line(prediction);
+    let cover_rate = (!predicted_line.is_empty()).then(|| {
+        let inside = predicted_line
+            .iter()
+            .filter(|(y, x)| demonstrated.get_pixel(x.round() as u32, *y as u32).0[0] != 0)
+            .count();
+        inside as f64 / predicted_line.len() as f64
+    });
+    let delta_yaw_deg = direction_deg(&predicted_line).zip(direction_deg(&centre_line(demonstrated))).map(|(a, b)| {
+        let d = (a - b).abs();
+        d.min(180.0 - d)
+    });
+    IntentionScores { iou, cover_rate, delta_yaw_deg }
+}
+
+/// Means over frames: IoU, cover_rate and Δyaw (each over the frames where it is defined).
+pub fn mean(scores: &[IntentionScores]) -> (f64, f64, f64) {
+    let avg = |v: Vec<f64>| if v.is_empty() { f64::NAN } else { v.iter().sum::<f64>() / v.len() as f64 };
+    (
+        avg(scores.iter().map(|s| s.iou).collect()),
+        avg(scores.iter().filter_map(|s| s.cover_rate).collect()),
+        avg(scores.iter().filter_map(|s| s.delta_yaw_deg).collect()),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use image::Luma;
+
+    /// A mask of the pixels where `inside(x, y)`.
+    fn mask(inside: impl Fn(u32, u32) -> bool) -> GrayImage {
+        GrayImage::from_fn(40, 30, |x, y| Luma([if inside(x, y) { 255 } else { 0 }]))
+    }
+
+    #[test]
+    fn identical_regions_score_perfectly_and_disjoint_ones_not_at_all() {
+        let a = mask(|x, y| (15..25).contains(&x) && y > 10);
+        let s = score(&a, &a);
+        assert_eq!((s.iou, s.cover_rate, s.delta_yaw_deg), (1.0, Some(1.0), Some(0.0)));
+        let b = mask(|x, y| (2..8).contains(&x) && y > 10);
+        let s = score(&b, &a);
+        assert_eq!((s.iou, s.cover_rate), (0.0, Some(0.0)));
+    }
+
+    #[test]
+    fn a_vertical_strip_points_at_ninety_degrees_and_a_leaning_one_less() {
+        let vertical = centre_line(&mask(|x, _| (18..22).contains(&x)));
+        assert!((direction_deg(&vertical).unwrap() - 90.0).abs() < 1e-9);
+        // Leaning right going up: column grows as the row falls, 45° to the horizontal.
+        let leaning = centre_line(&mask(|x, y| (x as i32 - (35 - y as i32)).abs() <= 1));
+        assert!((direction_deg(&leaning).unwrap() - 45.0).abs() < 1.0, "{:?}", direction_deg(&leaning));
+        let s = score(&mask(|x, y| (x as i32 - (35 - y as i32)).abs() <= 1), &mask(|x, _| (18..22).contains(&x)));
+        assert!((s.delta_yaw_deg.unwrap() - 45.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn the_border_is_left_out_and_an_empty_prediction_has_no_cover() {
+        let edge = mask(|x, _| x < 2);
+        let empty = mask(|_, _| false);
+        let s = score(&edge, &empty);
+        assert_eq!((s.iou, s.cover_rate, s.delta_yaw_deg), (1.0, None, None));
+    }
+}
