@@ -25,9 +25,10 @@ pub fn centre_line(mask: &GrayImage) -> Vec<(f64, f64)> {
     let (w, h) = mask.dimensions();
     (BORDER_PX..h.saturating_sub(BORDER_PX))
         .filter_map(|y| {
-            let mut cols = (BORDER_PX..w.saturating_sub(BORDER_PX)).filter(|&x| mask.get_pixel(x, y).0[0] != 0);
-            let first = cols.next()?;
-            let last = cols.last().unwrap_or(first);
+            let inside = |x: &u32| mask.get_pixel(*x, y).0[0] != 0;
+            let cols = BORDER_PX..w.saturating_sub(BORDER_PX);
+            let first = cols.clone().find(inside)?;
+            let last = cols.rev().find(inside).unwrap_or(first);
             Some((f64::from(y), (f64::from(first) + f64::from(last)) / 2.0))
         })
         .collect()
