@@ -182,12 +182,23 @@ fn loss_text(model: ModelKind, l: &StepLosses) -> String {
     }
 }
 
-/// What a weight file records about how it was made.
+/// A path as a weight file records it: absolute paths (of this machine) by their last component.
+fn portable(arg: &str) -> String {
+    let path = Path::new(arg);
+    if path.is_absolute() {
+        path.file_name().map_or_else(|| arg.to_string(), |n| n.to_string_lossy().into_owned())
+    } else {
+        arg.to_string()
+    }
+}
+
+/// What a weight file records about how it was made (no paths of the machine it ran on).
 fn provenance(args: &TrainArgs, config: &TrainConfig, batches: usize) -> BTreeMap<String, String> {
-    let command: Vec<String> = std::env::args().collect();
+    let command: Vec<String> =
+        std::iter::once("deepgoal".to_string()).chain(std::env::args().skip(1).map(|a| portable(&a))).collect();
     BTreeMap::from([
         ("deepgoal.command".into(), command.join(" ")),
-        ("deepgoal.dataset".into(), args.dataset.display().to_string()),
+        ("deepgoal.dataset".into(), portable(&args.dataset.to_string_lossy())),
         ("deepgoal.train_config".into(), toml::to_string(config).unwrap_or_default()),
         ("deepgoal.batches".into(), batches.to_string()),
         ("deepgoal.version".into(), env!("CARGO_PKG_VERSION").into()),
