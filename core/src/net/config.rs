@@ -115,10 +115,11 @@ impl NetConfig {
     }
 
     /// The shipped demo weights' configuration: trains on two CPU cores and runs live. The input
-    /// keeps the paper's 128 rows (a turn 10–25 m ahead spans ~12 rows; at 64 rows it would be
-    /// ~6, see ARCHITECTURE.md); width 16 → widths 16…128.
+    /// keeps the paper's 128 rows (a turn 10–25 m ahead spans ~20 → 8 rows; at 64 rows ~10 → 4,
+    /// see ARCHITECTURE.md); width 16 → widths 16…128; a 3×3 ConvLSTM, which on the 1×2
+    /// bottleneck reaches exactly the taps a 5×5 one does, at 36 % of its weights.
     pub fn demo() -> Self {
-        Self { base_width: 16, max_width: 128, lstm_hidden: 128, ..Self::paper() }
+        Self { base_width: 16, max_width: 128, lstm_hidden: 128, lstm_kernel: 3, ..Self::paper() }
     }
 
     /// A preset by name (`paper` or `demo`).
@@ -268,5 +269,8 @@ mod tests {
         assert_eq!(reachable_taps(5, 1, 2), (2, 1, 1, 3));
         assert_eq!(reachable_taps(5, 8, 8), (0, 5, 0, 5));
         assert_eq!(reachable_taps(3, 1, 1), (1, 1, 1, 1));
+        // On the 1×2 bottleneck 3×3 and 5×5 reach the same 1×3 window (centre row, offsets −1…1).
+        let (k3, k5) = (reachable_taps(3, 1, 2), reachable_taps(5, 1, 2));
+        assert_eq!((k3.1, k3.3, k3.0 as i64 - 1, k3.2 as i64 - 1), (k5.1, k5.3, k5.0 as i64 - 2, k5.2 as i64 - 2));
     }
 }
