@@ -1,11 +1,9 @@
 //! `deepgoal align` on the demo drive and on bad input, run as a user runs it.
 
-use std::path::Path;
-use std::process::Command;
+mod common;
 
-fn deepgoal(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_deepgoal")).args(args).output().expect("the deepgoal binary runs")
-}
+use common::deepgoal;
+use std::path::Path;
 
 fn demo() -> String {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo").display().to_string()

@@ -1,40 +1,14 @@
 //! `deepgoal simulate` → `deepgoal align` → `deepgoal prepare`, run as a user runs them.
 
+mod common;
+
+use common::{deepgoal, ok, simulate_two_drives};
 use std::path::Path;
-use std::process::Command;
-
-fn deepgoal(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_deepgoal")).args(args).output().expect("the deepgoal binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = deepgoal(args);
-    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
-    assert!(out.status.success(), "deepgoal {args:?} failed:\n{stderr}");
-    stderr + &String::from_utf8_lossy(&out.stdout)
-}
-
-fn simulate(dir: &Path) {
-    let out = dir.join("drives");
-    ok(&[
-        "simulate",
-        "--map",
-        "builtin:grid",
-        "--drives",
-        "2",
-        "--frames",
-        "40",
-        "--seed",
-        "5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-}
 
 #[test]
 fn prepare_writes_a_deterministic_dataset_from_simulated_drives() {
     let tmp = tempfile::tempdir().unwrap();
-    simulate(tmp.path());
+    simulate_two_drives(tmp.path());
     let drives = tmp.path().join("drives");
     let prepare = |name: &str, extra: &[&str]| {
         let out = tmp.path().join(name);
@@ -115,7 +89,7 @@ fn prepare_uses_a_corrected_label_instead_of_generating_one() {
     use deepgoal_core::drive::Drive;
     use deepgoal_core::label::{Class, LabelMap, Provenance, Source, write_label};
     let tmp = tempfile::tempdir().unwrap();
-    simulate(tmp.path());
+    simulate_two_drives(tmp.path());
     let drive_dir = tmp.path().join("drives/drive_00");
     let used_frames = |out: &Path| -> Vec<usize> {
         let manifest = std::fs::read_to_string(out.join("manifest.csv")).unwrap();

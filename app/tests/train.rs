@@ -1,27 +1,13 @@
 //! `deepgoal train` end to end on a tiny config (feature `train`): simulate → prepare → train
 //! every model for two batches, resume, repeat, fine-tune lstm from basic, predict.
 
+mod common;
+
 use std::path::{Path, PathBuf};
-use std::process::Command;
+
+use common::{fails, ok, simulate_two_drives};
 
 use deepgoal_core::net::{ModelKind, Weights};
-
-fn deepgoal(args: &[&str]) -> std::process::Output {
-    Command::new(env!("CARGO_BIN_EXE_deepgoal")).args(args).output().expect("the deepgoal binary runs")
-}
-
-fn ok(args: &[&str]) -> String {
-    let out = deepgoal(args);
-    let text = String::from_utf8_lossy(&out.stderr).to_string() + &String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "deepgoal {args:?} failed:\n{text}");
-    text
-}
-
-fn fails(args: &[&str]) -> String {
-    let out = deepgoal(args);
-    assert!(!out.status.success(), "deepgoal {args:?} should fail");
-    String::from_utf8_lossy(&out.stderr).to_string()
-}
 
 const TINY: &str = "input_height = 64\ninput_width = 128\nbase_width = 4\nmax_width = 16\ndepth = 6\n\
 dropout = 0.5\nencoder_dropout_from = 4\ndecoder_dropout_blocks = 3\nlstm_hidden = 16\nlstm_kernel = 5\nframes = 4\n";
@@ -37,19 +23,7 @@ impl Fixture {
         let root = tmp.path().to_path_buf();
         let drives = root.join("drives");
         let s = |p: &Path| p.to_str().unwrap().to_string();
-        ok(&[
-            "simulate",
-            "--map",
-            "builtin:grid",
-            "--drives",
-            "2",
-            "--frames",
-            "40",
-            "--seed",
-            "5",
-            "--out",
-            &s(&drives),
-        ]);
+        simulate_two_drives(&root);
         ok(&[
             "prepare",
             "--drives",
