@@ -201,7 +201,7 @@ impl E2eNet {
     }
 
     /// The command for the last of a window of per-frame features (oldest first).
-    pub fn command(&self, window: &[Vec<f32>]) -> Command {
+    pub fn command(&self, window: &[&[f32]]) -> Command {
         let mut h = vec![0.0f32; LSTM_HIDDEN];
         let mut c = vec![0.0f32; LSTM_HIDDEN];
         for x in window {
@@ -239,7 +239,7 @@ mod tests {
         let x = Tensor::from_data(3, 64, 128, vec![0.1; 3 * 64 * 128]);
         let features = net.features(&x, &x);
         assert_eq!(features.len(), CAMERA_FEATURES + ROUTE_FEATURES);
-        assert!(net.command(&[features.clone(), features]).speed_mps.is_finite());
+        assert!(net.command(&[&features, &features]).speed_mps.is_finite());
     }
 
     #[test]

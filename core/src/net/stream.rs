@@ -116,7 +116,7 @@ impl StreamingE2e {
             let (camera, route) = input_of(f)?;
             Ok(net.features(&camera, &route))
         })?;
-        let window: Vec<Vec<f32>> = window.into_iter().cloned().collect();
+        let window: Vec<&[f32]> = window.into_iter().map(Vec::as_slice).collect();
         Ok(net.command(&window))
     }
 
