@@ -144,9 +144,6 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let width_m = drive.meta().vehicle.width_m;
     let pose = |t: usize| -> Pose2 { drive.poses()[t].pose.to_pose2() };
 
-    let route_image_of = |points: &[Point2<f64>], f: usize| {
-        render_local_route(&roads, points, &pose(f), &RouteOffset::default(), &route_config)
-    };
     let found: Vec<Junction> = (0..drive.len())
         .step_by(args.every.max(1))
         .collect::<Vec<_>>()
@@ -186,27 +183,38 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             .par_iter()
             .map(|j| -> anyhow::Result<Vec<BranchTrial>> {
                 let branches: Vec<_> = j.routes.iter().map(|r| r.branch).collect();
+                // The window's camera frames, decoded once for every branch.
+                let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
+                let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
+                let behind = route_window(
+                    &alignment.route_m,
+                    alignment.frame_route_index[j.frame],
+                    route_config.route_behind_m,
+                    0.0,
+                );
                 let mut out = Vec::new();
                 for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
                     // As in training: the aligned route's last metres behind, then the branch.
-                    let here = alignment.frame_route_index[j.frame];
-                    let mut points = route_window(&alignment.route_m, here, route_config.route_behind_m, 0.0).to_vec();
+                    let mut points = behind.to_vec();
                     points.extend(centre.iter().skip(1).copied());
-                    let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
-                    let inputs = window
-                        .map(|f| -> anyhow::Result<_> {
-                            let route_image =
-                                render_local_route(&roads, &points, &pose(f), &RouteOffset::default(), &route_config)?;
-                            Ok(generator_input(kind, &config, &drive.frame_image(f)?, &route_image))
-                        })
-                        .collect::<anyhow::Result<Vec<_>>>()?;
+                    let route_images = window
+                        .clone()
+                        .map(|f| render_local_route(&roads, &points, &pose(f), &RouteOffset::default(), &route_config))
+                        .collect::<Result<Vec<_>, _>>()?;
+                    let inputs: Vec<_> = cameras
+                        .iter()
+                        .zip(&route_images)
+                        .map(|(camera, route_image)| generator_input(kind, &config, camera, route_image))
+                        .collect();
                     let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
                     let probability = generator.predict(&inputs, args.dropout.then_some(&mut rng));
                     let mask = intention_mask(&probability, drive.camera().width(), drive.camera().height());
                     let scores = exclusive_cover(&mask, &j.regions);
-                    if let Some(dir) = &args.panels {
-                        let camera = drive.frame_image(j.frame)?;
-                        let panel = trial_panel(&camera, j, &mask, &route_image_of(&points, j.frame)?);
+                    // The window always holds the junction frame itself, last.
+                    if let (Some(dir), Some(camera), Some(route_image)) =
+                        (&args.panels, cameras.last(), route_images.last())
+                    {
+                        let panel = trial_panel(camera, j, &mask, route_image);
                         let path = dir.join(format!("{:06}_{}.png", j.frame, route.branch.name()));
                         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
                         panel.save(&path).with_context(|| format!("writing {}", path.display()))?;

@@ -83,13 +83,23 @@ impl Scene<'_> {
         let (kind, config) = (predictor.generator().kind(), predictor.generator().config().clone());
         let probability = predictor.predict(frame, |f| -> Result<_, String> {
             let camera = drive.frame_image(f).map_err(|e| e.to_string())?;
+            // pix2pix reads no route: skip drawing one.
             let route = if kind == ModelKind::Pix2pix {
-                camera.clone()
+                None
             } else {
-                frame_route_image(roads, alignment, drive, f, &RouteOffset::default(), &LocalRouteConfig::default())
-                    .map_err(|e| e.to_string())?
+                Some(
+                    frame_route_image(
+                        roads,
+                        alignment,
+                        drive,
+                        f,
+                        &RouteOffset::default(),
+                        &LocalRouteConfig::default(),
+                    )
+                    .map_err(|e| e.to_string())?,
+                )
             };
-            Ok(generator_input(kind, &config, &camera, &route))
+            Ok(generator_input(kind, &config, &camera, route.as_ref().unwrap_or(&camera)))
         })?;
         Ok(Some(intention_mask(&probability, drive.camera().width(), drive.camera().height())))
     }
