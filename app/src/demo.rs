@@ -29,9 +29,25 @@ pub fn shipped_weights(kind: &str) -> Option<Result<Weights, NetError>> {
 }
 
 /// The embedded demo drive.
+#[cfg(test)]
 pub fn demo_drive() -> Result<Drive, DriveError> {
-    let files: BTreeMap<String, Vec<u8>> =
+    demo_drive_with_labels(None)
+}
+
+/// The embedded demo drive with the label files saved in `label_dir` (`labels/*.png` and
+/// `labels/provenance.csv`, as the GUI writes them) laid over it; a missing folder adds none.
+pub fn demo_drive_with_labels(label_dir: Option<&Path>) -> Result<Drive, DriveError> {
+    let mut files: BTreeMap<String, Vec<u8>> =
         DEMO_FILES.iter().map(|(name, bytes)| (name.to_string(), bytes.to_vec())).collect();
+    if let Some(entries) = label_dir.and_then(|d| std::fs::read_dir(d.join("labels")).ok()) {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().into_owned();
+            let saved = name.ends_with(".png") || name == "provenance.csv";
+            if saved && let Ok(bytes) = std::fs::read(entry.path()) {
+                files.insert(format!("labels/{name}"), bytes);
+            }
+        }
+    }
     Drive::from_memory("embedded demo drive", files)
 }
 

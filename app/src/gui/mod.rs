@@ -1,356 +1,595 @@
-//! The desktop GUI. For now a drive player: the camera frames of a drive with play/pause, step
-//! and scrub, decoded on a worker thread so the UI never waits for a JPEG, with the demonstrated
-//! label, the route inset and the intention the shipped network predicts (streaming, dropout
-//! off) as overlays.
+//! The desktop GUI (and, compiled to wasm, the web demo): a persisted [`state::State`] that
+//! only [`state::State::apply`] changes, views as modules that emit [`state::Command`]s, an
+//! [`engine::Engine`] that computes each frame's intention, score map and curves on a worker
+//! thread, and a user-rearrangeable tile layout (egui_tiles) kept between runs.
+//!
+//! Views: camera (overlays, zoom/pan, annotation), map (routes, fake routes, offsets, junction
+//! presets), BEV (score map, curves, delay), junction probe, metrics; the timeline sits below.
+
+pub mod annotate;
+pub mod bev_view;
+pub mod camera_view;
+pub mod engine;
+pub mod map_view;
+pub mod panels;
+pub mod state;
+#[cfg(test)]
+mod tests;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 use anyhow::Context;
+use deepgoal_core::dataset::{DatasetConfig, FrameClass, classify_frames};
 use deepgoal_core::drive::Drive;
-use deepgoal_core::label::{LabelConfig, label_frame};
-use deepgoal_core::net::input::{generator_input, intention_mask};
-use deepgoal_core::net::stream::StreamingGenerator;
-use deepgoal_core::net::{Generator, ModelKind};
-use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image};
-use std::path::PathBuf;
-use std::sync::Arc;
-use std::sync::mpsc::{Receiver, Sender, channel};
+use deepgoal_core::map::RoadMap;
+use deepgoal_core::net::Weights;
+use deepgoal_core::route::align::gps_track_m;
+use deepgoal_core::route::fake::Branch;
+use serde::{Deserialize, Serialize};
+
+use engine::{Engine, FrameView, Job, Models, Request, RouteChoice, Worker};
+use map_view::MapData;
+use panels::{FrameMetrics, Markers};
+use state::{Command, Overlay, Session, Settings, State, Tool};
+
+/// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
+pub const APP_ID: &str = "deepgoal";
 
 /// Opens the GUI on `drive` (a folder; roads from `map` when given) or on the embedded demo
 /// drive and its map.
 pub fn run(drive: Option<PathBuf>, map: Option<String>) -> anyhow::Result<()> {
-    let (drive, roads) = match drive {
-        Some(path) => {
-            let roads = map
-                .as_deref()
-                .map(crate::cli::load_map)
-                .transpose()?
-                .map_or_else(RoadLayer::empty, |m| RoadLayer::new(&m));
-            (Drive::open(&path)?, roads)
-        }
-        None => (
-            crate::demo::demo_drive().context("the embedded demo drive")?,
-            RoadLayer::new(&crate::demo::demo_map().context("the embedded map")?),
-        ),
+    let setup = match drive {
+        Some(path) => Setup::folder(&path, map.as_deref())?,
+        None => Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive")))?,
     };
     let options = eframe::NativeOptions {
-        viewport: egui::ViewportBuilder::default().with_inner_size([1000.0, 640.0]).with_title("DeepGoal"),
+        viewport: egui::ViewportBuilder::default().with_inner_size([1400.0, 860.0]).with_title("DeepGoal"),
         ..Default::default()
     };
-    eframe::run_native("DeepGoal", options, Box::new(move |cc| Ok(Box::new(Player::new(cc, drive, roads)))))
-        .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))
+    eframe::run_native(
+        APP_ID,
+        options,
+        Box::new(move |cc| {
+            let mut app = App::new(&cc.egui_ctx, cc.storage, setup, true);
+            app.state.session.playing = true;
+            Ok(Box::new(app))
+        }),
+    )
+    .map_err(|e| anyhow::anyhow!("cannot open a window: {e}"))
 }
 
-type Decoded = (Job, Result<egui::ColorImage, String>);
-
-/// What the worker draws for one frame: the frame and which overlays.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-struct Job {
-    frame: usize,
-    label: bool,
-    route: bool,
-    intention: bool,
+/// What a session opens: a drive, its road map, where its labels are saved, the models.
+pub struct Setup {
+    /// The drive.
+    pub drive: Arc<Drive>,
+    /// Its road map (roads in the route image, junction presets).
+    pub map: Option<Arc<RoadMap>>,
+    /// Where corrected labels are written.
+    pub label_dir: Option<PathBuf>,
+    /// The networks.
+    pub models: Models,
 }
 
-/// What the worker draws with: the drive's alignment to its route, the roads under the route
-/// and the network (the shipped cgan_lstm, else cgan_basic).
-struct Scene<'a> {
-    drive: &'a Drive,
-    alignment: Option<DriveAlignment>,
-    roads: RoadLayer,
-    predictor: Option<StreamingGenerator>,
-}
-
-/// The shipped network the GUI runs: cgan_lstm when the binary has it, else cgan_basic.
-fn shipped_predictor() -> Option<StreamingGenerator> {
-    let weights = ["lstm", "basic"].into_iter().find_map(crate::demo::shipped_weights)?.ok()?;
-    Generator::from_weights(&weights).ok().map(StreamingGenerator::new)
-}
-
-impl Scene<'_> {
-    fn route_image(&self, frame: usize) -> Result<Option<image::RgbImage>, String> {
-        let Some(alignment) = &self.alignment else { return Ok(None) };
-        let config = LocalRouteConfig::default();
-        frame_route_image(&self.roads, alignment, self.drive, frame, &RouteOffset::default(), &config)
-            .map(Some)
-            .map_err(|e| e.to_string())
+impl Setup {
+    /// The embedded demo drive, its map and the shipped weights; labels corrected earlier are
+    /// read from (and saved to) `label_dir`.
+    pub fn demo(label_dir: Option<PathBuf>) -> anyhow::Result<Self> {
+        let drive = crate::demo::demo_drive_with_labels(label_dir.as_deref()).context("the embedded demo drive")?;
+        let map = crate::demo::demo_map().context("the embedded map")?;
+        Ok(Self { drive: Arc::new(drive), map: Some(Arc::new(map)), label_dir, models: Models::shipped() })
     }
 
-    /// The predicted intention mask of `frame` at camera resolution.
-    fn intention(&mut self, frame: usize) -> Result<Option<image::GrayImage>, String> {
-        let Some(alignment) = &self.alignment else { return Ok(None) };
-        let (drive, roads) = (self.drive, &self.roads);
-        let Some(predictor) = &mut self.predictor else { return Ok(None) };
-        let (kind, config) = (predictor.generator().kind(), predictor.generator().config().clone());
-        let probability = predictor.predict(frame, |f| -> Result<_, String> {
-            let camera = drive.frame_image(f).map_err(|e| e.to_string())?;
-            // pix2pix reads no route: skip drawing one.
-            let route = if kind == ModelKind::Pix2pix {
-                None
-            } else {
-                Some(
-                    frame_route_image(
-                        roads,
-                        alignment,
-                        drive,
-                        f,
-                        &RouteOffset::default(),
-                        &LocalRouteConfig::default(),
-                    )
-                    .map_err(|e| e.to_string())?,
-                )
-            };
-            Ok(generator_input(kind, &config, &camera, route.as_ref().unwrap_or(&camera)))
-        })?;
-        Ok(Some(intention_mask(&probability, drive.camera().width(), drive.camera().height())))
+    /// A drive folder (native or KITTI raw), with the road map `map` (a file or builtin:grid).
+    pub fn folder(path: &Path, map: Option<&str>) -> anyhow::Result<Self> {
+        let drive = Drive::open(path)?;
+        let map = map.map(crate::cli::load_map).transpose()?.map(Arc::new);
+        Ok(Self { drive: Arc::new(drive), map, label_dir: Some(path.to_path_buf()), models: Models::shipped() })
     }
 }
 
-/// The frame of `job` with its overlays: the demonstrated intention label (generated from
-/// the drive's future poses and laser), the predicted intention and the local route inset.
-fn draw(scene: &mut Scene<'_>, job: Job) -> Result<egui::ColorImage, String> {
-    let drive = scene.drive;
-    let image = drive.frame_image(job.frame).map_err(|e| e.to_string())?;
-    let label = if job.label {
-        Some(label_frame(drive, job.frame, &LabelConfig::default()).map_err(|e| e.to_string())?.map.ids().clone())
-    } else {
-        None
-    };
-    let route = if job.route { scene.route_image(job.frame)? } else { None };
-    let intention = if job.intention { scene.intention(job.frame)? } else { None };
-    let out = crate::overlay::compose(&image, label.as_ref(), intention.as_ref(), route.as_ref());
-    Ok(egui::ColorImage::from_rgb([out.width() as usize, out.height() as usize], out.as_raw()))
+/// The panes of the tile layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Pane {
+    /// The camera view.
+    Camera,
+    /// The map view.
+    Map,
+    /// The bird's-eye view.
+    Bev,
+    /// The junction probe.
+    Probe,
+    /// The metrics plots.
+    Metrics,
 }
 
-/// Plays a drive's frames.
-struct Player {
-    drive: Arc<Drive>,
-    frame: usize,
-    playing: bool,
-    speed: f32,
+impl Pane {
+    fn title(self) -> &'static str {
+        match self {
+            Pane::Camera => "Camera",
+            Pane::Map => "Map",
+            Pane::Bev => "Score map & curves",
+            Pane::Probe => "Junction probe",
+            Pane::Metrics => "Metrics",
+        }
+    }
+}
+
+/// The default layout: camera over the probe and metrics on the left, map over BEV on the right.
+pub fn default_layout() -> egui_tiles::Tree<Pane> {
+    let mut tiles = egui_tiles::Tiles::default();
+    let camera = tiles.insert_pane(Pane::Camera);
+    let probe = tiles.insert_pane(Pane::Probe);
+    let metrics = tiles.insert_pane(Pane::Metrics);
+    let lower = tiles.insert_tab_tile(vec![probe, metrics]);
+    let left = tiles.insert_vertical_tile(vec![camera, lower]);
+    let map = tiles.insert_pane(Pane::Map);
+    let bev = tiles.insert_pane(Pane::Bev);
+    let right = tiles.insert_vertical_tile(vec![bev, map]);
+    let root = tiles.insert_horizontal_tile(vec![left, right]);
+    egui_tiles::Tree::new(egui::Id::unique("deepgoal layout"), root, tiles)
+}
+
+struct Views {
+    camera: camera_view::CameraView,
+    map: map_view::MapView,
+    bev: bev_view::BevView,
+    probe: panels::ProbeView,
+}
+
+struct Behavior<'a> {
+    views: &'a mut Views,
+    state: &'a State,
+    view: Option<&'a FrameView>,
+    data: &'a MapData,
+    history: &'a BTreeMap<usize, FrameMetrics>,
+    commands: &'a mut Vec<Command>,
+}
+
+impl egui_tiles::Behavior<Pane> for Behavior<'_> {
+    fn pane_ui(&mut self, ui: &mut egui::Ui, _tile: egui_tiles::TileId, pane: &mut Pane) -> egui_tiles::UiResponse {
+        match pane {
+            Pane::Camera => self.views.camera.ui(ui, self.state, self.view, self.commands),
+            Pane::Map => self.views.map.ui(ui, self.state, self.view, self.data, self.commands),
+            Pane::Bev => self.views.bev.ui(ui, self.state, self.view, self.commands),
+            Pane::Probe => self.views.probe.ui(ui, self.view),
+            Pane::Metrics => panels::metrics_ui(ui, self.history, self.state.session.frame),
+        }
+        egui_tiles::UiResponse::None
+    }
+
+    fn tab_title_for_pane(&mut self, pane: &Pane) -> egui::WidgetText {
+        pane.title().into()
+    }
+
+    fn simplification_options(&self) -> egui_tiles::SimplificationOptions {
+        egui_tiles::SimplificationOptions { all_panes_must_have_tabs: true, ..Default::default() }
+    }
+}
+
+/// The app.
+pub struct App {
+    /// The state every command goes through.
+    pub state: State,
+    worker: Worker,
+    /// The newest computed frame.
+    pub view: Option<FrameView>,
+    requested: Option<Request>,
+    tree: egui_tiles::Tree<Pane>,
+    views: Views,
+    data: MapData,
+    markers: Markers,
+    /// Metrics of the frames seen with the recorded route and no delay.
+    pub history: BTreeMap<usize, FrameMetrics>,
     elapsed_s: f64,
-    texture: Option<(Job, egui::TextureHandle)>,
-    requested: Option<Job>,
-    show_label: bool,
-    show_route: bool,
-    show_intention: bool,
-    has_network: bool,
-    error: Option<String>,
-    to_worker: Sender<Job>,
-    from_worker: Receiver<Decoded>,
+    rate_hz: f64,
+    last_result: Option<std::time::Instant>,
+    confirm_close: bool,
+    closing: bool,
+    threaded: bool,
 }
 
-impl Player {
-    fn new(cc: &eframe::CreationContext<'_>, drive: Drive, roads: RoadLayer) -> Self {
-        let drive = Arc::new(drive);
-        let (to_worker, jobs) = channel::<Job>();
-        let (results, from_worker) = channel::<Decoded>();
-        let worker_drive = drive.clone();
-        let ctx = cc.egui_ctx.clone();
-        let has_network =
-            crate::demo::shipped_weights("lstm").or_else(|| crate::demo::shipped_weights("basic")).is_some();
-        std::thread::spawn(move || {
-            // A drive without a usable route shows no inset and no prediction.
-            let alignment = align_drive(&worker_drive, Source::Poses, Window::Full, 1.0).ok();
-            let mut scene = Scene { drive: &worker_drive, alignment, roads, predictor: shipped_predictor() };
-            while let Ok(mut job) = jobs.recv() {
-                // Only the newest request matters when scrubbing fast.
-                while let Ok(newer) = jobs.try_recv() {
-                    job = newer;
-                }
-                let decoded = draw(&mut scene, job);
-                if results.send((job, decoded)).is_err() {
-                    break;
-                }
-                ctx.request_repaint();
-            }
-        });
+const SETTINGS_KEY: &str = "settings";
+const LAYOUT_KEY: &str = "layout";
+
+impl App {
+    /// The app on `setup`; settings and layout come from `storage` when given. `threaded`:
+    /// compute on a worker thread (the desktop), else inline (tests, wasm).
+    pub fn new(ctx: &egui::Context, storage: Option<&dyn eframe::Storage>, setup: Setup, threaded: bool) -> Self {
+        let settings: Settings = storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
+        let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
+        let Setup { drive, map, label_dir, models } = setup;
+        let engine = Engine::new(drive.clone(), map.clone(), models);
+        let markers = markers(&drive, &engine);
+        let data = MapData {
+            map: map.clone(),
+            route_m: engine.route_m().to_vec(),
+            track_m: drive.poses().iter().map(|p| p.pose.to_pose2().position()).collect(),
+            gps_m: gps_track_m(&drive),
+        };
+        let worker = if threaded {
+            let ctx = ctx.clone();
+            Worker::spawn(engine, move || ctx.request_repaint())
+        } else {
+            Worker::inline(engine)
+        };
         Self {
-            drive,
-            frame: 0,
-            playing: true,
-            speed: 1.0,
-            elapsed_s: 0.0,
-            texture: None,
+            state: State::new(settings, Session::new(drive, label_dir)),
+            worker,
+            view: None,
             requested: None,
-            show_label: true,
-            show_route: true,
-            show_intention: has_network,
-            has_network,
-            error: None,
-            to_worker,
-            from_worker,
+            tree,
+            views: Views {
+                camera: Default::default(),
+                map: Default::default(),
+                bev: Default::default(),
+                probe: Default::default(),
+            },
+            data,
+            markers,
+            history: BTreeMap::new(),
+            elapsed_s: 0.0,
+            rate_hz: 0.0,
+            last_result: None,
+            confirm_close: false,
+            closing: false,
+            threaded,
         }
     }
 
-    fn step(&mut self, delta: i64) {
-        let last = self.drive.len().saturating_sub(1) as i64;
-        self.frame = (self.frame as i64 + delta).clamp(0, last) as usize;
+    /// The frame markers of the timeline.
+    #[cfg(test)]
+    pub fn markers(&self) -> &Markers {
+        &self.markers
     }
 
-    fn handle_keys(&mut self, ctx: &egui::Context) {
-        ctx.input(|i| {
-            if i.key_pressed(egui::Key::Space) {
-                self.playing = !self.playing;
+    /// Replaces the session with another drive (same settings, layout and models kind).
+    fn open(&mut self, ctx: &egui::Context, setup: Setup) {
+        let settings = self.state.settings.clone();
+        let storage: Option<&dyn eframe::Storage> = None;
+        let mut next = App::new(ctx, storage, setup, self.threaded);
+        next.state.settings = settings;
+        next.tree = std::mem::replace(&mut self.tree, default_layout());
+        *self = next;
+    }
+
+    fn open_folder(&mut self, ctx: &egui::Context, path: PathBuf) {
+        match Setup::folder(&path, None) {
+            Ok(setup) => {
+                let mut settings = self.state.settings.clone();
+                settings.recent_drives.retain(|p| p != &path);
+                settings.recent_drives.insert(0, path.clone());
+                settings.recent_drives.truncate(10);
+                self.open(ctx, setup);
+                self.state.settings = settings;
+                self.state.status = format!("opened {}", path.display());
             }
-            if i.key_pressed(egui::Key::ArrowRight) {
-                self.playing = false;
-                self.step(1);
-            }
-            if i.key_pressed(egui::Key::ArrowLeft) {
-                self.playing = false;
-                self.step(-1);
-            }
-            if i.key_pressed(egui::Key::Home) {
-                self.frame = 0;
-            }
-            if i.key_pressed(egui::Key::L) {
-                self.show_label = !self.show_label;
-            }
-            if i.key_pressed(egui::Key::R) {
-                self.show_route = !self.show_route;
-            }
-            if i.key_pressed(egui::Key::I) && self.has_network {
-                self.show_intention = !self.show_intention;
-            }
-            if i.key_pressed(egui::Key::End) {
-                self.frame = self.drive.len().saturating_sub(1);
-            }
+            Err(e) => self.state.status = format!("cannot open {}: {e:#}", path.display()),
+        }
+    }
+
+    fn load_weights(&mut self, path: &Path) {
+        let result = Weights::read(path).map_err(anyhow::Error::from).and_then(|w| {
+            let mut models = Models::shipped();
+            let kind = models.load(&w)?;
+            Ok((models, kind))
         });
+        match result {
+            Ok((models, kind)) => {
+                self.worker.send(Job::Models(Box::new(models)));
+                self.requested = None;
+                self.state.status = format!("loaded {kind} weights from {}", path.display());
+            }
+            Err(e) => self.state.status = format!("cannot load {}: {e:#}", path.display()),
+        }
+    }
+
+    /// The request the current state calls for.
+    pub fn wanted(&self) -> Request {
+        let probe_visible = self.tree.active_tiles().iter().any(|t| self.tree.tiles.get_pane(t) == Some(&Pane::Probe));
+        Request {
+            frame: self.state.session.frame,
+            route: self.state.session.route.clone(),
+            resolution_n: self.state.settings.resolution_n,
+            delay_frames: self.state.settings.delay_frames,
+            probe: probe_visible,
+        }
+    }
+
+    /// Sends the wanted request when it differs from the last, takes in results.
+    pub fn sync(&mut self) {
+        if let Some(view) = self.worker.receive() {
+            let now = std::time::Instant::now();
+            if let Some(last) = self.last_result {
+                let hz = 1.0 / now.duration_since(last).as_secs_f64().max(1e-3);
+                self.rate_hz = if self.rate_hz == 0.0 { hz } else { 0.8 * self.rate_hz + 0.2 * hz };
+            }
+            self.last_result = Some(now);
+            if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
+                self.history.insert(view.request.frame, FrameMetrics::of(&view));
+            }
+            self.view = Some(view);
+        }
+        let wanted = self.wanted();
+        if self.requested.as_ref() != Some(&wanted) {
+            self.requested = Some(wanted.clone());
+            self.worker.send(Job::Frame(wanted));
+            if let Some(view) = self.worker.receive() {
+                // Inline: the result is there at once.
+                if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
+                    self.history.insert(view.request.frame, FrameMetrics::of(&view));
+                }
+                self.view = Some(view);
+            }
+        }
     }
 
     fn advance(&mut self, ctx: &egui::Context) {
-        if !self.playing {
+        if !self.state.session.playing {
+            self.elapsed_s = 0.0;
             return;
         }
         let dt = ctx.input(|i| f64::from(i.stable_dt)).min(0.1);
-        self.elapsed_s += dt * f64::from(self.speed);
-        let period = self.drive.meta().frame_period_s.max(1e-3);
+        self.elapsed_s += dt * f64::from(self.state.settings.speed);
+        let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
         while self.elapsed_s >= period {
             self.elapsed_s -= period;
-            if self.frame + 1 < self.drive.len() {
-                self.frame += 1;
+            if self.state.session.frame + 1 < self.state.session.drive.len() {
+                self.state.session.frame += 1;
             } else {
-                self.playing = false;
+                self.state.session.playing = false;
             }
         }
         ctx.request_repaint();
     }
 
-    fn sync_texture(&mut self, ctx: &egui::Context) {
-        while let Ok((i, decoded)) = self.from_worker.try_recv() {
-            match decoded {
-                Ok(image) => {
-                    let handle = ctx.load_texture("frame", image, egui::TextureOptions::LINEAR);
-                    self.texture = Some((i, handle));
-                    self.error = None;
-                }
-                Err(e) => self.error = Some(e),
+    /// The commands the keyboard asks for.
+    fn keys(&self, ctx: &egui::Context) -> Vec<Command> {
+        let mut out = Vec::new();
+        if ctx.egui_wants_keyboard_input() {
+            return out;
+        }
+        let s = &self.state.settings;
+        let junction = |b: Branch| {
+            self.view
+                .as_ref()
+                .and_then(|v| v.junction.iter().find(|r| r.branch == b))
+                .map(|r| Command::SetRoute(RouteChoice::Fake { name: b.name().into(), points_m: r.points_m.clone() }))
+        };
+        ctx.input_mut(|i| {
+            use egui::{Key, KeyboardShortcut, Modifiers};
+            let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+            if i.consume_shortcut(&redo) || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y)) {
+                out.push(Command::Redo);
             }
-            self.requested = None;
-        }
-        let want =
-            Job { frame: self.frame, label: self.show_label, route: self.show_route, intention: self.show_intention };
-        let shown = self.texture.as_ref().map(|(j, _)| *j);
-        if shown != Some(want) && self.requested != Some(want) && self.to_worker.send(want).is_ok() {
-            self.requested = Some(want);
-        }
-    }
-}
-
-impl eframe::App for Player {
-    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
-        let ctx = ui.ctx().clone();
-        self.handle_keys(&ctx);
-        self.advance(&ctx);
-        self.sync_texture(&ctx);
-        egui::Panel::bottom("timeline").show(ui, |ui| {
-            ui.horizontal(|ui| {
-                if ui.button(if self.playing { "Pause" } else { "▶ Play" }).clicked() {
-                    self.playing = !self.playing;
+            if i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Z)) {
+                out.push(Command::Undo);
+            }
+            if i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::S)) {
+                out.push(Command::Save);
+            }
+            if i.modifiers.command {
+                return;
+            }
+            let pressed = |i: &egui::InputState, k| i.key_pressed(k);
+            let table: [(Key, Command); 12] = [
+                (Key::Space, Command::TogglePlay),
+                (Key::ArrowRight, Command::Step(1)),
+                (Key::ArrowLeft, Command::Step(-1)),
+                (Key::Home, Command::JumpStart),
+                (Key::End, Command::JumpEnd),
+                (Key::Plus, Command::SetSpeed(s.speed * 2.0)),
+                (Key::Equals, Command::SetSpeed(s.speed * 2.0)),
+                (Key::Minus, Command::SetSpeed(s.speed / 2.0)),
+                (Key::Period, Command::SetResolution(s.resolution_n + 2)),
+                (Key::Comma, Command::SetResolution(s.resolution_n.saturating_sub(2))),
+                (Key::CloseBracket, Command::SetDelay(s.delay_frames + 1)),
+                (Key::OpenBracket, Command::SetDelay(s.delay_frames.saturating_sub(1))),
+            ];
+            for (key, command) in table {
+                if pressed(i, key) {
+                    out.push(command);
                 }
-                let last = self.drive.len().saturating_sub(1);
-                ui.add(egui::Slider::new(&mut self.frame, 0..=last).text("frame"));
-                ui.add(egui::Slider::new(&mut self.speed, 0.25..=4.0).logarithmic(true).text("speed"));
-                ui.checkbox(&mut self.show_label, "label (L)");
-                ui.checkbox(&mut self.show_route, "route (R)");
-                ui.add_enabled_ui(self.has_network, |ui| {
-                    ui.checkbox(&mut self.show_intention, "predicted intention (I)")
+            }
+            for o in Overlay::ALL {
+                if pressed(i, o.key()) {
+                    out.push(Command::ToggleOverlay(o));
+                }
+            }
+            for t in Tool::ALL {
+                if pressed(i, t.key()) {
+                    out.push(Command::SetTool(t));
+                }
+            }
+            if pressed(i, Key::T) {
+                out.push(Command::Propagate);
+            }
+            if pressed(i, Key::Num0) {
+                out.push(Command::SetRoute(RouteChoice::Recorded));
+            }
+            for (key, branch) in [(Key::Num1, Branch::Left), (Key::Num2, Branch::Straight), (Key::Num3, Branch::Right)]
+            {
+                if pressed(i, key)
+                    && let Some(c) = junction(branch)
+                {
+                    out.push(c);
+                }
+            }
+        });
+        out
+    }
+
+    fn menu(&mut self, ui: &mut egui::Ui, commands: &mut Vec<Command>) {
+        let ctx = ui.ctx().clone();
+        egui::MenuBar::new().ui(ui, |ui| {
+            ui.menu_button("File", |ui| {
+                if ui.button("Open drive folder…").clicked()
+                    && let Some(path) = rfd::FileDialog::new().pick_folder()
+                {
+                    self.open_folder(&ctx, path);
+                }
+                if ui.button("Open the demo drive").clicked() {
+                    match Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive"))) {
+                        Ok(setup) => self.open(&ctx, setup),
+                        Err(e) => self.state.status = format!("{e:#}"),
+                    }
+                }
+                ui.menu_button("Recent drives", |ui| {
+                    for path in self.state.settings.recent_drives.clone() {
+                        if ui.button(path.display().to_string()).clicked() {
+                            self.open_folder(&ctx, path);
+                        }
+                    }
                 });
-                let t = self.drive.poses().get(self.frame).map_or(0.0, |p| p.t_s);
-                ui.label(format!("t = {t:.1} s  ·  {}", self.drive.source_name()));
+                if ui.button("Load weights…").clicked()
+                    && let Some(path) = rfd::FileDialog::new().add_filter("safetensors", &["safetensors"]).pick_file()
+                {
+                    self.load_weights(&path);
+                }
+                if ui.button("Save labels (Ctrl+S)").clicked() {
+                    commands.push(Command::Save);
+                }
+            });
+            ui.menu_button("Edit", |ui| {
+                let (undo, redo) = self.state.session.can_undo();
+                if ui.add_enabled(undo, egui::Button::new("Undo (Ctrl+Z)")).clicked() {
+                    commands.push(Command::Undo);
+                }
+                if ui.add_enabled(redo, egui::Button::new("Redo (Ctrl+Shift+Z)")).clicked() {
+                    commands.push(Command::Redo);
+                }
+                if ui.button("Propagate label (T)").clicked() {
+                    commands.push(Command::Propagate);
+                }
+                let mut frames = self.state.settings.propagate_frames;
+                if ui.add(egui::Slider::new(&mut frames, 1..=30).text("frames to propagate to")).changed() {
+                    self.state.settings.propagate_frames = frames;
+                }
+            });
+            ui.menu_button("View", |ui| {
+                if ui.button("Reset layout").clicked() {
+                    self.tree = default_layout();
+                }
+            });
+            ui.separator();
+            if let Some(view) = &self.view {
+                ui.label(view.model.map_or("no network".to_string(), |k| format!("network: {k}")));
+                ui.label(format!("inference {:.0} ms · {:.1} Hz", view.latency_ms, self.rate_hz));
+                if let Some(e) = view.errors.first() {
+                    ui.colored_label(egui::Color32::RED, e);
+                }
+            }
+            let dirty = self.state.session.dirty_frames().len();
+            if dirty > 0 {
+                ui.colored_label(
+                    egui::Color32::YELLOW,
+                    format!("{dirty} unsaved label{}", if dirty == 1 { "" } else { "s" }),
+                );
+            }
+        });
+    }
+
+    /// Asks before closing with unsaved labels.
+    fn close_prompt(&mut self, ctx: &egui::Context) {
+        if ctx.input(|i| i.viewport().close_requested())
+            && !self.closing
+            && !self.state.session.dirty_frames().is_empty()
+        {
+            ctx.send_viewport_cmd(egui::ViewportCommand::CancelClose);
+            self.confirm_close = true;
+        }
+        if !self.confirm_close {
+            return;
+        }
+        let mut choice = None;
+        egui::Modal::new(egui::Id::unique("unsaved labels")).show(ctx, |ui| {
+            ui.heading("Unsaved label corrections");
+            ui.label(format!(
+                "{} frames have corrections that are not saved.",
+                self.state.session.dirty_frames().len()
+            ));
+            ui.horizontal(|ui| {
+                if ui.button("Save and quit").clicked() {
+                    choice = Some(true);
+                }
+                if ui.button("Quit without saving").clicked() {
+                    choice = Some(false);
+                }
+                if ui.button("Cancel").clicked() {
+                    self.confirm_close = false;
+                }
             });
         });
-        egui::CentralPanel::default().show(ui, |ui| {
-            if let Some(error) = &self.error {
-                ui.colored_label(egui::Color32::RED, error);
+        if let Some(save) = choice {
+            if save && self.state.apply(Command::Save).is_err() {
+                return;
             }
-            if let Some((_, texture)) = &self.texture {
-                let size = texture.size_vec2();
-                let scale = (ui.available_width() / size.x).min(ui.available_height() / size.y);
-                ui.image((texture.id(), size * scale));
-            } else {
-                ui.spinner();
-            }
-        });
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn overlays_tint_the_road_and_inset_the_route() {
-        let drive = crate::demo::demo_drive().unwrap();
-        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).ok();
-        let mut scene = Scene { drive: &drive, alignment, roads: RoadLayer::empty(), predictor: None };
-        let off = Job { frame: 40, label: false, route: false, intention: false };
-        let plain = draw(&mut scene, off).unwrap();
-        let both = draw(&mut scene, Job { label: true, route: true, ..off }).unwrap();
-        assert_eq!(plain.size, both.size);
-        let [w, h] = plain.size;
-        // Bottom centre: on the demonstrated path, tinted green.
-        let (p, q) = (plain.pixels[(h - 10) * w + w / 2], both.pixels[(h - 10) * w + w / 2]);
-        assert!(q.g() > p.g() && q.r() < p.r(), "intention tint: {p:?} -> {q:?}");
-        // Top-left corner: the white frame of the route inset.
-        assert_eq!(both.pixels[0], egui::Color32::WHITE);
-        assert_ne!(plain.pixels[0], egui::Color32::WHITE);
-    }
-
-    #[test]
-    fn the_predicted_intention_is_tinted_exactly_where_the_network_puts_it() {
-        use deepgoal_core::net::{NetConfig, Weights};
-        let drive = crate::demo::demo_drive().unwrap();
-        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).ok();
-        let generator = Generator::from_weights(&Weights::random(ModelKind::Basic, &NetConfig::demo(), 3)).unwrap();
-        let predictor = Some(StreamingGenerator::new(generator.clone()));
-        let mut scene = Scene { drive: &drive, alignment, roads: RoadLayer::empty(), predictor };
-        let off = Job { frame: 40, label: false, route: false, intention: false };
-        let plain = draw(&mut scene, off).unwrap();
-        let shown = draw(&mut scene, Job { intention: true, ..off }).unwrap();
-        let route = scene.route_image(40).unwrap().unwrap();
-        let input = generator_input(ModelKind::Basic, generator.config(), &drive.frame_image(40).unwrap(), &route);
-        let mask = intention_mask(&generator.predict(&[input], None), drive.camera().width(), drive.camera().height());
-        let tinted = mask.pixels().filter(|p| p.0[0] != 0).count();
-        assert!(tinted > 0 && tinted < mask.len(), "random weights predict some pixels: {tinted}");
-        for (i, m) in mask.pixels().enumerate() {
-            assert_eq!(plain.pixels[i] != shown.pixels[i], m.0[0] != 0, "pixel {i}");
+            self.confirm_close = false;
+            self.closing = true;
+            ctx.send_viewport_cmd(egui::ViewportCommand::Close);
         }
     }
 
-    #[test]
-    fn the_shipped_network_sees_the_road_ahead_on_a_straight_demo_frame() {
-        let Some(predictor) = shipped_predictor() else {
-            eprintln!("this binary embeds no weights");
-            return;
-        };
-        let drive = crate::demo::demo_drive().unwrap();
-        let roads = RoadLayer::new(&crate::demo::demo_map().unwrap());
-        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).ok();
-        let mut scene = Scene { drive: &drive, alignment, roads, predictor: Some(predictor) };
-        let mask = scene.intention(90).unwrap().unwrap();
-        let (w, h) = mask.dimensions();
-        assert_eq!(mask.get_pixel(w / 2, h - 20).0[0], 255, "the lane ahead of the vehicle");
-        assert_eq!(mask.get_pixel(20, h / 2 - 60).0[0], 0, "the sky at the top left");
+    /// One frame of the UI.
+    pub fn frame_ui(&mut self, ui: &mut egui::Ui) {
+        let ctx = ui.ctx().clone();
+        let mut commands = self.keys(&ctx);
+        // Drives dropped on the window open.
+        if let Some(path) = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).next()) {
+            self.open_folder(&ctx, path);
+        }
+        self.advance(&ctx);
+        egui::Panel::top("menu").show(ui, |ui| self.menu(ui, &mut commands));
+        let status = self.state.status.clone();
+        egui::Panel::bottom("timeline").show(ui, |ui| {
+            panels::timeline_ui(ui, &self.state, &self.markers, &self.history, &status, &mut commands);
+        });
+        egui::CentralPanel::default().show(ui, |ui| {
+            let mut behavior = Behavior {
+                views: &mut self.views,
+                state: &self.state,
+                view: self.view.as_ref(),
+                data: &self.data,
+                history: &self.history,
+                commands: &mut commands,
+            };
+            self.tree.ui(&mut behavior, ui);
+        });
+        for command in commands {
+            // Errors are shown in the status line.
+            let _ = self.state.apply(command);
+        }
+        self.sync();
+        self.close_prompt(&ctx);
+        let dirty = if self.state.session.dirty_frames().is_empty() { "" } else { " •" };
+        ctx.send_viewport_cmd(egui::ViewportCommand::Title(format!(
+            "DeepGoal — {}{dirty}",
+            self.state.session.drive.source_name()
+        )));
+    }
+}
+
+/// Junction frames (two or more branches on the road ahead) and turning frames of a drive.
+fn markers(drive: &Drive, engine: &Engine) -> Markers {
+    let turning = classify_frames(drive.poses(), &DatasetConfig::default())
+        .iter()
+        .enumerate()
+        .filter(|(_, c)| **c == FrameClass::Turning)
+        .map(|(t, _)| t)
+        .collect();
+    let junctions =
+        (0..drive.len()).filter(|&t| engine.junction(t).iter().filter(|b| b.on_road).count() >= 2).collect();
+    Markers { junctions, turning }
+}
+
+impl eframe::App for App {
+    fn ui(&mut self, ui: &mut egui::Ui, _frame: &mut eframe::Frame) {
+        self.frame_ui(ui);
+    }
+
+    fn save(&mut self, storage: &mut dyn eframe::Storage) {
+        eframe::set_value(storage, SETTINGS_KEY, &self.state.settings);
+        eframe::set_value(storage, LAYOUT_KEY, &self.tree);
     }
 }

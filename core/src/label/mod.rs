@@ -13,6 +13,7 @@ mod class;
 mod config;
 mod files;
 mod obstacles;
+mod propagate;
 mod raster;
 mod strip;
 
@@ -27,6 +28,7 @@ use crate::geometry::{Camera, Laser, Pose2};
 pub use class::{Class, ClassIdAt, LabelMap, UnknownClassId};
 pub use config::LabelConfig;
 pub use files::{PROVENANCE_KEY, Provenance, Source, label_key, read_label, read_provenance, write_label};
+pub use propagate::propagate_intention;
 pub use raster::intention_mask;
 pub use strip::IntentionStrip;
 

@@ -105,6 +105,11 @@ impl StreamingE2e {
         Self { net, cache: FrameCache::new(window) }
     }
 
+    /// The network.
+    pub fn net(&self) -> &E2eNet {
+        &self.net
+    }
+
     /// The command of frame `t`; `input_of(f)` gives frame f's (camera, route) planes.
     pub fn predict<E>(
         &mut self,

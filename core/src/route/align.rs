@@ -352,8 +352,8 @@ fn arc_length_m(points: &[Point2<f64>]) -> Vec<f64> {
         .collect()
 }
 
-/// The GPS track in the drive's map frame.
-fn gps_track_m(drive: &Drive) -> Vec<Point2<f64>> {
+/// The drive's GPS fixes in its map frame.
+pub fn gps_track_m(drive: &Drive) -> Vec<Point2<f64>> {
     let origin: &GeoOrigin = &drive.meta().map_origin;
     drive.gps().iter().map(|fix| origin.to_enu(fix.lat_deg, fix.lon_deg)).collect()
 }

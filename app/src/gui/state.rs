@@ -1,0 +1,593 @@
+//! The GUI's state and the commands that change it. Views never change the state directly:
+//! they emit [`Command`]s, and [`State::apply`] is the one place they take effect, which is also
+//! where undo and redo live. Nothing here draws, so it is tested (and fuzzed) without a window.
+
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use deepgoal_core::drive::Drive;
+use deepgoal_core::label::{LabelMap, Provenance, Source, propagate_intention, write_label};
+use deepgoal_core::motion::{MAX_CURVES, MIN_CURVES};
+use serde::{Deserialize, Serialize};
+
+use super::annotate::Edit;
+use super::engine::{RouteChoice, stored_label};
+
+/// The overlays of the camera view.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Overlay {
+    /// The network's intention (green).
+    Prediction,
+    /// The demonstrated (label) intention (red).
+    Demonstration,
+    /// Where both agree (blue).
+    Intersection,
+    /// Spline-fitted boundaries of the predicted region.
+    Boundaries,
+    /// Laser points, coloured by range.
+    Laser,
+    /// The route image in the top-left corner.
+    RouteInset,
+    /// IoU / cover_rate / Δyaw in the top-right corner.
+    Metrics,
+}
+
+impl Overlay {
+    /// Every overlay, in menu order.
+    pub const ALL: [Overlay; 7] = [
+        Overlay::Prediction,
+        Overlay::Demonstration,
+        Overlay::Intersection,
+        Overlay::Boundaries,
+        Overlay::Laser,
+        Overlay::RouteInset,
+        Overlay::Metrics,
+    ];
+
+    /// The menu name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Overlay::Prediction => "prediction",
+            Overlay::Demonstration => "demonstration",
+            Overlay::Intersection => "intersection",
+            Overlay::Boundaries => "boundaries",
+            Overlay::Laser => "laser",
+            Overlay::RouteInset => "route inset",
+            Overlay::Metrics => "metrics",
+        }
+    }
+
+    /// The key that toggles it.
+    pub fn key(self) -> egui::Key {
+        match self {
+            Overlay::Prediction => egui::Key::I,
+            Overlay::Demonstration => egui::Key::D,
+            Overlay::Intersection => egui::Key::X,
+            Overlay::Boundaries => egui::Key::B,
+            Overlay::Laser => egui::Key::Z,
+            Overlay::RouteInset => egui::Key::R,
+            Overlay::Metrics => egui::Key::M,
+        }
+    }
+}
+
+/// What a drag on the camera view does.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Tool {
+    /// Pan (drag) and zoom (scroll).
+    Navigate,
+    /// Paint intention.
+    Brush,
+    /// Remove intention.
+    Eraser,
+    /// Click vertices, Enter (or a click on the first vertex) fills the polygon.
+    Polygon,
+    /// Flood-fill the clicked region with intention.
+    Fill,
+}
+
+impl Tool {
+    /// Every tool, in toolbar order.
+    pub const ALL: [Tool; 5] = [Tool::Navigate, Tool::Brush, Tool::Eraser, Tool::Polygon, Tool::Fill];
+
+    /// The toolbar name.
+    pub fn name(self) -> &'static str {
+        match self {
+            Tool::Navigate => "navigate",
+            Tool::Brush => "brush",
+            Tool::Eraser => "eraser",
+            Tool::Polygon => "polygon",
+            Tool::Fill => "fill",
+        }
+    }
+
+    /// The key that selects it.
+    pub fn key(self) -> egui::Key {
+        match self {
+            Tool::Navigate => egui::Key::N,
+            Tool::Brush => egui::Key::P,
+            Tool::Eraser => egui::Key::E,
+            Tool::Polygon => egui::Key::G,
+            Tool::Fill => egui::Key::F,
+        }
+    }
+}
+
+/// What persists between runs (eframe's storage).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct Settings {
+    /// Overlays shown.
+    pub overlays: BTreeSet<Overlay>,
+    /// Number of candidate curves (odd, 3–23).
+    pub resolution_n: usize,
+    /// Vision delay, frames.
+    pub delay_frames: usize,
+    /// Playback speed.
+    pub speed: f32,
+    /// Opacity of the intention overlays.
+    pub opacity: f32,
+    /// Brush radius, image pixels.
+    pub brush_radius_px: f32,
+    /// Frames a propagation reaches.
+    pub propagate_frames: usize,
+    /// The annotation tool.
+    pub tool: Tool,
+    /// Drive folders opened, newest first.
+    pub recent_drives: Vec<PathBuf>,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            overlays: [
+                Overlay::Prediction,
+                Overlay::Demonstration,
+                Overlay::Intersection,
+                Overlay::RouteInset,
+                Overlay::Metrics,
+            ]
+            .into(),
+            resolution_n: 7,
+            delay_frames: 0,
+            speed: 1.0,
+            opacity: 0.5,
+            brush_radius_px: 8.0,
+            propagate_frames: 5,
+            tool: Tool::Navigate,
+            recent_drives: Vec::new(),
+        }
+    }
+}
+
+/// The longest vision delay the slider offers: 2 s at 0.3 s a frame.
+pub const MAX_DELAY_FRAMES: usize = 7;
+
+impl Settings {
+    /// The settings with every value brought into its range (a stored file may be old or
+    /// edited by hand).
+    pub fn sanitized(mut self) -> Self {
+        self.resolution_n = odd_resolution(self.resolution_n);
+        self.delay_frames = self.delay_frames.min(MAX_DELAY_FRAMES);
+        self.speed = if self.speed.is_finite() { self.speed.clamp(0.25, 4.0) } else { 1.0 };
+        self.opacity = if self.opacity.is_finite() { self.opacity.clamp(0.05, 1.0) } else { 0.5 };
+        self.brush_radius_px =
+            if self.brush_radius_px.is_finite() { self.brush_radius_px.clamp(1.0, 60.0) } else { 8.0 };
+        self.propagate_frames = self.propagate_frames.clamp(1, 30);
+        self.recent_drives.truncate(10);
+        self
+    }
+}
+
+/// `n` clamped to the odd resolutions 3…23.
+fn odd_resolution(n: usize) -> usize {
+    let n = n.clamp(MIN_CURVES, MAX_CURVES);
+    if n.is_multiple_of(2) { n - 1 } else { n }
+}
+
+/// Everything a user can do.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Command {
+    /// Play or pause.
+    TogglePlay,
+    /// Step by frames (pauses).
+    Step(i64),
+    /// Go to a frame.
+    Seek(usize),
+    /// First frame.
+    JumpStart,
+    /// Last frame.
+    JumpEnd,
+    /// Playback speed.
+    SetSpeed(f32),
+    /// Show or hide an overlay.
+    ToggleOverlay(Overlay),
+    /// Number of candidate curves.
+    SetResolution(usize),
+    /// Vision delay, frames.
+    SetDelay(usize),
+    /// The annotation tool.
+    SetTool(Tool),
+    /// Brush radius, pixels.
+    SetBrush(f32),
+    /// Overlay opacity.
+    SetOpacity(f32),
+    /// The route shown to the network (undoable).
+    SetRoute(RouteChoice),
+    /// Edit the current frame's label (undoable).
+    Edit(Edit),
+    /// Carry the current frame's label to the next `propagate_frames` frames (undoable).
+    Propagate,
+    /// Undo the last route change or label edit.
+    Undo,
+    /// Redo what was undone.
+    Redo,
+    /// Write the edited labels.
+    Save,
+}
+
+/// One undoable change.
+#[derive(Debug, Clone, PartialEq)]
+enum Change {
+    Route { before: RouteChoice, after: RouteChoice },
+    Labels(Vec<LabelChange>),
+}
+
+#[derive(Debug, Clone, PartialEq)]
+struct LabelChange {
+    frame: usize,
+    before: Option<LabelMap>,
+    after: LabelMap,
+}
+
+/// The open drive and what the user did to it.
+pub struct Session {
+    /// The drive.
+    pub drive: Arc<Drive>,
+    /// The current frame.
+    pub frame: usize,
+    /// Whether playback runs.
+    pub playing: bool,
+    /// The route shown to the network.
+    pub route: RouteChoice,
+    /// Edited labels by frame (saved or not).
+    edits: BTreeMap<usize, LabelMap>,
+    /// What the label files of edited frames hold (after open or the last save).
+    on_disk: BTreeMap<usize, LabelMap>,
+    /// Frames whose label on disk is a corrected one.
+    corrected: BTreeSet<usize>,
+    /// Where labels are saved: the drive folder, or a folder beside the embedded demo.
+    pub label_dir: Option<PathBuf>,
+    undo: Vec<Change>,
+    redo: Vec<Change>,
+    /// Bumped by every label change, so views know to redraw.
+    pub label_revision: u64,
+}
+
+/// Who edits labels: the user's login name when there is one.
+fn editor() -> String {
+    std::env::var("USER")
+        .ok()
+        .filter(|u| !u.is_empty())
+        .map_or_else(|| "deepgoal gui".into(), |u| format!("{u} (deepgoal gui)"))
+}
+
+fn now_rfc3339() -> String {
+    time::OffsetDateTime::now_utc().format(&time::format_description::well_known::Rfc3339).unwrap_or_default()
+}
+
+impl Session {
+    /// A session on `drive`; labels save into `label_dir`. Frames corrected on disk are found
+    /// from the drive's provenance table.
+    pub fn new(drive: Arc<Drive>, label_dir: Option<PathBuf>) -> Self {
+        let corrected = deepgoal_core::label::read_provenance(&drive)
+            .map(|t| t.into_iter().filter(|(_, p)| p.source == Source::Corrected).map(|(f, _)| f).collect())
+            .unwrap_or_default();
+        Self {
+            drive,
+            frame: 0,
+            playing: false,
+            route: RouteChoice::Recorded,
+            edits: BTreeMap::new(),
+            on_disk: BTreeMap::new(),
+            corrected,
+            label_dir,
+            undo: Vec::new(),
+            redo: Vec::new(),
+            label_revision: 0,
+        }
+    }
+
+    /// The edited label of `frame`, if the user changed it.
+    pub fn edited(&self, frame: usize) -> Option<&LabelMap> {
+        self.edits.get(&frame)
+    }
+
+    /// Frames with edits not yet saved.
+    pub fn dirty_frames(&self) -> Vec<usize> {
+        self.edits.iter().filter(|(f, m)| self.on_disk.get(f) != Some(*m)).map(|(f, _)| *f).collect()
+    }
+
+    /// Frames whose label is a correction (saved or edited).
+    pub fn corrected_frames(&self) -> BTreeSet<usize> {
+        self.corrected.iter().copied().chain(self.edits.keys().copied()).collect()
+    }
+
+    /// Whether anything can be undone / redone.
+    pub fn can_undo(&self) -> (bool, bool) {
+        (!self.undo.is_empty(), !self.redo.is_empty())
+    }
+
+    fn label_of(&self, frame: usize) -> Result<LabelMap, String> {
+        match self.edits.get(&frame) {
+            Some(m) => Ok(m.clone()),
+            None => stored_label(&self.drive, frame).map(|(m, _)| m),
+        }
+    }
+
+    fn set_label(&mut self, frame: usize, map: Option<LabelMap>) {
+        match map {
+            Some(m) => {
+                self.edits.insert(frame, m);
+            }
+            None => {
+                self.edits.remove(&frame);
+            }
+        }
+        self.label_revision += 1;
+    }
+
+    /// Applies a change in one direction (`forward`: after, else before).
+    fn replay(&mut self, change: &Change, forward: bool) {
+        match change {
+            Change::Route { before, after } => self.route = if forward { after } else { before }.clone(),
+            Change::Labels(changes) => {
+                for c in changes {
+                    let map = if forward { Some(c.after.clone()) } else { c.before.clone() };
+                    self.set_label(c.frame, map);
+                }
+            }
+        }
+    }
+
+    fn record(&mut self, change: Change) {
+        self.replay(&change, true);
+        self.undo.push(change);
+        self.redo.clear();
+        // Label snapshots are ~200 kB each: keep the last hundred changes.
+        if self.undo.len() > 100 {
+            self.undo.remove(0);
+        }
+    }
+
+    /// Writes the edited labels (class-id PNG + provenance "corrected", each atomically).
+    fn save(&mut self) -> Result<usize, String> {
+        let dirty = self.dirty_frames();
+        if dirty.is_empty() {
+            return Ok(0);
+        }
+        let dir = self.label_dir.clone().ok_or("this drive has no folder to save labels into")?;
+        let provenance = Provenance { source: Source::Corrected, editor: editor(), time: now_rfc3339() };
+        for &frame in &dirty {
+            let map = &self.edits[&frame];
+            write_label(&dir, frame, map, &provenance).map_err(|e| e.to_string())?;
+            self.on_disk.insert(frame, map.clone());
+            self.corrected.insert(frame);
+        }
+        Ok(dirty.len())
+    }
+}
+
+/// The whole state: persisted settings and the session.
+pub struct State {
+    /// Persisted between runs.
+    pub settings: Settings,
+    /// The open drive.
+    pub session: Session,
+    /// The last message for the status bar.
+    pub status: String,
+}
+
+impl State {
+    /// A state on `session`.
+    pub fn new(settings: Settings, session: Session) -> Self {
+        Self { settings: settings.sanitized(), session, status: String::new() }
+    }
+
+    fn last_frame(&self) -> usize {
+        self.session.drive.len().saturating_sub(1)
+    }
+
+    /// Applies one command; an error is also left in `status`.
+    pub fn apply(&mut self, command: Command) -> Result<(), String> {
+        let result = self.apply_inner(command);
+        if let Err(e) = &result {
+            self.status = e.clone();
+        }
+        result
+    }
+
+    fn apply_inner(&mut self, command: Command) -> Result<(), String> {
+        let last = self.last_frame();
+        let s = &mut self.session;
+        match command {
+            Command::TogglePlay => {
+                if !s.playing && s.frame >= last {
+                    s.frame = 0;
+                }
+                s.playing = !s.playing;
+            }
+            Command::Step(delta) => {
+                s.playing = false;
+                s.frame = (s.frame as i64 + delta).clamp(0, last as i64) as usize;
+            }
+            Command::Seek(frame) => s.frame = frame.min(last),
+            Command::JumpStart => s.frame = 0,
+            Command::JumpEnd => s.frame = last,
+            Command::SetSpeed(speed) => {
+                self.settings.speed = if speed.is_finite() { speed.clamp(0.25, 4.0) } else { 1.0 }
+            }
+            Command::ToggleOverlay(o) => {
+                if !self.settings.overlays.remove(&o) {
+                    self.settings.overlays.insert(o);
+                }
+            }
+            Command::SetResolution(n) => self.settings.resolution_n = odd_resolution(n),
+            Command::SetDelay(d) => self.settings.delay_frames = d.min(MAX_DELAY_FRAMES),
+            Command::SetTool(t) => self.settings.tool = t,
+            Command::SetBrush(r) => {
+                self.settings.brush_radius_px = if r.is_finite() { r.clamp(1.0, 60.0) } else { 8.0 }
+            }
+            Command::SetOpacity(a) => self.settings.opacity = if a.is_finite() { a.clamp(0.05, 1.0) } else { 0.5 },
+            Command::SetRoute(route) => {
+                if route != s.route {
+                    let change = Change::Route { before: s.route.clone(), after: route };
+                    s.record(change);
+                }
+            }
+            Command::Edit(edit) => {
+                let frame = s.frame;
+                let before = s.edits.get(&frame).cloned();
+                let mut after = s.label_of(frame)?;
+                edit.apply(&mut after);
+                s.record(Change::Labels(vec![LabelChange { frame, before, after }]));
+            }
+            Command::Propagate => {
+                let from = s.frame;
+                let source = s.label_of(from)?;
+                let poses = s.drive.poses();
+                let pose_from = poses[from].pose.to_pose2();
+                let mut changes = Vec::new();
+                let to = (from + self.settings.propagate_frames).min(last);
+                for (frame, pose) in poses.iter().enumerate().take(to + 1).skip(from + 1) {
+                    let target = s.label_of(frame)?;
+                    let after =
+                        propagate_intention(&source, &pose_from, &target, &pose.pose.to_pose2(), s.drive.camera());
+                    changes.push(LabelChange { frame, before: s.edits.get(&frame).cloned(), after });
+                }
+                if changes.is_empty() {
+                    return Err("the last frame has no next frames to propagate to".into());
+                }
+                let n = changes.len();
+                s.record(Change::Labels(changes));
+                self.status = format!("label of frame {from} carried to the next {n} frames");
+            }
+            Command::Undo => {
+                if let Some(change) = s.undo.pop() {
+                    s.replay(&change, false);
+                    s.redo.push(change);
+                }
+            }
+            Command::Redo => {
+                if let Some(change) = s.redo.pop() {
+                    s.replay(&change, true);
+                    s.undo.push(change);
+                }
+            }
+            Command::Save => {
+                let n = s.save()?;
+                let dir = s.label_dir.as_ref().map_or(String::new(), |d| d.display().to_string());
+                self.status = format!("saved {n} label{} to {dir}", if n == 1 { "" } else { "s" });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use deepgoal_core::label::Class;
+
+    fn state() -> State {
+        let drive = Arc::new(crate::demo::demo_drive().unwrap());
+        State::new(Settings::default(), Session::new(drive, None))
+    }
+
+    fn stroke() -> Command {
+        Command::Edit(Edit::Stroke { points: vec![[100.0, 20.0], [200.0, 20.0]], radius_px: 6.0, erase: false })
+    }
+
+    #[test]
+    fn steps_clamp_to_the_drive_and_pause_playback() {
+        let mut s = state();
+        s.apply(Command::TogglePlay).unwrap();
+        assert!(s.session.playing);
+        s.apply(Command::Step(-5)).unwrap();
+        assert_eq!((s.session.frame, s.session.playing), (0, false));
+        s.apply(Command::Seek(10_000)).unwrap();
+        assert_eq!(s.session.frame, s.session.drive.len() - 1);
+        s.apply(Command::SetResolution(8)).unwrap();
+        assert_eq!(s.settings.resolution_n, 7);
+        s.apply(Command::SetResolution(99)).unwrap();
+        assert_eq!(s.settings.resolution_n, 23);
+    }
+
+    #[test]
+    fn an_edit_undoes_and_redoes_to_the_same_label() {
+        let mut s = state();
+        s.apply(Command::Seek(40)).unwrap();
+        let generated = stored_label(&s.session.drive, 40).unwrap().0;
+        s.apply(stroke()).unwrap();
+        let edited = s.session.edited(40).unwrap().clone();
+        assert!(edited.count(Class::Intention) > generated.count(Class::Intention));
+        assert_eq!(s.session.dirty_frames(), vec![40]);
+        s.apply(Command::Undo).unwrap();
+        assert!(s.session.edited(40).is_none());
+        assert!(s.session.dirty_frames().is_empty());
+        s.apply(Command::Redo).unwrap();
+        assert_eq!(s.session.edited(40), Some(&edited));
+        // A new edit clears the redo history.
+        s.apply(Command::Undo).unwrap();
+        s.apply(Command::SetRoute(RouteChoice::Offset(Default::default()))).unwrap();
+        assert_eq!(s.session.can_undo(), (true, false));
+    }
+
+    #[test]
+    fn saving_without_a_folder_is_an_error_and_keeps_the_edit() {
+        let mut s = state();
+        s.apply(stroke()).unwrap();
+        let error = s.apply(Command::Save).unwrap_err();
+        assert!(error.contains("no folder"), "{error}");
+        assert_eq!(s.session.dirty_frames(), vec![0]);
+    }
+
+    #[test]
+    fn saved_labels_are_corrected_on_disk_and_clean_in_the_session() {
+        let dir = tempfile::tempdir().unwrap();
+        let drive = Arc::new(crate::demo::demo_drive().unwrap());
+        let mut s = State::new(Settings::default(), Session::new(drive, Some(dir.path().to_path_buf())));
+        s.apply(Command::Seek(12)).unwrap();
+        s.apply(stroke()).unwrap();
+        s.apply(Command::Save).unwrap();
+        assert!(s.session.dirty_frames().is_empty(), "{}", s.status);
+        assert!(dir.path().join("labels/000012.png").is_file());
+        let table = std::fs::read_to_string(dir.path().join("labels/provenance.csv")).unwrap();
+        assert!(table.lines().any(|l| l.starts_with("12,corrected,")), "{table}");
+        assert!(s.session.corrected_frames().contains(&12));
+    }
+
+    #[test]
+    fn propagation_fills_the_next_frames_and_undoes_as_one_step() {
+        let mut s = state();
+        s.apply(Command::Seek(30)).unwrap();
+        s.apply(stroke()).unwrap();
+        s.apply(Command::Propagate).unwrap();
+        let frames: Vec<usize> = (31..=35).collect();
+        for &f in &frames {
+            assert!(s.session.edited(f).is_some(), "frame {f}");
+        }
+        s.apply(Command::Undo).unwrap();
+        assert!(frames.iter().all(|&f| s.session.edited(f).is_none()));
+        assert!(s.session.edited(30).is_some(), "the stroke itself stays");
+    }
+
+    #[test]
+    fn stored_settings_out_of_range_are_brought_back() {
+        let odd = Settings { resolution_n: 4, speed: f32::NAN, delay_frames: 50, ..Settings::default() }.sanitized();
+        assert_eq!((odd.resolution_n, odd.speed, odd.delay_frames), (3, 1.0, MAX_DELAY_FRAMES));
+        let text = toml::to_string(&Settings::default()).unwrap();
+        assert_eq!(toml::from_str::<Settings>(&text).unwrap(), Settings::default());
+    }
+}

@@ -1,0 +1,251 @@
+//! The app driven like a user would, through egui_kittest: keys, clicks and drags on the real
+//! views, on the embedded demo drive with the shipped weights (computed inline, so each step
+//! sees its result). The rendering test needs a wgpu adapter (`.ci/run` installs Mesa's
+//! lavapipe) and fails with a message saying so where there is none.
+
+use deepgoal_core::label::Class;
+use egui::{Event, Key, Modifiers, PointerButton, Pos2, Rect, pos2, vec2};
+use egui_kittest::Harness;
+use egui_kittest::kittest::Queryable;
+
+use super::engine::RouteChoice;
+use super::state::Tool;
+use super::{App, Setup};
+
+fn harness(label_dir: &std::path::Path) -> Harness<'static, App> {
+    let setup = Setup::demo(Some(label_dir.to_path_buf())).expect("the embedded demo");
+    Harness::builder().with_size(vec2(1400.0, 860.0)).build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, false))
+}
+
+fn drag(h: &mut Harness<'_, App>, points: &[Pos2]) {
+    let (first, rest) = points.split_first().expect("a drag has points");
+    h.event(Event::PointerMoved(*first));
+    h.step();
+    h.event(Event::PointerButton {
+        pos: *first,
+        button: PointerButton::Primary,
+        pressed: true,
+        modifiers: Modifiers::NONE,
+    });
+    h.step();
+    for p in rest {
+        h.event(Event::PointerMoved(*p));
+        h.step();
+    }
+    let last = *points.last().expect("a drag has points");
+    h.event(Event::PointerButton {
+        pos: last,
+        button: PointerButton::Primary,
+        pressed: false,
+        modifiers: Modifiers::NONE,
+    });
+    h.run_steps(2);
+}
+
+fn intention_pixels(h: &Harness<'_, App>) -> usize {
+    let view = h.state().view.as_ref().expect("a computed frame");
+    let p = view.probability.as_ref().expect("the shipped network predicts");
+    p.pixels().filter(|q| q.0[0] > 127).count()
+}
+
+#[test]
+fn the_demo_opens_plays_and_steps_by_keys() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(3);
+    let view = h.state().view.as_ref().expect("the first frame is computed");
+    assert_eq!(view.request.frame, 0);
+    assert!(view.plan.is_some(), "score map and curves on the first frame: {:?}", view.errors);
+    assert!(!h.state().markers().junctions.is_empty(), "the demo drive passes junctions");
+    h.key_press(Key::ArrowRight);
+    h.run_steps(2);
+    assert_eq!(h.state().state.session.frame, 1);
+    assert_eq!(h.state().view.as_ref().unwrap().request.frame, 1, "the views show the new frame");
+    h.key_press(Key::End);
+    h.run_steps(2);
+    assert_eq!(h.state().state.session.frame, h.state().state.session.drive.len() - 1);
+    h.key_press(Key::Home);
+    h.key_press(Key::Space);
+    h.run_steps(2);
+    assert!(h.state().state.session.playing);
+    // Playing advances frames with time (the harness steps 1/60 s at a time).
+    h.run_steps(40);
+    assert!(h.state().state.session.frame > 0, "playback moved on");
+    h.get_by_label("pause").click();
+    h.run_steps(2);
+    assert!(!h.state().state.session.playing);
+    // Overlay and resolution keys.
+    h.key_press(Key::Period);
+    h.key_press(Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().state.settings.resolution_n, 9);
+    assert!(h.state().state.settings.overlays.contains(&super::state::Overlay::Laser));
+    assert_eq!(h.state().view.as_ref().unwrap().plan.as_ref().unwrap().candidates.len(), 9);
+}
+
+#[test]
+fn junction_presets_change_the_intention() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(2);
+    // A junction frame where both a left and a right branch exist.
+    let frames = h.state().markers().junctions.clone();
+    let mut found = None;
+    for f in frames.into_iter().step_by(3) {
+        h.state_mut().state.session.frame = f;
+        h.run_steps(2);
+        let view = h.state().view.as_ref().unwrap();
+        let on_road = view.junction.iter().filter(|b| b.on_road).count();
+        if on_road >= 2 {
+            found = Some(f);
+            break;
+        }
+    }
+    let frame = found.expect("a junction with two branches on the road");
+    let branches: Vec<_> =
+        h.state().view.as_ref().unwrap().junction.iter().filter(|b| b.on_road).map(|b| b.branch).collect();
+    let mut masks = Vec::new();
+    for b in &branches {
+        let label = format!(
+            "{} ({})",
+            b.name(),
+            match b.name() {
+                "left" => 1,
+                "straight" => 2,
+                _ => 3,
+            }
+        );
+        h.get_by_label(&label).click();
+        h.run_steps(3);
+        let view = h.state().view.as_ref().unwrap();
+        assert_eq!(view.request.frame, frame);
+        assert!(
+            matches!(&view.request.route, RouteChoice::Fake { name, .. } if name == b.name()),
+            "{:?}",
+            view.request.route
+        );
+        masks.push(view.probability.as_ref().unwrap().clone());
+    }
+    let differing = masks[0].pixels().zip(masks[1].pixels()).filter(|(a, b)| (a.0[0] > 127) != (b.0[0] > 127)).count();
+    assert!(
+        differing > 200,
+        "{branches:?} at frame {frame}: the intention changes with the route ({differing} pixels)"
+    );
+    // Undo goes back through the presets to the recorded route.
+    for _ in &branches {
+        h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+        h.run_steps(1);
+    }
+    h.run_steps(2);
+    assert_eq!(h.state().state.session.route, RouteChoice::Recorded);
+}
+
+#[test]
+fn a_route_drawn_on_the_map_is_what_the_network_sees() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(3);
+    let before = intention_pixels(&h);
+    h.get_by_label("draw route").click();
+    h.run_steps(2);
+    let map: Rect = h.state().views.map.rect.expect("the map view is drawn");
+    // From the vehicle (the map follows it: the centre) sharply to the right of the screen.
+    let c = map.center();
+    let points: Vec<Pos2> = (0..=12)
+        .map(|k| c + vec2(6.0 * k as f32, 0.0))
+        .chain((1..=12).map(|k| c + vec2(72.0, 6.0 * k as f32)))
+        .collect();
+    drag(&mut h, &points);
+    let view = h.state().view.as_ref().unwrap();
+    let RouteChoice::Fake { name, points_m } = &view.request.route else { panic!("{:?}", view.request.route) };
+    assert_eq!(name, "drawn");
+    assert!(points_m.len() > 20, "resampled every metre: {}", points_m.len());
+    assert_ne!(intention_pixels(&h), before, "a different route gives a different intention");
+}
+
+#[test]
+fn a_painted_stroke_undoes_redoes_saves_and_is_there_after_reopening() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(3);
+    h.key_press(Key::ArrowRight);
+    h.key_press(Tool::Brush.key());
+    h.run_steps(2);
+    assert_eq!(h.state().state.settings.tool, Tool::Brush);
+    let frame = h.state().state.session.frame;
+    let image: Rect = h.state().views.camera.image_rect.expect("the camera view is drawn");
+    // A stroke across the upper part of the image (sky and buildings: no intention there).
+    let points: Vec<Pos2> = (0..10)
+        .map(|k| pos2(image.min.x + image.width() * (0.2 + 0.06 * k as f32), image.min.y + image.height() * 0.2))
+        .collect();
+    drag(&mut h, &points);
+    let painted = h.state().state.session.edited(frame).expect("the stroke edited the label").clone();
+    let generated = super::engine::stored_label(&h.state().state.session.drive, frame).unwrap().0;
+    assert!(painted.count(Class::Intention) > generated.count(Class::Intention) + 100);
+    h.key_press_modifiers(Modifiers::COMMAND, Key::Z);
+    h.run_steps(2);
+    assert!(h.state().state.session.edited(frame).is_none(), "undone");
+    h.key_press_modifiers(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
+    h.run_steps(2);
+    assert_eq!(h.state().state.session.edited(frame), Some(&painted), "redone");
+    h.key_press_modifiers(Modifiers::COMMAND, Key::S);
+    h.run_steps(2);
+    assert!(h.state().state.session.dirty_frames().is_empty(), "{}", h.state().state.status);
+    drop(h);
+
+    // Reopen: the demo drive reads its corrected labels from the same folder.
+    let mut h = harness(dir.path());
+    h.state_mut().state.session.frame = frame;
+    h.run_steps(3);
+    let view = h.state().view.as_ref().unwrap();
+    assert!(view.label_corrected, "frame {frame} opens with its corrected label");
+    assert_eq!(view.label.as_deref(), Some(&painted));
+    assert!(h.state().state.session.corrected_frames().contains(&frame), "the timeline marks it");
+}
+
+#[test]
+fn the_window_renders_the_camera_with_its_overlay() {
+    let dir = tempfile::tempdir().unwrap();
+    let setup = Setup::demo(Some(dir.path().to_path_buf())).unwrap();
+    let mut h = Harness::builder()
+        .with_size(vec2(1400.0, 860.0))
+        .wgpu()
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, false));
+    h.state_mut().state.session.frame = 90;
+    h.run_steps(4);
+    let rendered = match h.render() {
+        Ok(image) => image,
+        Err(e) => panic!("no wgpu adapter to render with ({e}): install Mesa's lavapipe (mesa-vulkan-drivers)"),
+    };
+    let out = std::env::temp_dir().join("deepgoal-gui-render.png");
+    rendered.save(&out).unwrap();
+    let image = h.state().views.camera.image_rect.unwrap();
+    let view = h.state().view.as_ref().unwrap();
+    let p = view.probability.as_ref().unwrap();
+    let label = view.label.as_ref().unwrap();
+    let scale = image.width() / p.width() as f32;
+    let ppp = rendered.width() as f32 / 1400.0;
+    // A pixel the prediction and the demonstration share is blue-tinted on screen, one neither
+    // has (the sky) is not.
+    let mut checked = 0;
+    for (u, v) in [(p.width() / 2, p.height() - 20), (p.width() / 2, p.height() - 40)] {
+        let both = p.get_pixel(u, v).0[0] > 127 && label.class_at(u, v) == Some(Class::Intention);
+        if !both {
+            continue;
+        }
+        let s = image.min + vec2((u as f32 + 0.5) * scale, (v as f32 + 0.5) * scale);
+        let px = rendered.get_pixel((s.x * ppp) as u32, (s.y * ppp) as u32).0;
+        assert!(px[2] > px[0] && px[2] > px[1], "intersection pixel ({u}, {v}) drawn {px:?}: {}", out.display());
+        checked += 1;
+    }
+    assert!(checked > 0, "frame 90 has a shared region at the bottom centre");
+    // The top centre (sky or facades, outside both regions and the insets) shows the camera.
+    let (u, v) = (p.width() / 2, 8);
+    assert!(p.get_pixel(u, v).0[0] <= 127 && label.class_at(u, v) != Some(Class::Intention));
+    let s = image.min + vec2((u as f32 + 0.5) * scale, (v as f32 + 0.5) * scale);
+    let px = rendered.get_pixel((s.x * ppp) as u32, (s.y * ppp) as u32).0;
+    let camera = view.camera.get_pixel(u, v).0;
+    for k in 0..3 {
+        assert!(px[k].abs_diff(camera[k]) < 40, "untinted pixel drawn {px:?}, camera {camera:?}");
+    }
+}
