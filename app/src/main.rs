@@ -10,7 +10,13 @@ use clap::Parser;
 fn main() -> anyhow::Result<()> {
     let args = cli::Cli::parse();
     match args.command {
-        None => gui::run(args.drive, args.map),
+        None => gui::run(gui::Start {
+            drive: args.drive,
+            map: args.map,
+            frame: args.frame,
+            branch: args.branch.map(cli::BranchArg::branch),
+            weights: args.weights,
+        }),
         Some(command) => cli::run(command),
     }
 }

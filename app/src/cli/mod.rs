@@ -26,8 +26,40 @@ pub struct Cli {
     /// network was trained with.
     #[arg(long)]
     pub map: Option<String>,
+    /// Start paused at this frame.
+    #[arg(long)]
+    pub frame: Option<usize>,
+    /// Show the network this branch of the junction ahead of --frame.
+    #[arg(long, value_enum)]
+    pub branch: Option<BranchArg>,
+    /// A weight file (basic, lstm, pix2pix or e2e) to use instead of the shipped one.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
     #[command(subcommand)]
     pub command: Option<Command>,
+}
+
+/// A junction branch on the command line.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum BranchArg {
+    /// Turn left.
+    Left,
+    /// Go straight on.
+    Straight,
+    /// Turn right.
+    Right,
+}
+
+impl BranchArg {
+    /// The branch.
+    pub fn branch(self) -> deepgoal_core::route::fake::Branch {
+        use deepgoal_core::route::fake::Branch;
+        match self {
+            BranchArg::Left => Branch::Left,
+            BranchArg::Straight => Branch::Straight,
+            BranchArg::Right => Branch::Right,
+        }
+    }
 }
 
 /// The research pipeline's stages.
@@ -50,6 +82,15 @@ pub enum Command {
     EvalBranches(eval_branches::EvalBranchesArgs),
     /// Intention metrics (IoU, cover_rate, Δyaw) on a dataset's test samples.
     EvalIntention(eval_intention::EvalIntentionArgs),
+    /// The GUI's frame time with every view open on the demo drive (inference excluded).
+    BenchGui {
+        /// Frames to step through.
+        #[arg(long, default_value_t = 60)]
+        frames: usize,
+        /// First frame.
+        #[arg(long, default_value_t = 60)]
+        start: usize,
+    },
 }
 
 /// Runs one subcommand.
@@ -64,5 +105,6 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Predict(args) => predict::run(&args),
         Command::EvalBranches(args) => eval_branches::run(&args),
         Command::EvalIntention(args) => eval_intention::run(&args),
+        Command::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
     }
 }

@@ -69,23 +69,22 @@ pub fn overlay_image(
     let alpha = (opacity.clamp(0.0, 1.0) * 255.0) as u8;
     let cut = (deepgoal_core::net::input::MASK_THRESHOLD * 255.0) as u8;
     let mut out = egui::ColorImage::filled(size, Color32::TRANSPARENT);
-    for v in 0..size[1] {
-        for u in 0..size[0] {
-            let predicted =
-                probability.is_some_and(|p| p.get_pixel_checked(u as u32, v as u32).is_some_and(|x| x.0[0] > cut));
-            let shown = label.is_some_and(|l| l.class_at(u as u32, v as u32) == Some(Class::Intention));
-            let colour = if predicted && shown && on(Overlay::Intersection) {
-                Some(INTERSECTION)
-            } else if predicted && on(Overlay::Prediction) {
-                Some(PREDICTION)
-            } else if shown && on(Overlay::Demonstration) {
-                Some(DEMONSTRATION)
-            } else {
-                None
-            };
-            if let Some([r, g, b]) = colour {
-                out.pixels[v * size[0] + u] = Color32::from_rgba_unmultiplied(r, g, b, alpha);
-            }
+    let n = size[0] * size[1];
+    // Raw buffers when their sizes match the view (they always do for a computed frame).
+    let probability = probability.map(|p| p.as_raw().as_slice()).filter(|p| p.len() == n);
+    let label = label.map(|l| l.ids().as_raw().as_slice()).filter(|l| l.len() == n);
+    let colour = |[r, g, b]: [u8; 3]| Color32::from_rgba_unmultiplied(r, g, b, alpha);
+    let (intersection, prediction, demonstration) = (colour(INTERSECTION), colour(PREDICTION), colour(DEMONSTRATION));
+    let intention = Class::Intention as u8;
+    for (k, px) in out.pixels.iter_mut().enumerate() {
+        let predicted = probability.is_some_and(|p| p[k] > cut);
+        let shown = label.is_some_and(|l| l[k] == intention);
+        if predicted && shown && on(Overlay::Intersection) {
+            *px = intersection;
+        } else if predicted && on(Overlay::Prediction) {
+            *px = prediction;
+        } else if shown && on(Overlay::Demonstration) {
+            *px = demonstration;
         }
     }
     out

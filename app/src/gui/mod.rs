@@ -7,6 +7,7 @@
 //! presets), BEV (score map, curves, delay), junction probe, metrics; the timeline sits below.
 
 pub mod annotate;
+pub mod bench;
 pub mod bev_view;
 pub mod camera_view;
 pub mod engine;
@@ -37,13 +38,31 @@ use state::{Command, Overlay, Session, Settings, State, Tool};
 /// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
 pub const APP_ID: &str = "deepgoal";
 
-/// Opens the GUI on `drive` (a folder; roads from `map` when given) or on the embedded demo
-/// drive and its map.
-pub fn run(drive: Option<PathBuf>, map: Option<String>) -> anyhow::Result<()> {
-    let setup = match drive {
-        Some(path) => Setup::folder(&path, map.as_deref())?,
+/// How the GUI starts.
+#[derive(Debug, Clone, Default)]
+pub struct Start {
+    /// A drive folder (default: the embedded demo drive).
+    pub drive: Option<PathBuf>,
+    /// Its road map.
+    pub map: Option<String>,
+    /// Start paused at this frame (default: play from the first).
+    pub frame: Option<usize>,
+    /// Show the network this branch of the junction ahead of `frame`.
+    pub branch: Option<Branch>,
+    /// A weight file to load instead of the shipped one of its kind.
+    pub weights: Option<PathBuf>,
+}
+
+/// Opens the GUI as `start` says: a drive folder (roads from its map when given) or the
+/// embedded demo drive and its map.
+pub fn run(start: Start) -> anyhow::Result<()> {
+    let mut setup = match &start.drive {
+        Some(path) => Setup::folder(path, start.map.as_deref())?,
         None => Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive")))?,
     };
+    if let Some(path) = &start.weights {
+        setup.models.load(&Weights::read(path)?)?;
+    }
     let options = eframe::NativeOptions {
         viewport: egui::ViewportBuilder::default().with_inner_size([1400.0, 860.0]).with_title("DeepGoal"),
         ..Default::default()
@@ -53,7 +72,20 @@ pub fn run(drive: Option<PathBuf>, map: Option<String>) -> anyhow::Result<()> {
         options,
         Box::new(move |cc| {
             let mut app = App::new(&cc.egui_ctx, cc.storage, setup, true);
-            app.state.session.playing = true;
+            match start.frame {
+                Some(frame) => app.state.session.frame = frame.min(app.state.session.drive.len().saturating_sub(1)),
+                None => app.state.session.playing = true,
+            }
+            if let Some(branch) = start.branch {
+                let t = app.state.session.frame;
+                match app.engine_junction(t).into_iter().find(|b| b.branch == branch) {
+                    Some(b) => {
+                        let route = RouteChoice::Fake { name: branch.name().into(), points_m: b.points_m };
+                        let _ = app.state.apply(Command::SetRoute(route));
+                    }
+                    None => app.state.status = format!("no {} branch ahead of frame {t}", branch.name()),
+                }
+            }
             Ok(Box::new(app))
         }),
     )
@@ -180,6 +212,9 @@ pub struct App {
     views: Views,
     data: MapData,
     markers: Markers,
+    /// The junction branches of every frame (computed once, for presets before a frame's
+    /// results arrive).
+    junctions: Vec<Vec<engine::BranchRoute>>,
     /// Metrics of the frames seen with the recorded route and no delay.
     pub history: BTreeMap<usize, FrameMetrics>,
     elapsed_s: f64,
@@ -201,7 +236,8 @@ impl App {
         let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
         let Setup { drive, map, label_dir, models } = setup;
         let engine = Engine::new(drive.clone(), map.clone(), models);
-        let markers = markers(&drive, &engine);
+        let junctions: Vec<_> = (0..drive.len()).map(|t| engine.junction(t)).collect();
+        let markers = markers(&drive, &junctions);
         let data = MapData {
             map: map.clone(),
             route_m: engine.route_m().to_vec(),
@@ -228,6 +264,7 @@ impl App {
             },
             data,
             markers,
+            junctions,
             history: BTreeMap::new(),
             elapsed_s: 0.0,
             rate_hz: 0.0,
@@ -242,6 +279,11 @@ impl App {
     #[cfg(test)]
     pub fn markers(&self) -> &Markers {
         &self.markers
+    }
+
+    /// The branches of the junction ahead of frame `t`.
+    pub fn engine_junction(&self, t: usize) -> Vec<engine::BranchRoute> {
+        self.junctions.get(t).cloned().unwrap_or_default()
     }
 
     /// Replaces the session with another drive (same settings, layout and models kind).
@@ -571,7 +613,7 @@ impl App {
 }
 
 /// Junction frames (two or more branches on the road ahead) and turning frames of a drive.
-fn markers(drive: &Drive, engine: &Engine) -> Markers {
+fn markers(drive: &Drive, junctions: &[Vec<engine::BranchRoute>]) -> Markers {
     let turning = classify_frames(drive.poses(), &DatasetConfig::default())
         .iter()
         .enumerate()
@@ -579,7 +621,7 @@ fn markers(drive: &Drive, engine: &Engine) -> Markers {
         .map(|(t, _)| t)
         .collect();
     let junctions =
-        (0..drive.len()).filter(|&t| engine.junction(t).iter().filter(|b| b.on_road).count() >= 2).collect();
+        (0..drive.len()).filter(|&t| junctions[t].iter().filter(|b| b.on_road).count() >= 2).collect();
     Markers { junctions, turning }
 }
 

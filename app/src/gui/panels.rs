@@ -78,12 +78,13 @@ impl ProbeView {
                 .probe
                 .iter()
                 .map(|p| {
-                    let mut image = (*view.camera).clone();
+                    // Thumbnails at half size: they are drawn a third of the camera view's width.
+                    let (w, h) = (view.camera.width() / 2, view.camera.height() / 2);
+                    let mut image = image::RgbImage::from_fn(w, h, |u, v| *view.camera.get_pixel(2 * u, 2 * v));
+                    let tint = super::camera_view::PREDICTION.map(u16::from);
                     for (u, v, px) in image.enumerate_pixels_mut() {
-                        if p.mask.get_pixel(u, v).0[0] != 0 {
-                            px.0 = [0, 1, 2].map(|k| {
-                                ((u16::from(px.0[k]) + u16::from(super::camera_view::PREDICTION[k])) / 2) as u8
-                            });
+                        if p.mask.get_pixel_checked(2 * u, 2 * v).is_some_and(|m| m.0[0] != 0) {
+                            px.0 = [0, 1, 2].map(|k| ((u16::from(px.0[k]) + tint[k]) / 2) as u8);
                         }
                     }
                     // The route shown, inset top-left as in the camera view.
