@@ -16,6 +16,7 @@ fn main() -> anyhow::Result<()> {
             frame: args.frame,
             branch: args.branch.map(cli::BranchArg::branch),
             weights: args.weights,
+            live: args.live,
         }),
         Some(command) => cli::run(command),
     }

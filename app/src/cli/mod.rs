@@ -35,6 +35,9 @@ pub struct Cli {
     /// A weight file (basic, lstm, pix2pix or e2e) to use instead of the shipped one.
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Start a live drive through the simulated city from --frame's pose.
+    #[arg(long)]
+    pub live: bool,
     #[command(subcommand)]
     pub command: Option<Command>,
 }

@@ -147,7 +147,7 @@ impl CameraView {
     /// The view; `commands` receives what the user did.
     pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Command>) {
         self.toolbar(ui, state, commands);
-        if let Some(view) = view {
+        if let Some(view) = view.filter(|v| v.label.is_some()) {
             let frame = view.request.frame;
             let source = if state.session.edited(frame).is_some() {
                 "edited (unsaved edits are kept until saved)"

@@ -12,7 +12,7 @@ use nalgebra::Point2;
 use rand::SeedableRng;
 
 use super::engine::{FrameView, RouteChoice};
-use super::state::{Command, State};
+use super::state::{Command, LiveCommand, State};
 
 /// What the map view draws from, fixed for a drive.
 pub struct MapData {
@@ -24,6 +24,18 @@ pub struct MapData {
     pub track_m: Vec<Point2<f64>>,
     /// The GPS fixes.
     pub gps_m: Vec<Point2<f64>>,
+    /// In live drive mode: the vehicle, its route and where it went.
+    pub live: Option<LiveMap>,
+}
+
+/// What the map shows of a live drive.
+pub struct LiveMap {
+    /// The vehicle now.
+    pub pose: deepgoal_core::geometry::Pose2,
+    /// The route it follows.
+    pub route_m: Arc<Vec<Point2<f64>>>,
+    /// Where it went.
+    pub track_m: Vec<Point2<f64>>,
 }
 
 /// The view's own state.
@@ -93,7 +105,10 @@ impl MapView {
         data: &MapData,
         commands: &mut Vec<Command>,
     ) {
-        let pose = state.session.drive.poses().get(state.session.frame).map(|p| p.pose.to_pose2());
+        let pose = match &data.live {
+            Some(live) => Some(live.pose),
+            None => state.session.drive.poses().get(state.session.frame).map(|p| p.pose.to_pose2()),
+        };
         self.controls(ui, state, view, commands);
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
         self.rect = Some(rect);
@@ -138,6 +153,10 @@ impl MapView {
                     .push(Command::SetRoute(RouteChoice::Fake { name: "drawn".into(), points_m: Arc::new(points) }));
                 self.drawing = false;
             }
+        } else if data.live.is_some() && response.clicked() {
+            if let Some(p) = response.interact_pointer_pos() {
+                commands.push(Command::Live(LiveCommand::Goal(to_map(p))));
+            }
         } else if response.dragged() {
             let d = response.drag_delta();
             self.follow = false;
@@ -158,9 +177,14 @@ impl MapView {
             let screen: Vec<Pos2> = points.iter().map(|&p| to_screen(p)).collect();
             painter.add(egui::Shape::line(screen, stroke));
         };
-        polyline(&data.route_m, Stroke::new(3.0, Color32::from_rgb(220, 40, 40)));
-        polyline(&data.track_m, Stroke::new(1.5, Color32::from_rgb(40, 90, 240)));
-        for p in &data.gps_m {
+        if let Some(live) = &data.live {
+            polyline(&live.route_m, Stroke::new(3.0, Color32::from_rgb(220, 40, 40)));
+            polyline(&live.track_m, Stroke::new(1.5, Color32::from_rgb(40, 90, 240)));
+        } else {
+            polyline(&data.route_m, Stroke::new(3.0, Color32::from_rgb(220, 40, 40)));
+            polyline(&data.track_m, Stroke::new(1.5, Color32::from_rgb(40, 90, 240)));
+        }
+        for p in data.gps_m.iter().filter(|_| data.live.is_none()) {
             painter.circle_filled(to_screen(*p), 1.5, Color32::from_rgb(250, 150, 0));
         }
         if let RouteChoice::Fake { points_m, .. } = &state.session.route {
@@ -187,7 +211,11 @@ impl MapView {
                 Stroke::NONE,
             ));
         }
-        let legend = "route red · driven blue · GPS orange · fake route purple · branches green";
+        let legend = if data.live.is_some() {
+            "live drive: click a goal to route there · route red · driven blue · branches green"
+        } else {
+            "route red · driven blue · GPS orange · fake route purple · branches green"
+        };
         painter.text(
             rect.left_bottom() + vec2(6.0, -6.0),
             egui::Align2::LEFT_BOTTOM,

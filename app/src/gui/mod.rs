@@ -11,6 +11,7 @@ pub mod bench;
 pub mod bev_view;
 pub mod camera_view;
 pub mod engine;
+pub mod live;
 pub mod map_view;
 pub mod panels;
 pub mod state;
@@ -33,7 +34,7 @@ use serde::{Deserialize, Serialize};
 use engine::{Engine, FrameView, Job, Models, Request, RouteChoice, Worker};
 use map_view::MapData;
 use panels::{FrameMetrics, Markers};
-use state::{Command, Overlay, Session, Settings, State, Tool};
+use state::{Command, LiveCommand, Overlay, Session, Settings, State, Tool};
 
 /// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
 pub const APP_ID: &str = "deepgoal";
@@ -51,6 +52,8 @@ pub struct Start {
     pub branch: Option<Branch>,
     /// A weight file to load instead of the shipped one of its kind.
     pub weights: Option<PathBuf>,
+    /// Start a live drive from `frame`'s pose.
+    pub live: bool,
 }
 
 /// Opens the GUI as `start` says: a drive folder (roads from its map when given) or the
@@ -75,6 +78,9 @@ pub fn run(start: Start) -> anyhow::Result<()> {
             match start.frame {
                 Some(frame) => app.state.session.frame = frame.min(app.state.session.drive.len().saturating_sub(1)),
                 None => app.state.session.playing = true,
+            }
+            if start.live {
+                app.live_command(&cc.egui_ctx, LiveCommand::Toggle);
             }
             if let Some(branch) = start.branch {
                 let t = app.state.session.frame;
@@ -223,6 +229,16 @@ pub struct App {
     confirm_close: bool,
     closing: bool,
     threaded: bool,
+    live: Option<Live>,
+}
+
+/// A live drive in progress.
+struct Live {
+    handle: live::LiveHandle,
+    control: live::Control,
+    view: Option<FrameView>,
+    map: map_view::LiveMap,
+    message: Option<String>,
 }
 
 const SETTINGS_KEY: &str = "settings";
@@ -243,6 +259,7 @@ impl App {
             route_m: engine.route_m().to_vec(),
             track_m: drive.poses().iter().map(|p| p.pose.to_pose2().position()).collect(),
             gps_m: gps_track_m(&drive),
+            live: None,
         };
         let worker = if threaded {
             let ctx = ctx.clone();
@@ -272,6 +289,82 @@ impl App {
             confirm_close: false,
             closing: false,
             threaded,
+            live: None,
+        }
+    }
+
+    /// Applies a live-drive command.
+    fn live_command(&mut self, ctx: &egui::Context, command: LiveCommand) {
+        if command == LiveCommand::Toggle {
+            if self.live.take().is_some() {
+                self.state.status = "live drive stopped".into();
+                return;
+            }
+            let Some(map) = self.data.map.clone() else {
+                self.state.status = "live drive needs the drive's road map (--map)".into();
+                return;
+            };
+            let s = &self.state.session;
+            let pose = s.drive.poses()[s.frame].pose.to_pose2();
+            // Follow the recorded route from here on.
+            let route: Vec<_> = self.data.route_m.clone();
+            let nearest = route
+                .iter()
+                .enumerate()
+                .min_by(|a, b| (a.1 - pose.position()).norm().total_cmp(&(b.1 - pose.position()).norm()))
+                .map_or(0, |(k, _)| k);
+            let route = route[nearest.saturating_sub(10)..].to_vec();
+            let generator = Models::shipped().generator;
+            match live::LiveSim::new(map, generator, pose, route.clone()) {
+                Ok(sim) => {
+                    let control =
+                        live::Control { resolution_n: self.state.settings.resolution_n, ..Default::default() };
+                    let wake = ctx.clone();
+                    let handle = live::LiveHandle::spawn(sim, control.clone(), move || wake.request_repaint());
+                    self.state.session.playing = false;
+                    self.live = Some(Live {
+                        handle,
+                        control,
+                        view: None,
+                        map: map_view::LiveMap { pose, route_m: Arc::new(route), track_m: vec![pose.position()] },
+                        message: None,
+                    });
+                    self.state.status = "live drive: Left/Right steer (auto-steer off with A), Up/Down speed, click a goal on the map, L stops".into();
+                }
+                Err(e) => self.state.status = format!("cannot start the live drive: {e:#}"),
+            }
+            return;
+        }
+        let Some(live) = &mut self.live else { return };
+        match command {
+            LiveCommand::Toggle => {}
+            LiveCommand::Goal(p) => live.control.goal = Some(p),
+            LiveCommand::ToggleAutoSteer => live.control.auto_steer = !live.control.auto_steer,
+            LiveCommand::Faster(d) => live.control.speed_mps = (live.control.speed_mps + d).clamp(0.0, 12.0),
+            LiveCommand::Steer(k) => live.control.curvature_per_m = k.clamp(-0.2, 0.2),
+        }
+        live.control.resolution_n = self.state.settings.resolution_n;
+        live.handle.send(live.control.clone());
+        live.control.goal = None;
+    }
+
+    /// Takes in the live drive's newest frame.
+    fn sync_live(&mut self) {
+        let Some(live) = &mut self.live else { return };
+        if live.control.resolution_n != self.state.settings.resolution_n {
+            live.control.resolution_n = self.state.settings.resolution_n;
+            live.handle.send(live.control.clone());
+        }
+        match live.handle.receive() {
+            Some(Ok(frame)) => {
+                live.map.pose = frame.pose;
+                live.map.route_m = frame.route_m;
+                live.map.track_m.push(frame.pose.position());
+                live.message = frame.message;
+                live.view = Some(frame.view);
+            }
+            Some(Err(e)) => live.message = Some(e),
+            None => {}
         }
     }
 
@@ -399,8 +492,35 @@ impl App {
                 .and_then(|v| v.junction.iter().find(|r| r.branch == b))
                 .map(|r| Command::SetRoute(RouteChoice::Fake { name: b.name().into(), points_m: r.points_m.clone() }))
         };
+        let live = self.live.is_some();
         ctx.input_mut(|i| {
             use egui::{Key, KeyboardShortcut, Modifiers};
+            if i.key_pressed(Key::L) && !i.modifiers.command {
+                out.push(Command::Live(LiveCommand::Toggle));
+            }
+            if live {
+                if i.key_pressed(Key::A) {
+                    out.push(Command::Live(LiveCommand::ToggleAutoSteer));
+                }
+                if i.key_pressed(Key::ArrowUp) {
+                    out.push(Command::Live(LiveCommand::Faster(1.0)));
+                }
+                if i.key_pressed(Key::ArrowDown) {
+                    out.push(Command::Live(LiveCommand::Faster(-1.0)));
+                }
+                let steer = if i.key_down(Key::ArrowLeft) {
+                    0.1
+                } else if i.key_down(Key::ArrowRight) {
+                    -0.1
+                } else {
+                    0.0
+                };
+                if self.live.as_ref().is_some_and(|l| l.control.curvature_per_m != steer) {
+                    out.push(Command::Live(LiveCommand::Steer(steer)));
+                }
+                i.consume_key(Modifiers::NONE, Key::ArrowLeft);
+                i.consume_key(Modifiers::NONE, Key::ArrowRight);
+            }
             let redo = KeyboardShortcut::new(Modifiers::COMMAND | Modifiers::SHIFT, Key::Z);
             if i.consume_shortcut(&redo) || i.consume_shortcut(&KeyboardShortcut::new(Modifiers::COMMAND, Key::Y)) {
                 out.push(Command::Redo);
@@ -514,6 +634,10 @@ impl App {
                     self.tree = default_layout();
                 }
             });
+            let live = if self.live.is_some() { "Stop live drive (L)" } else { "Live drive (L)" };
+            if ui.button(live).on_hover_text("drive the simulated city from this frame's pose").clicked() {
+                commands.push(Command::Live(LiveCommand::Toggle));
+            }
             ui.separator();
             if let Some(view) = &self.view {
                 ui.label(view.model.map_or("no network".to_string(), |k| format!("network: {k}")));
@@ -587,11 +711,43 @@ impl App {
         egui::Panel::bottom("timeline").show(ui, |ui| {
             panels::timeline_ui(ui, &self.state, &self.markers, &self.history, &status, &mut commands);
         });
+        if let Some(live) = &self.live {
+            egui::Panel::bottom("live").show(ui, |ui| {
+                ui.horizontal(|ui| {
+                    ui.strong("LIVE");
+                    let c = &live.control;
+                    let steer = if c.auto_steer {
+                        "auto-steer (A)".to_string()
+                    } else {
+                        format!("hand steer κ = {:+.2}", c.curvature_per_m)
+                    };
+                    ui.label(format!("{:.0} m/s (Up/Down) · {steer}", c.speed_mps));
+                    if let Some(v) = &live.view {
+                        ui.label(format!("frame {} · {:.0} ms", v.request.frame, v.latency_ms));
+                    }
+                    if let Some(m) = &live.message {
+                        ui.colored_label(egui::Color32::YELLOW, m);
+                    }
+                    if ui.button("stop (L)").clicked() {
+                        commands.push(Command::Live(LiveCommand::Toggle));
+                    }
+                });
+            });
+        }
+        self.data.live = self.live.as_ref().map(|l| map_view::LiveMap {
+            pose: l.map.pose,
+            route_m: l.map.route_m.clone(),
+            track_m: l.map.track_m.clone(),
+        });
+        let shown = match &self.live {
+            Some(live) => live.view.as_ref(),
+            None => self.view.as_ref(),
+        };
         egui::CentralPanel::default().show(ui, |ui| {
             let mut behavior = Behavior {
                 views: &mut self.views,
                 state: &self.state,
-                view: self.view.as_ref(),
+                view: shown,
                 data: &self.data,
                 history: &self.history,
                 commands: &mut commands,
@@ -599,10 +755,18 @@ impl App {
             self.tree.ui(&mut behavior, ui);
         });
         for command in commands {
-            // Errors are shown in the status line.
-            let _ = self.state.apply(command);
+            match command {
+                Command::Live(c) => self.live_command(&ctx, c),
+                // Errors are shown in the status line.
+                other => {
+                    let _ = self.state.apply(other);
+                }
+            }
         }
-        self.sync();
+        self.sync_live();
+        if self.live.is_none() {
+            self.sync();
+        }
         self.close_prompt(&ctx);
         let dirty = if self.state.session.dirty_frames().is_empty() { "" } else { " •" };
         ctx.send_viewport_cmd(egui::ViewportCommand::Title(format!(
@@ -620,8 +784,7 @@ fn markers(drive: &Drive, junctions: &[Vec<engine::BranchRoute>]) -> Markers {
         .filter(|(_, c)| **c == FrameClass::Turning)
         .map(|(t, _)| t)
         .collect();
-    let junctions =
-        (0..drive.len()).filter(|&t| junctions[t].iter().filter(|b| b.on_road).count() >= 2).collect();
+    let junctions = (0..drive.len()).filter(|&t| junctions[t].iter().filter(|b| b.on_road).count() >= 2).collect();
     Markers { junctions, turning }
 }
 

@@ -68,6 +68,10 @@ impl ProbeView {
             ui.label("no junction ahead of this frame: step to one (the timeline marks them in yellow)");
             return;
         }
+        if matches!(&view.request.route, super::engine::RouteChoice::Fake { name, .. } if name == "live") {
+            ui.label("the probe runs on recorded drives, not live");
+            return;
+        }
         if view.probe.is_empty() {
             ui.spinner();
             return;

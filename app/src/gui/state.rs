@@ -225,6 +225,23 @@ pub enum Command {
     Redo,
     /// Write the edited labels.
     Save,
+    /// Live drive mode (handled by the app, which owns the simulation).
+    Live(LiveCommand),
+}
+
+/// What the user tells the live drive.
+#[derive(Debug, Clone, PartialEq)]
+pub enum LiveCommand {
+    /// Start from the current frame's pose, or stop.
+    Toggle,
+    /// Route to this map point.
+    Goal(nalgebra::Point2<f64>),
+    /// Steer by the chosen curvature, or by hand.
+    ToggleAutoSteer,
+    /// Change the speed by this much, m/s.
+    Faster(f64),
+    /// Hand steering curvature, 1/m (used when auto-steer is off).
+    Steer(f64),
 }
 
 /// One undoable change.
@@ -485,6 +502,8 @@ impl State {
                     s.undo.push(change);
                 }
             }
+            // The app applies these: the live simulation is not part of the state.
+            Command::Live(_) => {}
             Command::Save => {
                 let n = s.save()?;
                 let dir = s.label_dir.as_ref().map_or(String::new(), |d| d.display().to_string());
