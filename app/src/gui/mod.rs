@@ -106,6 +106,8 @@ pub struct Setup {
     pub map: Option<Arc<RoadMap>>,
     /// Where corrected labels are written.
     pub label_dir: Option<PathBuf>,
+    /// Where unsaved edits are autosaved (recovered at the next open).
+    pub recovery_dir: Option<PathBuf>,
     /// The networks.
     pub models: Models,
 }
@@ -116,14 +118,34 @@ impl Setup {
     pub fn demo(label_dir: Option<PathBuf>) -> anyhow::Result<Self> {
         let drive = crate::demo::demo_drive_with_labels(label_dir.as_deref()).context("the embedded demo drive")?;
         let map = crate::demo::demo_map().context("the embedded map")?;
-        Ok(Self { drive: Arc::new(drive), map: Some(Arc::new(map)), label_dir, models: Models::shipped() })
+        let recovery_dir = label_dir.as_ref().map(|d| d.join("recovery"));
+        Ok(Self {
+            drive: Arc::new(drive),
+            map: Some(Arc::new(map)),
+            label_dir,
+            recovery_dir,
+            models: Models::shipped(),
+        })
     }
 
     /// A drive folder (native or KITTI raw), with the road map `map` (a file or builtin:grid).
     pub fn folder(path: &Path, map: Option<&str>) -> anyhow::Result<Self> {
         let drive = Drive::open(path)?;
         let map = map.map(crate::cli::load_map).transpose()?.map(Arc::new);
-        Ok(Self { drive: Arc::new(drive), map, label_dir: Some(path.to_path_buf()), models: Models::shipped() })
+        // Autosaves live in the app's data folder, one per drive folder.
+        let recovery_dir = eframe::storage_dir(APP_ID).map(|d| {
+            use std::hash::{Hash, Hasher};
+            let mut h = std::collections::hash_map::DefaultHasher::new();
+            path.canonicalize().unwrap_or_else(|_| path.to_path_buf()).hash(&mut h);
+            d.join("recovery").join(format!("{:016x}", h.finish()))
+        });
+        Ok(Self {
+            drive: Arc::new(drive),
+            map,
+            label_dir: Some(path.to_path_buf()),
+            recovery_dir,
+            models: Models::shipped(),
+        })
     }
 }
 
@@ -230,7 +252,11 @@ pub struct App {
     closing: bool,
     threaded: bool,
     live: Option<Live>,
+    last_autosave: std::time::Instant,
 }
+
+/// How often unsaved label edits are autosaved.
+const AUTOSAVE_EVERY: std::time::Duration = std::time::Duration::from_secs(20);
 
 /// A live drive in progress.
 struct Live {
@@ -250,7 +276,7 @@ impl App {
     pub fn new(ctx: &egui::Context, storage: Option<&dyn eframe::Storage>, setup: Setup, threaded: bool) -> Self {
         let settings: Settings = storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
         let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
-        let Setup { drive, map, label_dir, models } = setup;
+        let Setup { drive, map, label_dir, recovery_dir, models } = setup;
         let engine = Engine::new(drive.clone(), map.clone(), models);
         let junctions: Vec<_> = (0..drive.len()).map(|t| engine.junction(t)).collect();
         let markers = markers(&drive, &junctions);
@@ -267,8 +293,19 @@ impl App {
         } else {
             Worker::inline(engine)
         };
+        let mut session = Session::new(drive, label_dir);
+        session.recovery_dir = recovery_dir;
+        let mut state = State::new(settings, session);
+        match state.session.recover() {
+            Ok(0) => {}
+            Ok(n) => {
+                state.status =
+                    format!("recovered {n} unsaved label corrections from an earlier session (Ctrl+S saves them)")
+            }
+            Err(e) => state.status = format!("cannot recover autosaved labels: {e}"),
+        }
         Self {
-            state: State::new(settings, Session::new(drive, label_dir)),
+            state,
             worker,
             view: None,
             requested: None,
@@ -290,6 +327,7 @@ impl App {
             closing: false,
             threaded,
             live: None,
+            last_autosave: std::time::Instant::now(),
         }
     }
 
@@ -691,6 +729,8 @@ impl App {
             if save && self.state.apply(Command::Save).is_err() {
                 return;
             }
+            // Quitting without saving is a decision, not a crash: nothing to recover next time.
+            let _ = self.state.session.clear_recovery();
             self.confirm_close = false;
             self.closing = true;
             ctx.send_viewport_cmd(egui::ViewportCommand::Close);
@@ -766,6 +806,12 @@ impl App {
         self.sync_live();
         if self.live.is_none() {
             self.sync();
+        }
+        if self.last_autosave.elapsed() >= AUTOSAVE_EVERY {
+            self.last_autosave = std::time::Instant::now();
+            if let Err(e) = self.state.session.autosave() {
+                self.state.status = format!("autosave failed: {e}");
+            }
         }
         self.close_prompt(&ctx);
         let dirty = if self.state.session.dirty_frames().is_empty() { "" } else { " •" };

@@ -276,6 +276,8 @@ pub struct Session {
     corrected: BTreeSet<usize>,
     /// Where labels are saved: the drive folder, or a folder beside the embedded demo.
     pub label_dir: Option<PathBuf>,
+    /// Where unsaved edits are autosaved, to recover them after a crash.
+    pub recovery_dir: Option<PathBuf>,
     undo: Vec<Change>,
     redo: Vec<Change>,
     /// Bumped by every label change, so views know to redraw.
@@ -310,6 +312,7 @@ impl Session {
             on_disk: BTreeMap::new(),
             corrected,
             label_dir,
+            recovery_dir: None,
             undo: Vec::new(),
             redo: Vec::new(),
             label_revision: 0,
@@ -378,6 +381,51 @@ impl Session {
         }
     }
 
+    /// Writes the unsaved edits into the recovery folder (replacing what was there), so a
+    /// crash loses at most the edits since the last autosave. Returns how many were written.
+    pub fn autosave(&mut self) -> Result<usize, String> {
+        let Some(dir) = self.recovery_dir.clone() else { return Ok(0) };
+        let dirty = self.dirty_frames();
+        let labels = dir.join("labels");
+        // Frames saved (or undone) since the last autosave leave the folder.
+        if let Ok(entries) = std::fs::read_dir(&labels) {
+            for entry in entries.flatten() {
+                let name = entry.file_name().to_string_lossy().into_owned();
+                let frame = name.strip_suffix(".png").and_then(|n| n.parse::<usize>().ok());
+                if frame.is_some_and(|f| !dirty.contains(&f)) {
+                    std::fs::remove_file(entry.path()).map_err(|e| format!("{}: {e}", entry.path().display()))?;
+                }
+            }
+        }
+        let provenance = Provenance { source: Source::Corrected, editor: editor(), time: now_rfc3339() };
+        for &frame in &dirty {
+            write_label(&dir, frame, &self.edits[&frame], &provenance).map_err(|e| e.to_string())?;
+        }
+        Ok(dirty.len())
+    }
+
+    /// Takes in the edits an earlier session autosaved and never saved: they come back as
+    /// unsaved edits. Returns how many.
+    pub fn recover(&mut self) -> Result<usize, String> {
+        let Some(dir) = &self.recovery_dir else { return Ok(0) };
+        let size = (self.drive.camera().width(), self.drive.camera().height());
+        let found = deepgoal_core::label::read_label_dir(dir, size).map_err(|e| e.to_string())?;
+        let n = found.len();
+        let len = self.drive.len();
+        for (frame, map) in found.into_iter().filter(|(f, _)| *f < len) {
+            self.set_label(frame, Some(map));
+        }
+        Ok(n)
+    }
+
+    /// Forgets the autosaved edits (after a save, or when the user quits without saving).
+    pub fn clear_recovery(&mut self) -> Result<(), String> {
+        match &self.recovery_dir {
+            Some(dir) if dir.exists() => std::fs::remove_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display())),
+            _ => Ok(()),
+        }
+    }
+
     /// Writes the edited labels (class-id PNG + provenance "corrected", each atomically).
     fn save(&mut self) -> Result<usize, String> {
         let dirty = self.dirty_frames();
@@ -392,6 +440,7 @@ impl Session {
             self.on_disk.insert(frame, map.clone());
             self.corrected.insert(frame);
         }
+        self.clear_recovery()?;
         Ok(dirty.len())
     }
 }
@@ -585,6 +634,32 @@ mod tests {
         let table = std::fs::read_to_string(dir.path().join("labels/provenance.csv")).unwrap();
         assert!(table.lines().any(|l| l.starts_with("12,corrected,")), "{table}");
         assert!(s.session.corrected_frames().contains(&12));
+    }
+
+    #[test]
+    fn autosaved_edits_come_back_after_a_crash_and_go_when_saved() {
+        let (labels, recovery) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let drive = Arc::new(crate::demo::demo_drive().unwrap());
+        let session = |drive: &Arc<Drive>| {
+            let mut s = Session::new(drive.clone(), Some(labels.path().to_path_buf()));
+            s.recovery_dir = Some(recovery.path().join("demo"));
+            State::new(Settings::default(), s)
+        };
+        let mut s = session(&drive);
+        s.apply(Command::Seek(21)).unwrap();
+        s.apply(stroke()).unwrap();
+        assert_eq!(s.session.autosave().unwrap(), 1);
+        let edited = s.session.edited(21).unwrap().clone();
+        drop(s); // the crash: nothing saved
+
+        let mut s = session(&drive);
+        assert_eq!(s.session.recover().unwrap(), 1);
+        assert_eq!(s.session.edited(21), Some(&edited));
+        assert_eq!(s.session.dirty_frames(), vec![21], "recovered edits are unsaved");
+        s.apply(Command::Save).unwrap();
+        assert!(!recovery.path().join("demo").exists(), "a save clears the recovery folder");
+        let mut s = session(&drive);
+        assert_eq!(s.session.recover().unwrap(), 0);
     }
 
     #[test]

@@ -101,6 +101,28 @@ pub fn read_label(drive: &Drive, frame: usize) -> Result<Option<(LabelMap, Prove
     Ok(Some((map, provenance)))
 }
 
+/// The label PNGs saved in a folder laid out like a drive's (`dir/labels/NNNNNN.png`), by
+/// frame, each checked against the camera's image size; a missing folder holds none. Used for
+/// labels kept outside a drive (the GUI's autosave).
+pub fn read_label_dir(dir: &Path, size: (u32, u32)) -> Result<BTreeMap<usize, LabelMap>, LabelError> {
+    let labels = dir.join("labels");
+    let entries = match fs::read_dir(&labels) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == ErrorKind::NotFound => return Ok(BTreeMap::new()),
+        Err(source) => return Err(LabelError::Io { path: labels, source }),
+    };
+    let mut out = BTreeMap::new();
+    for entry in entries {
+        let entry = entry.map_err(|source| LabelError::Io { path: labels.clone(), source })?;
+        let path = entry.path();
+        let name = entry.file_name().to_string_lossy().into_owned();
+        let Some(frame) = name.strip_suffix(".png").and_then(|n| n.parse::<usize>().ok()) else { continue };
+        let bytes = fs::read(&path).map_err(|source| LabelError::Io { path: path.clone(), source })?;
+        out.insert(frame, decode_png(&bytes, &path, size)?);
+    }
+    Ok(out)
+}
+
 /// Every row of the drive's `provenance.csv` by frame; empty when the drive has none.
 pub fn read_provenance(drive: &Drive) -> Result<BTreeMap<usize, Provenance>, LabelError> {
     match drive.read_file(PROVENANCE_KEY)? {

@@ -27,7 +27,9 @@ use crate::geometry::{Camera, Laser, Pose2};
 
 pub use class::{Class, ClassIdAt, LabelMap, UnknownClassId};
 pub use config::LabelConfig;
-pub use files::{PROVENANCE_KEY, Provenance, Source, label_key, read_label, read_provenance, write_label};
+pub use files::{
+    PROVENANCE_KEY, Provenance, Source, label_key, read_label, read_label_dir, read_provenance, write_label,
+};
 pub use propagate::propagate_intention;
 pub use raster::intention_mask;
 pub use strip::IntentionStrip;
