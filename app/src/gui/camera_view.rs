@@ -40,6 +40,8 @@ pub struct CameraView {
     pan: Vec2,
     stroke: Vec<[f32; 2]>,
     polygon: Vec<[f32; 2]>,
+    /// The polygon vertex being dragged.
+    dragged_vertex: Option<usize>,
     camera: Option<Cached<usize>>,
     overlay: Option<Cached<OverlayKey>>,
     inset: Option<Cached<usize>>,
@@ -384,6 +386,26 @@ impl CameraView {
                 }
             }
             Tool::Polygon => {
+                // Vertices placed so far can be dragged into place before the polygon closes.
+                let grab_px = {
+                    let (a, b) = (to_image(outer.center()), to_image(outer.center() + Vec2::new(8.0, 0.0)));
+                    (b[0] - a[0]).abs()
+                };
+                if response.drag_started_by(egui::PointerButton::Primary)
+                    && let Some(p) = response.interact_pointer_pos()
+                {
+                    let q = to_image(p);
+                    self.dragged_vertex = self.polygon.iter().position(|v| (v[0] - q[0]).hypot(v[1] - q[1]) < grab_px);
+                }
+                if let (Some(k), Some(p)) = (self.dragged_vertex, response.interact_pointer_pos())
+                    && response.dragged_by(egui::PointerButton::Primary)
+                    && let Some(v) = self.polygon.get_mut(k)
+                {
+                    *v = to_image(p);
+                }
+                if response.drag_stopped() {
+                    self.dragged_vertex = None;
+                }
                 if response.clicked()
                     && let Some(p) = response.interact_pointer_pos()
                 {

@@ -14,6 +14,9 @@ use rand::SeedableRng;
 use super::engine::{FrameView, RouteChoice};
 use super::state::{Command, LiveCommand, State};
 
+/// How far ahead along the vehicle's heading the offset handle sits, metres.
+const HANDLE_AHEAD_M: f64 = 15.0;
+
 /// What the map view draws from, fixed for a drive.
 pub struct MapData {
     /// The road map, when there is one.
@@ -201,6 +204,46 @@ impl MapView {
             }
         }
         polyline(&self.drawn, Stroke::new(2.0, Color32::from_rgb(170, 0, 200)));
+        // The offset handle: where the route point 15 m ahead goes under the current offset.
+        // Drag to shift the recorded route, Shift+drag to turn it about the vehicle.
+        if let (Some(p), None, false) = (pose, &data.live, self.drawing) {
+            let offset = match &state.session.route {
+                RouteChoice::Offset(o) => Some(*o),
+                RouteChoice::Recorded => Some(RouteOffset::default()),
+                RouteChoice::Fake { .. } => None,
+            };
+            if let Some(offset) = offset {
+                let ahead = Point2::new(HANDLE_AHEAD_M, 0.0);
+                let at = to_screen(p.transform_point(offset.apply(ahead)));
+                let handle = ui.interact(
+                    egui::Rect::from_center_size(at, vec2(18.0, 18.0)),
+                    ui.scope_id().with("offset handle"),
+                    Sense::drag(),
+                );
+                painter.circle(
+                    at,
+                    7.0,
+                    Color32::from_rgba_unmultiplied(220, 40, 40, 90),
+                    Stroke::new(2.0, Color32::from_rgb(220, 40, 40)),
+                );
+                if let Some(pointer) = handle.interact_pointer_pos()
+                    && handle.dragged()
+                {
+                    let q = p.inverse_transform_point(to_map(pointer));
+                    let mut next = offset;
+                    if ui.input(|i| i.modifiers.shift) {
+                        next.dyaw_rad = (q.y - offset.dy_m).atan2(q.x - offset.dx_m);
+                    } else {
+                        let (sin, cos) = offset.dyaw_rad.sin_cos();
+                        next.dx_m = q.x - HANDLE_AHEAD_M * cos;
+                        next.dy_m = q.y - HANDLE_AHEAD_M * sin;
+                    }
+                    self.offset = next;
+                    commands.push(Command::SetRoute(RouteChoice::Offset(next)));
+                }
+                handle.on_hover_text("drag: shift the route · Shift+drag: turn it");
+            }
+        }
         if let Some(p) = pose {
             let o = to_screen(p.position());
             let dir = vec2(p.yaw_rad.cos() as f32, -(p.yaw_rad.sin() as f32));

@@ -253,6 +253,8 @@ pub struct App {
     threaded: bool,
     live: Option<Live>,
     last_autosave: std::time::Instant,
+    /// A drive folder being opened.
+    opening: Option<(PathBuf, std::sync::mpsc::Receiver<anyhow::Result<Setup>>)>,
 }
 
 /// How often unsaved label edits are autosaved.
@@ -328,6 +330,7 @@ impl App {
             threaded,
             live: None,
             last_autosave: std::time::Instant::now(),
+            opening: None,
         }
     }
 
@@ -427,8 +430,32 @@ impl App {
         *self = next;
     }
 
-    fn open_folder(&mut self, ctx: &egui::Context, path: PathBuf) {
-        match Setup::folder(&path, None) {
+    /// Opens a drive folder on a thread (a long drive takes a while to validate); the app
+    /// goes on with the current drive and shows a spinner until it is there.
+    fn open_folder(&mut self, path: PathBuf) {
+        let (send, receive) = std::sync::mpsc::channel();
+        let folder = path.clone();
+        std::thread::spawn(move || {
+            // The app may have closed meanwhile.
+            let _ = send.send(Setup::folder(&folder, None));
+        });
+        self.opening = Some((path, receive));
+    }
+
+    /// Takes in a drive folder that finished opening.
+    fn poll_open(&mut self, ctx: &egui::Context) {
+        let Some((path, receive)) = &self.opening else { return };
+        let result = match receive.try_recv() {
+            Ok(result) => result,
+            Err(std::sync::mpsc::TryRecvError::Empty) => {
+                ctx.request_repaint_after(std::time::Duration::from_millis(100));
+                return;
+            }
+            Err(std::sync::mpsc::TryRecvError::Disconnected) => Err(anyhow::anyhow!("the loader stopped")),
+        };
+        let path = path.clone();
+        self.opening = None;
+        match result {
             Ok(setup) => {
                 let mut settings = self.state.settings.clone();
                 settings.recent_drives.retain(|p| p != &path);
@@ -627,7 +654,7 @@ impl App {
                 if ui.button("Open drive folder…").clicked()
                     && let Some(path) = rfd::FileDialog::new().pick_folder()
                 {
-                    self.open_folder(&ctx, path);
+                    self.open_folder(path);
                 }
                 if ui.button("Open the demo drive").clicked() {
                     match Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive"))) {
@@ -638,7 +665,7 @@ impl App {
                 ui.menu_button("Recent drives", |ui| {
                     for path in self.state.settings.recent_drives.clone() {
                         if ui.button(path.display().to_string()).clicked() {
-                            self.open_folder(&ctx, path);
+                            self.open_folder(path);
                         }
                     }
                 });
@@ -683,6 +710,10 @@ impl App {
                 if let Some(e) = view.errors.first() {
                     ui.colored_label(egui::Color32::RED, e);
                 }
+            }
+            if let Some((path, _)) = &self.opening {
+                ui.spinner();
+                ui.label(format!("opening {}…", path.display()));
             }
             let dirty = self.state.session.dirty_frames().len();
             if dirty > 0 {
@@ -743,8 +774,9 @@ impl App {
         let mut commands = self.keys(&ctx);
         // Drives dropped on the window open.
         if let Some(path) = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).next()) {
-            self.open_folder(&ctx, path);
+            self.open_folder(path);
         }
+        self.poll_open(&ctx);
         self.advance(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui, &mut commands));
         let status = self.state.status.clone();

@@ -249,3 +249,29 @@ fn the_window_renders_the_camera_with_its_overlay() {
         assert!(px[k].abs_diff(camera[k]) < 40, "untinted pixel drawn {px:?}, camera {camera:?}");
     }
 }
+
+#[test]
+fn a_bad_folder_or_weights_file_gives_a_message_and_keeps_the_drive() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness(dir.path());
+    h.run_steps(2);
+    let empty = tempfile::tempdir().unwrap();
+    h.state_mut().open_folder(empty.path().to_path_buf());
+    for _ in 0..200 {
+        h.run_steps(1);
+        if h.state().opening.is_none() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let status = h.state().state.status.clone();
+    assert!(status.starts_with("cannot open") && status.contains(&empty.path().display().to_string()), "{status}");
+    assert_eq!(h.state().state.session.drive.source_name(), "embedded demo drive");
+    let bad = empty.path().join("bad weights.safetensors");
+    std::fs::write(&bad, b"not a safetensors file").unwrap();
+    h.state_mut().load_weights(&bad);
+    let status = h.state().state.status.clone();
+    assert!(status.starts_with("cannot load") && status.contains("bad weights.safetensors"), "{status}");
+    h.run_steps(2);
+    assert!(h.state().view.as_ref().unwrap().probability.is_some(), "the shipped network still runs");
+}
