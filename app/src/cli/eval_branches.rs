@@ -63,11 +63,15 @@ pub struct EvalBranchesArgs {
 }
 
 /// One junction frame: the branches on the road and their intention regions.
-struct Junction {
-    frame: usize,
-    routes: Vec<FakeRoute>,
-    centre_lines: Vec<Vec<Point2<f64>>>,
-    regions: Vec<GrayImage>,
+pub struct Junction {
+    /// The frame.
+    pub frame: usize,
+    /// The branches on the road.
+    pub routes: Vec<FakeRoute>,
+    /// Each branch's centre line from the vehicle (map frame).
+    pub centre_lines: Vec<Vec<Point2<f64>>>,
+    /// Each branch's intention region in the camera image.
+    pub regions: Vec<GrayImage>,
 }
 
 /// Farthest the aligned route may pass from the junction node for a frame to be judged, metres.
@@ -130,33 +134,32 @@ fn trial_panel(camera: &RgbImage, junction: &Junction, prediction: &GrayImage, r
     out
 }
 
-/// Runs `deepgoal eval-branches`.
-pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
-    let drive = Drive::open(&args.drive)?;
-    let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)
-        .with_context(|| format!("aligning {}", args.drive.display()))?;
-    let map = load_map(&args.map)?;
-    let junctions = JunctionSet::new(&map);
-    let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
-    let fake = FakeRouteConfig { min_ahead_m: args.min_ahead_m, max_ahead_m: args.max_ahead_m, ..Default::default() };
+/// The junction frames of `drive` (every `every`-th frame) with two or more branches on the
+/// road that the camera can tell apart, with each branch's intention region.
+pub fn find_junctions(
+    drive: &Drive,
+    alignment: &DriveAlignment,
+    map: &deepgoal_core::map::RoadMap,
+    fake: &FakeRouteConfig,
+    every: usize,
+) -> Vec<Junction> {
+    let junctions = JunctionSet::new(map);
     let label = LabelConfig::default();
-    let route_config = LocalRouteConfig::default();
     let width_m = drive.meta().vehicle.width_m;
     let pose = |t: usize| -> Pose2 { drive.poses()[t].pose.to_pose2() };
-
-    let found: Vec<Junction> = (0..drive.len())
-        .step_by(args.every.max(1))
+    (0..drive.len())
+        .step_by(every.max(1))
         .collect::<Vec<_>>()
         .par_iter()
         .filter_map(|&t| {
-            let choice = junction_choice(&map, &junctions, &pose(t), &fake)?;
+            let choice = junction_choice(map, &junctions, &pose(t), fake)?;
             let routes: Vec<FakeRoute> = choice.routes.into_iter().filter(|r| r.on_road).collect();
             if routes.len() < 2 {
                 return None;
             }
             let node = map.nodes[choice.node];
             let centre_lines: Vec<Vec<Point2<f64>>> =
-                routes.iter().map(|r| centre_line(&alignment, t, node, choice.distance_m, r)).collect::<Option<_>>()?;
+                routes.iter().map(|r| centre_line(alignment, t, node, choice.distance_m, r)).collect::<Option<_>>()?;
             let first = &centre_lines[0];
             let right_m = right_of(&pose(t), first[0], *first.get(1)?);
             let regions: Vec<GrayImage> = centre_lines
@@ -172,61 +175,89 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             let judged = exclusive_cover(regions.first().unwrap_or(&blank), &regions).iter().all(Option::is_some);
             judged.then_some(Junction { frame: t, routes, centre_lines, regions })
         })
-        .collect();
+        .collect()
+}
+
+/// Every branch of every junction shown to `generator` in turn: one trial each. With `panels`,
+/// draws each trial there.
+pub fn branch_trials(
+    generator: &Generator,
+    drive: &Drive,
+    alignment: &DriveAlignment,
+    roads: &RoadLayer,
+    found: &[Junction],
+    dropout: bool,
+    panels: Option<&std::path::Path>,
+) -> anyhow::Result<Vec<BranchTrial>> {
+    let (kind, config) = (generator.kind(), generator.config().clone());
+    let route_config = LocalRouteConfig::default();
+    let pose = |t: usize| -> Pose2 { drive.poses()[t].pose.to_pose2() };
+    Ok(found
+        .par_iter()
+        .map(|j| -> anyhow::Result<Vec<BranchTrial>> {
+            let branches: Vec<_> = j.routes.iter().map(|r| r.branch).collect();
+            // The window's camera frames, decoded once for every branch.
+            let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
+            let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
+            let behind = route_window(
+                &alignment.route_m,
+                alignment.frame_route_index[j.frame],
+                route_config.route_behind_m,
+                0.0,
+            );
+            let mut out = Vec::new();
+            for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
+                // As in training: the aligned route's last metres behind, then the branch.
+                let mut points = behind.to_vec();
+                points.extend(centre.iter().skip(1).copied());
+                let route_images = window
+                    .clone()
+                    .map(|f| render_local_route(roads, &points, &pose(f), &RouteOffset::default(), &route_config))
+                    .collect::<Result<Vec<_>, _>>()?;
+                let inputs: Vec<_> = cameras
+                    .iter()
+                    .zip(&route_images)
+                    .map(|(camera, route_image)| generator_input(kind, &config, camera, route_image))
+                    .collect();
+                let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
+                let probability = generator.predict(&inputs, dropout.then_some(&mut rng));
+                let mask = intention_mask(&probability, drive.camera().width(), drive.camera().height());
+                let scores = exclusive_cover(&mask, &j.regions);
+                // The window always holds the junction frame itself, last.
+                if let (Some(dir), Some(camera), Some(route_image)) = (&panels, cameras.last(), route_images.last()) {
+                    let panel = trial_panel(camera, j, &mask, route_image);
+                    let path = dir.join(format!("{:06}_{}.png", j.frame, route.branch.name()));
+                    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+                    panel.save(&path).with_context(|| format!("writing {}", path.display()))?;
+                }
+                out.push(BranchTrial { frame: j.frame, branches: branches.clone(), shown: route.branch, scores });
+            }
+            Ok(out)
+        })
+        .collect::<anyhow::Result<Vec<_>>>()?
+        .into_iter()
+        .flatten()
+        .collect())
+}
+
+/// Runs `deepgoal eval-branches`.
+pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
+    let drive = Drive::open(&args.drive)?;
+    let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)
+        .with_context(|| format!("aligning {}", args.drive.display()))?;
+    let map = load_map(&args.map)?;
+    let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
+    let fake = FakeRouteConfig { min_ahead_m: args.min_ahead_m, max_ahead_m: args.max_ahead_m, ..Default::default() };
+
+    let found = find_junctions(&drive, &alignment, &map, &fake, args.every);
     println!("{}: {} junction frames with 2+ branches on the road", args.drive.display(), found.len());
 
     let mut csv = String::from("weights,frame,branches,shown,scores,followed\n");
     for path in &args.weights {
         let generator = Generator::from_weights(&Weights::read(path)?)?;
-        let (kind, config) = (generator.kind(), generator.config().clone());
-        let trials: Vec<BranchTrial> = found
-            .par_iter()
-            .map(|j| -> anyhow::Result<Vec<BranchTrial>> {
-                let branches: Vec<_> = j.routes.iter().map(|r| r.branch).collect();
-                // The window's camera frames, decoded once for every branch.
-                let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
-                let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
-                let behind = route_window(
-                    &alignment.route_m,
-                    alignment.frame_route_index[j.frame],
-                    route_config.route_behind_m,
-                    0.0,
-                );
-                let mut out = Vec::new();
-                for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
-                    // As in training: the aligned route's last metres behind, then the branch.
-                    let mut points = behind.to_vec();
-                    points.extend(centre.iter().skip(1).copied());
-                    let route_images = window
-                        .clone()
-                        .map(|f| render_local_route(&roads, &points, &pose(f), &RouteOffset::default(), &route_config))
-                        .collect::<Result<Vec<_>, _>>()?;
-                    let inputs: Vec<_> = cameras
-                        .iter()
-                        .zip(&route_images)
-                        .map(|(camera, route_image)| generator_input(kind, &config, camera, route_image))
-                        .collect();
-                    let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
-                    let probability = generator.predict(&inputs, args.dropout.then_some(&mut rng));
-                    let mask = intention_mask(&probability, drive.camera().width(), drive.camera().height());
-                    let scores = exclusive_cover(&mask, &j.regions);
-                    // The window always holds the junction frame itself, last.
-                    if let (Some(dir), Some(camera), Some(route_image)) =
-                        (&args.panels, cameras.last(), route_images.last())
-                    {
-                        let panel = trial_panel(camera, j, &mask, route_image);
-                        let path = dir.join(format!("{:06}_{}.png", j.frame, route.branch.name()));
-                        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-                        panel.save(&path).with_context(|| format!("writing {}", path.display()))?;
-                    }
-                    out.push(BranchTrial { frame: j.frame, branches: branches.clone(), shown: route.branch, scores });
-                }
-                Ok(out)
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?
-            .into_iter()
-            .flatten()
-            .collect();
+        let kind = generator.kind();
+        let trials =
+            branch_trials(&generator, &drive, &alignment, &roads, &found, args.dropout, args.panels.as_deref())?;
         let (share, chance) = summary(&trials);
         println!(
             "{} ({kind}, dropout {}): branch-following {:.1} % over {} trials at {} junction frames (chance {:.1} %)",
