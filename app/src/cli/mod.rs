@@ -2,6 +2,7 @@
 
 mod align;
 mod contact_sheet;
+mod eval;
 mod eval_branches;
 mod eval_intention;
 mod predict;
@@ -85,6 +86,8 @@ pub enum Command {
     EvalBranches(eval_branches::EvalBranchesArgs),
     /// Intention metrics (IoU, cover_rate, Δyaw) on a dataset's test samples.
     EvalIntention(eval_intention::EvalIntentionArgs),
+    /// The paper's experiments in one report: tables, figures and sample panels.
+    Eval(eval::EvalArgs),
     /// The GUI's frame time with every view open on the demo drive (inference excluded).
     BenchGui {
         /// Frames to step through.
@@ -108,6 +111,7 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::Predict(args) => predict::run(&args),
         Command::EvalBranches(args) => eval_branches::run(&args),
         Command::EvalIntention(args) => eval_intention::run(&args),
+        Command::Eval(args) => eval::run(&args),
         Command::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
     }
 }
