@@ -28,7 +28,9 @@ use deepgoal_core::net::stream::StreamingE2e;
 use deepgoal_core::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::fake::FakeRouteConfig;
-use deepgoal_core::route::local::{LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window};
+use deepgoal_core::route::local::{
+    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window,
+};
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::Point2;
@@ -98,7 +100,11 @@ struct Predictions {
     scores: Vec<IntentionScores>,
 }
 
-fn mean_scores(scores: &[IntentionScores], classes: &[FrameClass], class: Option<FrameClass>) -> (f64, f64, f64, usize) {
+fn mean_scores(
+    scores: &[IntentionScores],
+    classes: &[FrameClass],
+    class: Option<FrameClass>,
+) -> (f64, f64, f64, usize) {
     let picked: Vec<IntentionScores> =
         scores.iter().zip(classes).filter(|(_, c)| class.is_none_or(|k| **c == k)).map(|(s, _)| *s).collect();
     let (iou, cover, dyaw) = deepgoal_core::eval::intention::mean(&picked);
@@ -113,7 +119,8 @@ fn concat(camera: &Tensor, route: &Tensor) -> Tensor {
 
 impl TestDrive {
     fn load(name: String, drive: Drive, every: usize, config: &NetConfig, bar: &ProgressBar) -> anyhow::Result<Self> {
-        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).with_context(|| format!("aligning {name}"))?;
+        let alignment =
+            align_drive(&drive, Source::Poses, Window::Full, 1.0).with_context(|| format!("aligning {name}"))?;
         let frames: Vec<usize> = (0..drive.len()).step_by(every.max(1)).collect();
         bar.set_message(format!("{name}: labels and camera frames"));
         let labelled: Vec<(GrayImage, usize)> = frames
@@ -140,8 +147,12 @@ impl TestDrive {
     /// The route image of frame `f` (the recorded route, displaced by `offset`).
     fn route_image(&self, roads: &RoadLayer, f: usize, offset: &RouteOffset) -> anyhow::Result<RgbImage> {
         let config = LocalRouteConfig::default();
-        let piece =
-            route_window(&self.alignment.route_m, self.alignment.frame_route_index[f], config.route_behind_m, config.route_ahead_m);
+        let piece = route_window(
+            &self.alignment.route_m,
+            self.alignment.frame_route_index[f],
+            config.route_behind_m,
+            config.route_ahead_m,
+        );
         Ok(render_local_route(roads, piece, &self.pose(f), offset, &config)?)
     }
 
@@ -160,7 +171,9 @@ impl TestDrive {
         let kind = generator.kind();
         let k = generator.window();
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
-        let rng = |seed: u64, salt: u64, f: usize| ChaCha8Rng::seed_from_u64(seed ^ salt ^ (f as u64).wrapping_mul(0x9e37_79b9));
+        let rng = |seed: u64, salt: u64, f: usize| {
+            ChaCha8Rng::seed_from_u64(seed ^ salt ^ (f as u64).wrapping_mul(0x9e37_79b9))
+        };
         let mut masks = Vec::with_capacity(self.frames.len());
         for chunk in self.frames.chunks(128) {
             let first = chunk[0].saturating_sub(k - 1);
@@ -190,7 +203,8 @@ impl TestDrive {
                         .collect();
                     let bottleneck = generator.temporal_bottleneck(&window);
                     let mut r = dropout.map(|seed| rng(seed, 0xdec0_de00, t));
-                    let probability = generator.decode(window.last().expect("t is in its window"), &bottleneck, r.as_mut());
+                    let probability =
+                        generator.decode(window.last().expect("t is in its window"), &bottleneck, r.as_mut());
                     intention_mask(&probability, w, h)
                 })
                 .collect();
@@ -236,7 +250,8 @@ fn save_figure(
     options.fontdb_mut().load_font_data(epaint_default_fonts::HACK_REGULAR.to_vec());
     options.fontdb_mut().set_sans_serif_family("Hack");
     options.font_family = "Hack".into();
-    let tree = resvg::usvg::Tree::from_str(&svg, &options).with_context(|| format!("parsing {}", svg_path.display()))?;
+    let tree =
+        resvg::usvg::Tree::from_str(&svg, &options).with_context(|| format!("parsing {}", svg_path.display()))?;
     let mut pixmap = resvg::tiny_skia::Pixmap::new(size.0, size.1).context("an empty figure")?;
     resvg::render(&tree, resvg::tiny_skia::Transform::default(), &mut pixmap.as_mut());
     let png = pixmap.encode_png().context("encoding the figure")?;
@@ -304,7 +319,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         }
     }
     generators.sort_by_key(|g| g.kind() as u8);
-    let config = generators.first().map(|g| g.config().clone()).or_else(|| e2e.as_ref().map(|n| n.config().clone())).context("no models")?;
+    let config = generators
+        .first()
+        .map(|g| g.config().clone())
+        .or_else(|| e2e.as_ref().map(|n| n.config().clone()))
+        .context("no models")?;
 
     // Drives and map.
     let (drives, map): (Vec<(String, Drive)>, Option<RoadMap>) = if args.drives.is_empty() {
@@ -314,7 +333,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         };
         (vec![("demo drive (embedded)".into(), crate::demo::demo_drive_with_labels(None)?)], Some(map))
     } else {
-        let drives = args.drives.iter().map(|p| Ok((p.display().to_string(), Drive::open(p)?))).collect::<anyhow::Result<_>>()?;
+        let drives = args
+            .drives
+            .iter()
+            .map(|p| Ok((p.display().to_string(), Drive::open(p)?)))
+            .collect::<anyhow::Result<_>>()?;
         (drives, args.map.as_deref().map(super::load_map).transpose()?)
     };
     let roads = map.as_ref().map_or_else(RoadLayer::empty, RoadLayer::new);
@@ -341,7 +364,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     bar.set_message("Table I: intention metrics");
     let mut fresh: Vec<(ModelKind, Vec<Predictions>)> = Vec::new();
     writeln!(md, "## Table I: intention metrics\n")?;
-    writeln!(md, "IoU against the demonstrated region, cover_rate of the predicted centre line, Δyaw between centre lines (DESIGN.md §7); recorded route, no offset.\n")?;
+    writeln!(
+        md,
+        "IoU against the demonstrated region, cover_rate of the predicted centre line, Δyaw between centre lines (DESIGN.md §7); recorded route, no offset.\n"
+    )?;
     writeln!(md, "| model | dropout | IoU % (all) | cover % | Δyaw ° | IoU % straight | IoU % turning | frames |")?;
     writeln!(md, "|---|---|---:|---:|---:|---:|---:|---:|")?;
     let none = |_t: usize| RouteOffset::default();
@@ -377,13 +403,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         }
         fresh.push((generator.kind(), kept));
     }
-    writeln!(md, "\nThe paper (its own data, dropout on): cgan_basic 62.06 / 95.9 / 13.71°, cgan_lstm 78.01 / 98.9 / 9.05°.\n")?;
+    writeln!(
+        md,
+        "\nThe paper (its own data, dropout on): cgan_basic 62.06 / 95.9 / 13.71°, cgan_lstm 78.01 / 98.9 / 9.05°.\n"
+    )?;
     bar.inc(1);
 
     // Table II: per localization-error level.
     bar.set_message("Table II: localization levels");
     writeln!(md, "## Table II: intention metrics per localization-error level\n")?;
-    writeln!(md, "The route image displaced by a random offset of each level per frame (seed {}), dropout on.\n", args.seed)?;
+    writeln!(
+        md,
+        "The route image displaced by a random offset of each level per frame (seed {}), dropout on.\n",
+        args.seed
+    )?;
     writeln!(md, "| model | level | IoU % | cover % | Δyaw ° |")?;
     writeln!(md, "|---|---|---:|---:|---:|")?;
     for generator in generators.iter().filter(|g| g.kind() != ModelKind::Pix2pix) {
@@ -401,7 +434,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             for (k, test) in tests.iter().enumerate().filter(|_| level != OffsetLevel::None) {
                 let seed = args.seed;
                 let offset = move |t: usize| {
-                    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ ((k as u64) << 40) ^ (t as u64).wrapping_mul(0x9e37_79b9));
+                    let mut rng =
+                        ChaCha8Rng::seed_from_u64(seed ^ ((k as u64) << 40) ^ (t as u64).wrapping_mul(0x9e37_79b9));
                     level.sample(&mut rng, 3f64.to_radians())
                 };
                 let p = test.predict(generator, &roads, &offset, Some(args.seed))?;
@@ -409,7 +443,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 classes.extend(test.classes.iter().copied());
             }
             let (iou, cover, dyaw, _) = mean_scores(&scores, &classes, None);
-            writeln!(md, "| {} | {} | {:.2} | {:.1} | {:.2} |", paper_name(generator.kind()), level.name(), 100.0 * iou, 100.0 * cover, dyaw)?;
+            writeln!(
+                md,
+                "| {} | {} | {:.2} | {:.1} | {:.2} |",
+                paper_name(generator.kind()),
+                level.name(),
+                100.0 * iou,
+                100.0 * cover,
+                dyaw
+            )?;
         }
     }
     bar.inc(1);
@@ -443,7 +485,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             let trials: Vec<MotionTrial> = judged
                 .par_iter()
                 .map(|&(i, t, human)| -> anyhow::Result<MotionTrial> {
-                    let points = test.drive.laser_scan(t)?.map(|s| s.points_vehicle(test.drive.laser())).unwrap_or_default();
+                    let points =
+                        test.drive.laser_scan(t)?.map(|s| s.points_vehicle(test.drive.laser())).unwrap_or_default();
                     let (intention, obstacles) = planner.cells(&masks[i], &points)?;
                     let map = ScoreMap::new(&intention, &obstacles, &motion)?;
                     Ok(MotionTrial::from_score_map(t, test.classes[i], &map, &curve_sets, human)?)
@@ -487,7 +530,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     }
     let figure = save_figure(&args.out, "accuracy", (1500, 450), |root| {
         let panels = root.split_evenly((1, 3));
-        let classes = [("overall", None), ("straight", Some(FrameClass::Straight)), ("turning", Some(FrameClass::Turning))];
+        let classes =
+            [("overall", None), ("straight", Some(FrameClass::Straight)), ("turning", Some(FrameClass::Turning))];
         for (area, (title, class)) in panels.iter().zip(classes) {
             let mut chart = ChartBuilder::on(area)
                 .caption(title, ("sans-serif", 22))
@@ -499,7 +543,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             chart.configure_mesh().x_desc("resolution N").y_desc("accuracy %").draw().map_err(plot_err)?;
             for (dg, colour) in [(0usize, RED), (1, BLUE), (2, GREEN)] {
                 let series = |trials: &[MotionTrial]| -> Vec<(f64, f64)> {
-                    RESOLUTIONS.iter().enumerate().filter_map(|(k, n)| accuracy(trials, class, k, dg).map(|a| (*n as f64, 100.0 * a))).collect()
+                    RESOLUTIONS
+                        .iter()
+                        .enumerate()
+                        .filter_map(|(k, n)| accuracy(trials, class, k, dg).map(|a| (*n as f64, 100.0 * a)))
+                        .collect()
                 };
                 chart
                     .draw_series(LineSeries::new(series(&deepgoal_trials), colour.stroke_width(2)))
@@ -512,17 +560,27 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     .label(format!("end-to-end Δg={dg}"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(1)));
             }
-            chart.configure_series_labels().position(SeriesLabelPosition::LowerLeft).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(plot_err)?;
+            chart
+                .configure_series_labels()
+                .position(SeriesLabelPosition::LowerLeft)
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()
+                .map_err(plot_err)?;
         }
         Ok(())
     })?;
-    writeln!(md, "\n![Accuracy against resolution: DeepGoal solid, end-to-end dashed; Δg = 0 red, 1 blue, 2 green]({figure}) ([SVG](accuracy.svg))\n")?;
+    writeln!(
+        md,
+        "\n![Accuracy against resolution: DeepGoal solid, end-to-end dashed; Δg = 0 red, 1 blue, 2 green]({figure}) ([SVG](accuracy.svg))\n"
+    )?;
     bar.inc(1);
 
     // Error-rate density along the route (resolution 7, Δg = 0), first drive.
     bar.set_message("error density");
     let k7 = RESOLUTIONS.iter().position(|&n| n == 7).expect("7 is a resolution");
-    let first: Vec<&MotionTrial> = deepgoal_trials.iter().filter(|t| t.frame < tests[0].drive.len()).take_while(|_| true).collect();
+    let first: Vec<&MotionTrial> =
+        deepgoal_trials.iter().filter(|t| t.frame < tests[0].drive.len()).take_while(|_| true).collect();
     if !first.is_empty() {
         let positions: Vec<Point2<f64>> = first.iter().map(|t| tests[0].pose(t.frame).position()).collect();
         let errors: Vec<bool> = first.iter().map(|t| !t.hit(k7, 0)).collect();
@@ -556,7 +614,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 .map_err(plot_err)?;
             Ok(())
         })?;
-        writeln!(md, "## Error-rate density along the route\n\nEach moving frame's position coloured by the error share (N = 7, Δg = 0) of the frames within 15 m: green none, red all.\n\n![Error density]({figure})\n")?;
+        writeln!(
+            md,
+            "## Error-rate density along the route\n\nEach moving frame's position coloured by the error share (N = 7, Δg = 0) of the frames within 15 m: green none, red all.\n\n![Error density]({figure})\n"
+        )?;
     }
     bar.inc(1);
 
@@ -566,7 +627,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let test = &tests[0];
         let masks = &fresh.iter().find(|(g, _)| *g == kind).expect("found above").1[0].masks;
         let planner7 = MotionPlanner::new(&camera, MotionConfig { curves: 7, ..motion.clone() })?;
-        writeln!(md, "## Time delay\n\nVision delivers every d + 1 frames (0.3 s each); in between DeepGoal moves its last intention by odometry and re-plans with the new laser scan, end-to-end holds its last command. Mean |κ − κ_human| over the moving frames of {}, 1/m:\n", test.name)?;
+        writeln!(
+            md,
+            "## Time delay\n\nVision delivers every d + 1 frames (0.3 s each); in between DeepGoal moves its last intention by odometry and re-plans with the new laser scan, end-to-end holds its last command. Mean |κ − κ_human| over the moving frames of {}, 1/m:\n",
+            test.name
+        )?;
         writeln!(md, "| delay | DeepGoal (kept intention) | DeepGoal (held command) | end-to-end (held) |")?;
         writeln!(md, "|---|---:|---:|---:|")?;
         let mut curves = Vec::new();
@@ -575,15 +640,14 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                 let i = test.frames.iter().position(|&f| f == t);
                 Ok(i.map_or_else(|| GrayImage::new(camera.width(), camera.height()), |i| masks[i].clone()))
             })?;
-            let e2e_held: Vec<Option<f64>> = frames
-                .iter()
-                .map(|f| e2e_curvatures.first().and_then(|c| c[f.frame - f.age_frames]))
-                .collect();
+            let e2e_held: Vec<Option<f64>> =
+                frames.iter().map(|f| e2e_curvatures.first().and_then(|c| c[f.frame - f.age_frames])).collect();
             let judged: Vec<usize> = (0..frames.len())
                 .filter(|&i| frames[i].speed_mps.is_some_and(|v| v >= 0.5) && frames[i].human_curvature_per_m.is_some())
                 .collect();
             let mean = |pick: &dyn Fn(usize) -> Option<f64>| {
-                let errs: Vec<f64> = judged.iter().filter_map(|&i| Some((pick(i)? - frames[i].human_curvature_per_m?).abs())).collect();
+                let errs: Vec<f64> =
+                    judged.iter().filter_map(|&i| Some((pick(i)? - frames[i].human_curvature_per_m?).abs())).collect();
                 errs.iter().sum::<f64>() / errs.len().max(1) as f64
             };
             writeln!(
@@ -617,7 +681,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     .label("demonstrated")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2)));
                 chart
-                    .draw_series(LineSeries::new(line(&|i| Some(frames[i].command.curvature_per_m)), BLUE.stroke_width(2)))
+                    .draw_series(LineSeries::new(
+                        line(&|i| Some(frames[i].command.curvature_per_m)),
+                        BLUE.stroke_width(2),
+                    ))
                     .map_err(plot_err)?
                     .label("DeepGoal, kept intention")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLUE.stroke_width(2)));
@@ -626,7 +693,13 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     .map_err(plot_err)?
                     .label("end-to-end, held")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], MAGENTA.stroke_width(1)));
-                chart.configure_series_labels().position(SeriesLabelPosition::UpperRight).background_style(WHITE.mix(0.8)).border_style(BLACK).draw().map_err(plot_err)?;
+                chart
+                    .configure_series_labels()
+                    .position(SeriesLabelPosition::UpperRight)
+                    .background_style(WHITE.mix(0.8))
+                    .border_style(BLACK)
+                    .draw()
+                    .map_err(plot_err)?;
             }
             Ok(())
         })?;
@@ -637,7 +710,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     // Multi-modality at junctions.
     bar.set_message("junctions");
     if let Some(map) = &map {
-        writeln!(md, "## Multi-modality at junctions\n\nAt every junction 8–20 m ahead with two or more branches on the road, each branch's fake route is shown in turn; the model follows it when that branch's exclusive region is the one its prediction covers most (`../shared/notes/feasibility.md`). pix2pix sees no route: its share is the chance baseline. Dropout on.\n")?;
+        writeln!(
+            md,
+            "## Multi-modality at junctions\n\nAt every junction 8–20 m ahead with two or more branches on the road, each branch's fake route is shown in turn; the model follows it when that branch's exclusive region is the one its prediction covers most (`../shared/notes/feasibility.md`). pix2pix sees no route: its share is the chance baseline. Dropout on.\n"
+        )?;
         writeln!(md, "| model | branch-following % | chance % | trials | junction frames |")?;
         writeln!(md, "|---|---:|---:|---:|---:|")?;
         let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..Default::default() };
@@ -649,9 +725,99 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             }
             let (share, chance) = summary(&trials);
             let frames: usize = found.iter().map(Vec::len).sum();
-            writeln!(md, "| {} | {:.1} | {:.1} | {} | {frames} |", paper_name(generator.kind()), 100.0 * share, 100.0 * chance, trials.len())?;
+            writeln!(
+                md,
+                "| {} | {:.1} | {:.1} | {} | {frames} |",
+                paper_name(generator.kind()),
+                100.0 * share,
+                100.0 * chance,
+                trials.len()
+            )?;
         }
-        writeln!(md, "\nNot measured yet: for fake routes the road does not allow, the share of the predicted region that stays on the road.\n")?;
+        // Fake routes the road does not allow: how much of the prediction stays on the road.
+        let world = deepgoal_core::sim::world::World::build(map, &deepgoal_core::sim::world::WorldConfig::default(), 7);
+        let junction_set = deepgoal_core::route::fake::JunctionSet::new(map);
+        writeln!(
+            md,
+            "\nFake routes the road does not allow (a straight line where no road goes): share of the predicted region (its ground points, flat-ground back-projection) that lies on the carriageway.\n"
+        )?;
+        writeln!(md, "| model | on-road share % | trials |")?;
+        writeln!(md, "|---|---:|---:|")?;
+        for generator in generators.iter().filter(|g| g.kind() != ModelKind::Pix2pix) {
+            let mut shares = Vec::new();
+            for test in &tests {
+                let config = generator.config().clone();
+                let route_config = LocalRouteConfig::default();
+                let trials: Vec<(usize, Vec<Point2<f64>>)> = (0..test.drive.len())
+                    .step_by(2)
+                    .filter_map(|t| {
+                        let choice =
+                            deepgoal_core::route::fake::junction_choice(map, &junction_set, &test.pose(t), &fake)?;
+                        let behind = route_window(
+                            &test.alignment.route_m,
+                            test.alignment.frame_route_index[t],
+                            route_config.route_behind_m,
+                            0.0,
+                        );
+                        let off: Vec<_> = choice
+                            .routes
+                            .into_iter()
+                            .filter(|r| !r.on_road)
+                            .map(|r| {
+                                let mut points = behind.to_vec();
+                                points.extend(r.points_m.iter().skip(1).copied());
+                                (t, points)
+                            })
+                            .collect();
+                        Some(off)
+                    })
+                    .flatten()
+                    .collect();
+                let cam = test.drive.camera().clone();
+                let found: Vec<Option<f64>> = trials
+                    .par_iter()
+                    .map(|(t, points)| -> anyhow::Result<Option<f64>> {
+                        let inputs = (t.saturating_sub(generator.window() - 1)..=*t)
+                            .map(|f| -> anyhow::Result<Tensor> {
+                                let route = render_local_route(
+                                    &roads,
+                                    points,
+                                    &test.pose(f),
+                                    &RouteOffset::default(),
+                                    &route_config,
+                                )?;
+                                Ok(concat(&test.cameras[f], &image_planes(&route, &config)))
+                            })
+                            .collect::<anyhow::Result<Vec<_>>>()?;
+                        let mut rng = ChaCha8Rng::seed_from_u64(args.seed ^ (*t as u64).wrapping_mul(0x9e37_79b9));
+                        let mask =
+                            intention_mask(&generator.predict(&inputs, Some(&mut rng)), cam.width(), cam.height());
+                        let pose = test.pose(*t);
+                        let (mut on, mut all) = (0usize, 0usize);
+                        for (u, v, p) in mask.enumerate_pixels() {
+                            if p.0[0] == 0 {
+                                continue;
+                            }
+                            let Some(g) = cam.back_project_ground(f64::from(u) + 0.5, f64::from(v) + 0.5) else {
+                                continue;
+                            };
+                            all += 1;
+                            let surface = world.surface_at(pose.transform_point(Point2::new(g.x, g.y)));
+                            on += usize::from(matches!(
+                                surface,
+                                deepgoal_core::sim::world::Surface::Asphalt
+                                    | deepgoal_core::sim::world::Surface::Marking
+                            ));
+                        }
+                        Ok((all > 0).then(|| on as f64 / all as f64))
+                    })
+                    .collect::<anyhow::Result<_>>()?;
+                shares.extend(found.into_iter().flatten());
+            }
+            let mean = shares.iter().sum::<f64>() / shares.len().max(1) as f64;
+            writeln!(md, "| {} | {:.1} | {} |", paper_name(generator.kind()), 100.0 * mean, shares.len())?;
+        }
+        writeln!(md)?;
     }
     bar.inc(1);
 
@@ -662,8 +828,15 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let route_of = |t: usize| test.route_image(&roads, t, &RouteOffset::default());
     let pick = |class: FrameClass| test.classes.iter().enumerate().filter(|(_, c)| **c == class).map(|(i, _)| i).nth(5);
     let busiest = (0..test.frames.len()).max_by_key(|&i| test.obstacle_pixels[i]);
-    writeln!(md, "## Sample panels\n\nPrediction green, demonstration red, both blue, the prediction's spline-fitted boundaries yellow, the route inset top-left (dropout on).\n")?;
-    for (title, i) in [("turning", pick(FrameClass::Turning)), ("straight", pick(FrameClass::Straight)), ("most obstacles in view", busiest)] {
+    writeln!(
+        md,
+        "## Sample panels\n\nPrediction green, demonstration red, both blue, the prediction's spline-fitted boundaries yellow, the route inset top-left (dropout on).\n"
+    )?;
+    for (title, i) in [
+        ("turning", pick(FrameClass::Turning)),
+        ("straight", pick(FrameClass::Straight)),
+        ("most obstacles in view", busiest),
+    ] {
         let Some(i) = i else { continue };
         let t = test.frames[i];
         let camera_image = test.drive.frame_image(t)?;
