@@ -68,6 +68,9 @@ pub struct EvalArgs {
     pub out: PathBuf,
 }
 
+/// Length of the route section of the time-delay comparison, frames.
+const DELAY_SECTION_FRAMES: usize = 300;
+
 /// The names the paper gives the models.
 fn paper_name(kind: ModelKind) -> &'static str {
     match kind {
@@ -167,6 +170,20 @@ impl TestDrive {
         offset: &(dyn Fn(usize) -> RouteOffset + Sync),
         dropout: Option<u64>,
     ) -> anyhow::Result<Predictions> {
+        let masks = self.masks_at(&self.frames, generator, roads, offset, dropout)?;
+        let scores = masks.iter().zip(&self.labels).map(|(m, l)| score(m, l)).collect();
+        Ok(Predictions { masks, scores })
+    }
+
+    /// The generator's masks at `frames` (ascending), as [`TestDrive::predict`] makes them.
+    fn masks_at(
+        &self,
+        frames: &[usize],
+        generator: &Generator,
+        roads: &RoadLayer,
+        offset: &(dyn Fn(usize) -> RouteOffset + Sync),
+        dropout: Option<u64>,
+    ) -> anyhow::Result<Vec<GrayImage>> {
         let config = generator.config().clone();
         let kind = generator.kind();
         let k = generator.window();
@@ -174,8 +191,8 @@ impl TestDrive {
         let rng = |seed: u64, salt: u64, f: usize| {
             ChaCha8Rng::seed_from_u64(seed ^ salt ^ (f as u64).wrapping_mul(0x9e37_79b9))
         };
-        let mut masks = Vec::with_capacity(self.frames.len());
-        for chunk in self.frames.chunks(128) {
+        let mut masks = Vec::with_capacity(frames.len());
+        for chunk in frames.chunks(128) {
             let first = chunk[0].saturating_sub(k - 1);
             let last = *chunk.last().expect("chunks are not empty");
             let needed: std::collections::BTreeSet<usize> =
@@ -210,8 +227,7 @@ impl TestDrive {
                 .collect();
             masks.extend(chunk_masks);
         }
-        let scores = masks.iter().zip(&self.labels).map(|(m, l)| score(m, l)).collect();
-        Ok(Predictions { masks, scores })
+        Ok(masks)
     }
 
     /// The e2e curvature of every frame (streaming along the drive, recorded route).
@@ -625,7 +641,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     bar.set_message("time delay");
     if let Some(kind) = deepgoal_kind {
         let test = &tests[0];
-        let masks = &fresh.iter().find(|(g, _)| *g == kind).expect("found above").1[0].masks;
+        // A section of consecutive frames: vision delivers at every frame of it.
+        let section: Vec<usize> = (0..test.drive.len().min(DELAY_SECTION_FRAMES)).collect();
+        let generator = generators.iter().find(|g| g.kind() == kind).expect("found above");
+        let masks = test.masks_at(&section, generator, &roads, &none, Some(args.seed))?;
         let planner7 = MotionPlanner::new(&camera, MotionConfig { curves: 7, ..motion.clone() })?;
         writeln!(
             md,
@@ -636,10 +655,10 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         writeln!(md, "|---|---:|---:|---:|")?;
         let mut curves = Vec::new();
         for delay in [0usize, 3, 7] {
-            let frames = evaluate_delay(&test.drive, delay, &planner7, |t| {
-                let i = test.frames.iter().position(|&f| f == t);
-                Ok(i.map_or_else(|| GrayImage::new(camera.width(), camera.height()), |i| masks[i].clone()))
+            let mut frames = evaluate_delay(&test.drive, delay, &planner7, |t| {
+                Ok(masks.get(t).cloned().unwrap_or_else(|| GrayImage::new(camera.width(), camera.height())))
             })?;
+            frames.truncate(section.len());
             let e2e_held: Vec<Option<f64>> =
                 frames.iter().map(|f| e2e_curvatures.first().and_then(|c| c[f.frame - f.age_frames])).collect();
             let judged: Vec<usize> = (0..frames.len())
