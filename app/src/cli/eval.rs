@@ -480,7 +480,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let base = Resolution::of(&motion)?;
     let resolutions: Vec<Resolution> = RESOLUTIONS.iter().map(|&n| base.with_n(n)).collect::<Result<_, _>>()?;
     let curve_sets: Vec<CurveSet> =
-        resolutions.iter().map(|r| CurveSet::new(planner.spec(), r.clone(), &motion)).collect::<Result<_, _>>()?;
+        resolutions.iter().map(|r| CurveSet::new(planner.spec(), *r, &motion)).collect::<Result<_, _>>()?;
     let deepgoal_kind = [ModelKind::Lstm, ModelKind::Basic].into_iter().find(|k| fresh.iter().any(|(g, _)| g == k));
     let mut deepgoal_trials: Vec<MotionTrial> = Vec::new();
     let mut e2e_trials: Vec<MotionTrial> = Vec::new();
