@@ -66,6 +66,10 @@ pub struct EvalArgs {
     /// Report folder.
     #[arg(long, default_value = "report")]
     pub out: PathBuf,
+    /// Table II with dropout off as well (six more passes over the drives; the default run on
+    /// the demo drive stays under a minute without them).
+    #[arg(long)]
+    pub full: bool,
 }
 
 /// Length of the route section of the time-delay comparison, frames.
@@ -379,6 +383,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     // Table I: intention metrics per model, dropout on (the paper's setting) and off.
     bar.set_message("Table I: intention metrics");
     let mut fresh: Vec<(ModelKind, Vec<Predictions>)> = Vec::new();
+    let mut fresh_off: Vec<(ModelKind, Vec<Predictions>)> = Vec::new();
     writeln!(md, "## Table I: intention metrics\n")?;
     writeln!(
         md,
@@ -415,6 +420,8 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             )?;
             if dropout.is_some() {
                 kept = per_drive;
+            } else {
+                fresh_off.push((generator.kind(), per_drive));
             }
         }
         fresh.push((generator.kind(), kept));
@@ -428,20 +435,19 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     // Table II: per localization-error level.
     bar.set_message("Table II: localization levels");
     writeln!(md, "## Table II: intention metrics per localization-error level\n")?;
-    writeln!(
-        md,
-        "The route image displaced by a random offset of each level per frame (seed {}), dropout on.\n",
-        args.seed
-    )?;
-    writeln!(md, "| model | level | IoU % | cover % | Δyaw ° |")?;
-    writeln!(md, "|---|---|---:|---:|---:|")?;
-    for generator in generators.iter().filter(|g| g.kind() != ModelKind::Pix2pix) {
+    writeln!(md, "The route image displaced by a random offset of each level per frame (seed {}).\n", args.seed)?;
+    writeln!(md, "| model | dropout | level | IoU % | cover % | Δyaw ° |")?;
+    writeln!(md, "|---|---|---|---:|---:|---:|")?;
+    for (generator, dropout) in
+        generators.iter().filter(|g| g.kind() != ModelKind::Pix2pix).flat_map(|g| [(g, Some(args.seed)), (g, None)])
+    {
         for level in OffsetLevel::ALL {
             let mut scores = Vec::new();
             let mut classes = Vec::new();
             if level == OffsetLevel::None {
-                // The same run as Table I's, dropout on.
-                let kept = &fresh.iter().find(|(g, _)| *g == generator.kind()).expect("every generator ran").1;
+                // The same run as Table I's.
+                let runs = if dropout.is_some() { &fresh } else { &fresh_off };
+                let kept = &runs.iter().find(|(g, _)| *g == generator.kind()).expect("every generator ran").1;
                 for (test, p) in tests.iter().zip(kept) {
                     scores.extend(p.scores.iter().copied());
                     classes.extend(test.classes.iter().copied());
@@ -454,15 +460,16 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                         ChaCha8Rng::seed_from_u64(seed ^ ((k as u64) << 40) ^ (t as u64).wrapping_mul(0x9e37_79b9));
                     level.sample(&mut rng, 3f64.to_radians())
                 };
-                let p = test.predict(generator, &roads, &offset, Some(args.seed))?;
+                let p = test.predict(generator, &roads, &offset, dropout)?;
                 scores.extend(p.scores);
                 classes.extend(test.classes.iter().copied());
             }
             let (iou, cover, dyaw, _) = mean_scores(&scores, &classes, None);
             writeln!(
                 md,
-                "| {} | {} | {:.2} | {:.1} | {:.2} |",
+                "| {} | {} | {} | {:.2} | {:.1} | {:.2} |",
                 paper_name(generator.kind()),
+                if dropout.is_some() { "on" } else { "off" },
                 level.name(),
                 100.0 * iou,
                 100.0 * cover,
@@ -483,6 +490,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         resolutions.iter().map(|r| CurveSet::new(planner.spec(), *r, &motion)).collect::<Result<_, _>>()?;
     let deepgoal_kind = [ModelKind::Lstm, ModelKind::Basic].into_iter().find(|k| fresh.iter().any(|(g, _)| g == k));
     let mut deepgoal_trials: Vec<MotionTrial> = Vec::new();
+    let mut deepgoal_off_trials: Vec<MotionTrial> = Vec::new();
     let mut e2e_trials: Vec<MotionTrial> = Vec::new();
     let mut e2e_curvatures: Vec<Vec<Option<f64>>> = Vec::new();
     for (k, test) in tests.iter().enumerate() {
@@ -497,18 +505,20 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             })
             .collect();
         if let Some(kind) = deepgoal_kind {
-            let masks = &fresh.iter().find(|(g, _)| *g == kind).expect("found above").1[k].masks;
-            let trials: Vec<MotionTrial> = judged
-                .par_iter()
-                .map(|&(i, t, human)| -> anyhow::Result<MotionTrial> {
-                    let points =
-                        test.drive.laser_scan(t)?.map(|s| s.points_vehicle(test.drive.laser())).unwrap_or_default();
-                    let (intention, obstacles) = planner.cells(&masks[i], &points)?;
-                    let map = ScoreMap::new(&intention, &obstacles, &motion)?;
-                    Ok(MotionTrial::from_score_map(t, test.classes[i], &map, &curve_sets, human)?)
-                })
-                .collect::<anyhow::Result<_>>()?;
-            deepgoal_trials.extend(trials);
+            for (runs, out) in [(&fresh, &mut deepgoal_trials), (&fresh_off, &mut deepgoal_off_trials)] {
+                let masks = &runs.iter().find(|(g, _)| *g == kind).expect("found above").1[k].masks;
+                let trials: Vec<MotionTrial> = judged
+                    .par_iter()
+                    .map(|&(i, t, human)| -> anyhow::Result<MotionTrial> {
+                        let points =
+                            test.drive.laser_scan(t)?.map(|s| s.points_vehicle(test.drive.laser())).unwrap_or_default();
+                        let (intention, obstacles) = planner.cells(&masks[i], &points)?;
+                        let map = ScoreMap::new(&intention, &obstacles, &motion)?;
+                        Ok(MotionTrial::from_score_map(t, test.classes[i], &map, &curve_sets, human)?)
+                    })
+                    .collect::<anyhow::Result<_>>()?;
+                out.extend(trials);
+            }
         }
         if let Some(net) = &e2e {
             let curvatures = test.e2e_curvatures(net, &roads)?;
@@ -523,25 +533,31 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     writeln!(md, "## Motion accuracy against control resolution\n")?;
     writeln!(
         md,
-        "Share of moving frames (v ≥ 0.5 m/s) whose chosen curve is within Δg sections of the demonstrated curvature (heading change over the next {} m), N = 3 … 23. DeepGoal = {} masks (dropout on) → score map → curves; end-to-end = its curvature ω/v mapped to the same sections. {} DeepGoal trials, {} end-to-end trials.\n",
+        "Share of moving frames (v ≥ 0.5 m/s) whose chosen curve is within Δg sections of the demonstrated curvature (heading change over the next {} m), N = 3 … 23. DeepGoal = {} masks (dropout on; the last three columns with it off) → score map → curves; end-to-end = its curvature ω/v mapped to the same sections. The figure is with dropout on. {} DeepGoal trials, {} end-to-end trials.\n",
         motion.human_lookahead_m,
         deepgoal_kind.map_or("none", paper_name),
         deepgoal_trials.len(),
         e2e_trials.len()
     )?;
-    writeln!(md, "| N | DeepGoal Δg=0 | Δg=1 | Δg=2 | end-to-end Δg=0 | Δg=1 | Δg=2 |")?;
-    writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|")?;
+    writeln!(
+        md,
+        "| N | DeepGoal Δg=0 | Δg=1 | Δg=2 | end-to-end Δg=0 | Δg=1 | Δg=2 | DeepGoal dropout off Δg=0 | Δg=1 | Δg=2 |"
+    )?;
+    writeln!(md, "|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")?;
     let pct = |v: Option<f64>| v.map_or("–".to_string(), |v| format!("{:.1}", 100.0 * v));
     for (k, n) in RESOLUTIONS.iter().enumerate() {
         writeln!(
             md,
-            "| {n} | {} | {} | {} | {} | {} | {} |",
+            "| {n} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             pct(accuracy(&deepgoal_trials, None, k, 0)),
             pct(accuracy(&deepgoal_trials, None, k, 1)),
             pct(accuracy(&deepgoal_trials, None, k, 2)),
             pct(accuracy(&e2e_trials, None, k, 0)),
             pct(accuracy(&e2e_trials, None, k, 1)),
             pct(accuracy(&e2e_trials, None, k, 2)),
+            pct(accuracy(&deepgoal_off_trials, None, k, 0)),
+            pct(accuracy(&deepgoal_off_trials, None, k, 1)),
+            pct(accuracy(&deepgoal_off_trials, None, k, 2)),
         )?;
     }
     let figure = save_figure(&args.out, "accuracy", (1500, 450), |root| {
@@ -644,7 +660,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         // A section of consecutive frames: vision delivers at every frame of it.
         let section: Vec<usize> = (0..test.drive.len().min(DELAY_SECTION_FRAMES)).collect();
         let generator = generators.iter().find(|g| g.kind() == kind).expect("found above");
-        let masks = test.masks_at(&section, generator, &roads, &none, Some(args.seed))?;
+        let masks = if test.frames == section {
+            // The same computation as Table I's, dropout on.
+            fresh.iter().find(|(g, _)| *g == kind).expect("found above").1[0].masks.clone()
+        } else {
+            test.masks_at(&section, generator, &roads, &none, Some(args.seed))?
+        };
         let planner7 = MotionPlanner::new(&camera, MotionConfig { curves: 7, ..motion.clone() })?;
         writeln!(
             md,
