@@ -284,6 +284,24 @@ fn plot_err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow::anyhow!("plotting: {e}")
 }
 
+/// The series legend of a report chart, boxed at `position`.
+fn legend<'a, DB: DrawingBackend + 'a>(
+    chart: &mut ChartContext<
+        'a,
+        DB,
+        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+    >,
+    position: SeriesLabelPosition,
+) -> anyhow::Result<()> {
+    chart
+        .configure_series_labels()
+        .position(position)
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
+        .map_err(plot_err)
+}
+
 /// The paper's sample panel: prediction green, demonstration red, both blue, the prediction's
 /// boundaries yellow, the route inset top-left.
 fn sample_panel(camera: &RgbImage, prediction: &GrayImage, label: &GrayImage, route: &RgbImage) -> RgbImage {
@@ -592,13 +610,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     .label(format!("end-to-end Δg={dg}"))
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(1)));
             }
-            chart
-                .configure_series_labels()
-                .position(SeriesLabelPosition::LowerLeft)
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()
-                .map_err(plot_err)?;
+            legend(&mut chart, SeriesLabelPosition::LowerLeft)?;
         }
         Ok(())
     })?;
@@ -733,13 +745,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
                     .map_err(plot_err)?
                     .label("end-to-end, held")
                     .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], MAGENTA.stroke_width(1)));
-                chart
-                    .configure_series_labels()
-                    .position(SeriesLabelPosition::UpperRight)
-                    .background_style(WHITE.mix(0.8))
-                    .border_style(BLACK)
-                    .draw()
-                    .map_err(plot_err)?;
+                legend(&mut chart, SeriesLabelPosition::UpperRight)?;
             }
             Ok(())
         })?;
