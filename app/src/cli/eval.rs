@@ -57,8 +57,8 @@ pub struct EvalArgs {
     /// Weight files instead of the shipped ones (each replaces the shipped file of its kind).
     #[arg(long, num_args = 1..)]
     pub weights: Vec<PathBuf>,
-    /// Evaluate every N-th frame.
-    #[arg(long, default_value_t = 1)]
+    /// Evaluate every N-th frame (the time-delay section always takes consecutive frames).
+    #[arg(long, default_value_t = 2)]
     pub every: usize,
     /// Seed of the offsets and of inference dropout.
     #[arg(long, default_value_t = 1)]
