@@ -67,7 +67,24 @@ pub enum AlignError {
     /// The drive's route could not be discretized.
     #[error("route: {0}")]
     Route(MapError),
+    /// The aligned route stays far from the track: it is not this drive's route (another
+    /// area, another map frame), and any alignment would be garbage.
+    #[error(
+        "the route is {mean_m:.0} m from the {input} on average after alignment (more than {limit_m:.0} m): is it this drive's route, in the same map frame?"
+    )]
+    TooFar {
+        /// Which track was aligned.
+        input: &'static str,
+        /// Mean distance from each track point to its route point, metres.
+        mean_m: f64,
+        /// The limit.
+        limit_m: f64,
+    },
 }
+
+/// The farthest a drive's track may lie from its aligned route on average, metres: GPS noise,
+/// lane offsets and corner cutting stay within a few metres; more means the wrong route.
+pub const MAX_MEAN_ROUTE_DISTANCE_M: f64 = 25.0;
 
 /// Which track of a drive is aligned to its route.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -402,6 +419,11 @@ pub fn align_drive(
     let used = route_s_m.partition_point(|&s| s <= reach_m).max(1);
     let alignment = dtw_open_end(&track, &route_m[..used], window)?;
     let track_route_index = route_index_per_pose(&alignment, track.len());
+    let mean_m =
+        track.iter().zip(&track_route_index).map(|(p, &j)| (p - route_m[j]).norm()).sum::<f64>() / track.len() as f64;
+    if mean_m > MAX_MEAN_ROUTE_DISTANCE_M {
+        return Err(AlignError::TooFar { input, mean_m, limit_m: MAX_MEAN_ROUTE_DISTANCE_M });
+    }
     let frame_route_index: Vec<usize> = match source {
         Source::Poses => track_route_index,
         Source::Gps => {
@@ -458,6 +480,50 @@ mod tests {
             }
         }
         g
+    }
+
+    /// The demo drive's files, with `route.csv` replaced by `route`.
+    fn demo_with_route(route: &[Point2<f64>]) -> crate::drive::Drive {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo");
+        let mut files = std::collections::BTreeMap::new();
+        for dir in ["", "frames", "laser"] {
+            for entry in std::fs::read_dir(root.join(dir)).unwrap().flatten() {
+                if entry.file_type().unwrap().is_file() {
+                    let key = if dir.is_empty() {
+                        entry.file_name().to_string_lossy().into_owned()
+                    } else {
+                        format!("{dir}/{}", entry.file_name().to_string_lossy())
+                    };
+                    files.insert(key, std::fs::read(entry.path()).unwrap());
+                }
+            }
+        }
+        let csv: String = std::iter::once("x_m,y_m\n".to_string())
+            .chain(route.iter().map(|p| format!("{},{}\n", p.x, p.y)))
+            .collect();
+        files.insert("route.csv".into(), csv.into_bytes());
+        crate::drive::Drive::from_memory("demo with another route", files).unwrap()
+    }
+
+    #[test]
+    fn a_route_far_from_the_drive_is_refused_with_the_distance() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo");
+        let text = std::fs::read_to_string(root.join("route.csv")).unwrap();
+        let route: Vec<Point2<f64>> = text
+            .lines()
+            .skip(1)
+            .map(|l| {
+                let (x, y) = l.split_once(',').unwrap();
+                Point2::new(x.parse().unwrap(), y.parse().unwrap())
+            })
+            .collect();
+        // Its own route aligns, within a metre or two.
+        assert!(align_drive(&demo_with_route(&route), Source::Poses, Window::Full, 1.0).is_ok());
+        // The same route 400 m east is somebody else's.
+        let shifted: Vec<Point2<f64>> = route.iter().map(|p| Point2::new(p.x + 400.0, p.y)).collect();
+        let error = align_drive(&demo_with_route(&shifted), Source::Poses, Window::Full, 1.0).unwrap_err();
+        assert!(matches!(error, AlignError::TooFar { mean_m, .. } if mean_m > 300.0), "{error}");
+        assert!(error.to_string().contains("from the poses"), "{error}");
     }
 
     fn points(max_len: usize) -> impl Strategy<Value = Vec<Point2<f64>>> {
