@@ -29,7 +29,7 @@ use deepgoal_core::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::fake::FakeRouteConfig;
 use deepgoal_core::route::local::{
-    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, render_local_route, route_window,
+    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
 };
 use image::{GrayImage, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -153,14 +153,7 @@ impl TestDrive {
 
     /// The route image of frame `f` (the recorded route, displaced by `offset`).
     fn route_image(&self, roads: &RoadLayer, f: usize, offset: &RouteOffset) -> anyhow::Result<RgbImage> {
-        let config = LocalRouteConfig::default();
-        let piece = route_window(
-            &self.alignment.route_m,
-            self.alignment.frame_route_index[f],
-            config.route_behind_m,
-            config.route_ahead_m,
-        );
-        Ok(render_local_route(roads, piece, &self.pose(f), offset, &config)?)
+        Ok(frame_route_image(roads, &self.alignment, &self.drive, f, offset, &LocalRouteConfig::default())?)
     }
 
     /// The generator's masks at every evaluated frame, the recorded route displaced by
