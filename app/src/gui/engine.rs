@@ -21,7 +21,9 @@ use deepgoal_core::net::stream::{StreamingE2e, StreamingGenerator};
 use deepgoal_core::net::{E2eNet, Generator, ModelKind, Weights};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::fake::{Branch, FakeRouteConfig, JunctionSet, junction_choice};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route, route_window};
+use deepgoal_core::route::local::{
+    LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
+};
 use image::{GrayImage, RgbImage};
 use nalgebra::Point2;
 
@@ -169,8 +171,8 @@ impl Models {
 /// The per-drive computation.
 pub struct Engine {
     drive: Arc<Drive>,
-    map: Option<Arc<RoadMap>>,
-    junctions: Option<JunctionSet>,
+    /// The junction branches ahead of each frame.
+    branches: Arc<Vec<Vec<BranchRoute>>>,
     roads: RoadLayer,
     alignment: Option<DriveAlignment>,
     generator: Option<StreamingGenerator>,
@@ -188,18 +190,26 @@ impl Engine {
         // A drive without a usable route shows no route image and no prediction.
         let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0).ok();
         let roads = map.as_deref().map_or_else(RoadLayer::empty, RoadLayer::new);
-        let junctions = map.as_deref().map(JunctionSet::new);
+        let route_config = LocalRouteConfig::default();
+        let branches = match (map.as_deref(), &alignment) {
+            (Some(map), Some(alignment)) => {
+                let junctions = JunctionSet::new(map);
+                (0..drive.len())
+                    .map(|t| branches_ahead(map, &junctions, alignment, &drive, t, route_config.route_behind_m))
+                    .collect()
+            }
+            _ => Vec::new(),
+        };
         let mut engine = Self {
             drive,
-            map,
-            junctions,
+            branches: Arc::new(branches),
             roads,
             alignment,
             generator: None,
             e2e: None,
             cached_route: None,
             planners: Vec::new(),
-            route_config: LocalRouteConfig::default(),
+            route_config,
             motion: MotionConfig::default(),
         };
         engine.set_models(models);
@@ -238,19 +248,10 @@ impl Engine {
         let alignment = self.alignment.as_ref().ok_or("the drive has no route to show")?;
         let config = &self.route_config;
         let result = match route {
-            RouteChoice::Recorded | RouteChoice::Offset(_) => {
-                let offset = match route {
-                    RouteChoice::Offset(o) => *o,
-                    _ => RouteOffset::default(),
-                };
-                let piece = route_window(
-                    &alignment.route_m,
-                    alignment.frame_route_index[f],
-                    config.route_behind_m,
-                    config.route_ahead_m,
-                );
-                render_local_route(&self.roads, piece, &self.pose(f), &offset, config)
+            RouteChoice::Recorded => {
+                frame_route_image(&self.roads, alignment, &self.drive, f, &RouteOffset::default(), config)
             }
+            RouteChoice::Offset(offset) => frame_route_image(&self.roads, alignment, &self.drive, f, offset, config),
             RouteChoice::Fake { points_m, .. } => {
                 render_local_route(&self.roads, points_m, &self.pose(f), &RouteOffset::default(), config)
             }
@@ -260,23 +261,12 @@ impl Engine {
 
     /// The branches of the junction ahead of frame `t`, as routes the network can be shown.
     pub fn junction(&self, t: usize) -> Vec<BranchRoute> {
-        let (Some(map), Some(junctions), Some(alignment)) = (&self.map, &self.junctions, &self.alignment) else {
-            return Vec::new();
-        };
-        let Some(choice) = junction_choice(map, junctions, &self.pose(t), &FakeRouteConfig::default()) else {
-            return Vec::new();
-        };
-        let behind =
-            route_window(&alignment.route_m, alignment.frame_route_index[t], self.route_config.route_behind_m, 0.0);
-        choice
-            .routes
-            .into_iter()
-            .map(|r| {
-                let mut points = behind.to_vec();
-                points.extend(r.points_m.iter().skip(1).copied());
-                BranchRoute { branch: r.branch, on_road: r.on_road, points_m: Arc::new(points) }
-            })
-            .collect()
+        self.branches.get(t).cloned().unwrap_or_default()
+    }
+
+    /// The branches ahead of every frame (found once, when the engine is made).
+    pub fn branches(&self) -> Arc<Vec<Vec<BranchRoute>>> {
+        self.branches.clone()
     }
 
     /// The intention probability of `frame` for `route`, camera size.
@@ -466,6 +456,32 @@ impl Engine {
         }
         out
     }
+}
+
+/// The branches of the junction ahead of frame `t`: the aligned route's last `behind_m` metres,
+/// then each way through the junction.
+fn branches_ahead(
+    map: &RoadMap,
+    junctions: &JunctionSet,
+    alignment: &DriveAlignment,
+    drive: &Drive,
+    t: usize,
+    behind_m: f64,
+) -> Vec<BranchRoute> {
+    let pose = drive.poses()[t].pose.to_pose2();
+    let Some(choice) = junction_choice(map, junctions, &pose, &FakeRouteConfig::default()) else {
+        return Vec::new();
+    };
+    let behind = route_window(&alignment.route_m, alignment.frame_route_index[t], behind_m, 0.0);
+    choice
+        .routes
+        .into_iter()
+        .map(|r| {
+            let mut points = behind.to_vec();
+            points.extend(r.points_m.iter().skip(1).copied());
+            BranchRoute { branch: r.branch, on_road: r.on_road, points_m: Arc::new(points) }
+        })
+        .collect()
 }
 
 /// The stored label of `frame`: the drive's corrected label when it has one (true), else the

@@ -242,7 +242,7 @@ pub struct App {
     markers: Markers,
     /// The junction branches of every frame (computed once, for presets before a frame's
     /// results arrive).
-    junctions: Vec<Vec<engine::BranchRoute>>,
+    junctions: Arc<Vec<Vec<engine::BranchRoute>>>,
     /// Metrics of the frames seen with the recorded route and no delay.
     pub history: BTreeMap<usize, FrameMetrics>,
     elapsed_s: f64,
@@ -280,7 +280,7 @@ impl App {
         let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
         let Setup { drive, map, label_dir, recovery_dir, models } = setup;
         let engine = Engine::new(drive.clone(), map.clone(), models);
-        let junctions: Vec<_> = (0..drive.len()).map(|t| engine.junction(t)).collect();
+        let junctions = engine.branches();
         let markers = markers(&drive, &junctions);
         let data = MapData {
             map: map.clone(),
