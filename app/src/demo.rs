@@ -1,6 +1,7 @@
 //! What the binary embeds so the GUI opens with no files: the demo drive (assets/demo), the
 //! Helsinki map it was made on (its route images show the roads, as in training) and the
-//! shipped weights (assets/weights).
+//! shipped weights (assets/weights). Not in the web build: it fetches a clip of the drive, the
+//! map and the weights from the page's origin instead (`crate::web`).
 
 use deepgoal_core::drive::{Drive, DriveError};
 use deepgoal_core::map::{MapError, MapOptions, RoadMap, read_osm_pbf};

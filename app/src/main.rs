@@ -1,13 +1,19 @@
 //! `deepgoal`: the DeepGoal GUI when run without a subcommand, the research pipeline with one.
+//! Compiled to wasm32 it is the web demo: the same GUI, started by [`web::start`].
 
+#[cfg(not(target_arch = "wasm32"))]
 mod cli;
+#[cfg(not(target_arch = "wasm32"))]
 mod demo;
 mod gui;
+#[cfg(not(target_arch = "wasm32"))]
 mod overlay;
+#[cfg(target_arch = "wasm32")]
+mod web;
 
-use clap::Parser;
-
+#[cfg(not(target_arch = "wasm32"))]
 fn main() -> anyhow::Result<()> {
+    use clap::Parser;
     let args = cli::Cli::parse();
     match args.command {
         None => gui::run(gui::Start {
@@ -20,4 +26,9 @@ fn main() -> anyhow::Result<()> {
         }),
         Some(command) => cli::run(command),
     }
+}
+
+#[cfg(target_arch = "wasm32")]
+fn main() {
+    web::start();
 }

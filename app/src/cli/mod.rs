@@ -5,6 +5,7 @@ mod contact_sheet;
 mod eval;
 mod eval_branches;
 mod eval_intention;
+mod pack;
 mod predict;
 mod prepare;
 mod simulate;
@@ -88,6 +89,10 @@ pub enum Command {
     EvalIntention(eval_intention::EvalIntentionArgs),
     /// The paper's experiments in one report: tables, figures and sample panels.
     Eval(eval::EvalArgs),
+    /// Write a drive (or a clip of its frames) as a zip: what the web app opens.
+    ZipDrive(pack::ZipDriveArgs),
+    /// Rewrite a weight file in another precision (f16 for the web demo's download).
+    ConvertWeights(pack::ConvertWeightsArgs),
     /// The GUI's frame time with every view open on the demo drive (inference excluded).
     BenchGui {
         /// Frames to step through.
@@ -112,6 +117,8 @@ pub fn run(command: Command) -> anyhow::Result<()> {
         Command::EvalBranches(args) => eval_branches::run(&args),
         Command::EvalIntention(args) => eval_intention::run(&args),
         Command::Eval(args) => eval::run(&args),
+        Command::ZipDrive(args) => pack::zip_drive(&args),
+        Command::ConvertWeights(args) => pack::convert_weights(&args),
         Command::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
     }
 }

@@ -19,7 +19,7 @@ fn all_panes() -> egui_tiles::Tree<Pane> {
 /// the frame-time distribution.
 pub fn run(frames: usize, start: usize) -> anyhow::Result<()> {
     let ctx = egui::Context::default();
-    let mut app = App::new(&ctx, None, Setup::demo(None)?, false);
+    let mut app = App::new(&ctx, None, Setup::demo(None)?, super::engine::Compute::Inline);
     app.tree = all_panes();
     let input = || egui::RawInput {
         screen_rect: Some(egui::Rect::from_min_size(egui::Pos2::ZERO, egui::vec2(1400.0, 860.0))),

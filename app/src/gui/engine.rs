@@ -4,10 +4,13 @@
 //! command, the junction ahead with its branches and, on request, the junction probe.
 //!
 //! [`Engine::compute`] is plain and synchronous; [`Worker`] runs it on a thread natively
-//! (latest request wins, stale ones are dropped) and inline where there are no threads.
+//! (latest request wins, stale ones are dropped), inline in tests, and in slices spread over UI
+//! frames where there are no threads (wasm): [`Engine::slice`] encodes one missing frame of the
+//! streaming window at a time, and `compute` runs once the window is warm.
 
 use std::sync::Arc;
-use std::time::Instant;
+
+use web_time::Instant;
 
 use deepgoal_core::drive::Drive;
 use deepgoal_core::eval::intention::{IntentionScores, score};
@@ -138,6 +141,7 @@ pub struct FrameView {
 }
 
 /// The models the engine runs.
+#[derive(Clone)]
 pub struct Models {
     /// The intention generator (basic, lstm or pix2pix).
     pub generator: Option<Generator>,
@@ -147,6 +151,7 @@ pub struct Models {
 
 impl Models {
     /// The shipped models embedded in the binary: cgan_lstm (else cgan_basic) and e2e.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn shipped() -> Self {
         let generator = ["lstm", "basic"]
             .into_iter()
@@ -155,6 +160,12 @@ impl Models {
             .and_then(|w| Generator::from_weights(&w).ok());
         let e2e = crate::demo::shipped_weights("e2e").and_then(Result::ok).and_then(|w| E2eNet::from_weights(&w).ok());
         Self { generator, e2e }
+    }
+
+    /// None: the web build embeds no weights (it fetches them).
+    #[cfg(target_arch = "wasm32")]
+    pub fn shipped() -> Self {
+        Self { generator: None, e2e: None }
     }
 
     /// Loads a weight file into the slot its kind belongs to.
@@ -269,11 +280,8 @@ impl Engine {
         self.branches.clone()
     }
 
-    /// The intention probability of `frame` for `route`, camera size.
-    fn probability(&mut self, frame: usize, route: &RouteChoice) -> Result<Option<GrayImage>, String> {
-        if self.alignment.is_none() {
-            return Ok(None);
-        }
+    /// Forgets the streaming caches when the route shown changes (their inputs change).
+    fn use_route(&mut self, route: &RouteChoice) {
         if self.cached_route.as_ref() != Some(route) {
             if let Some(g) = &mut self.generator {
                 g.clear();
@@ -283,6 +291,52 @@ impl Engine {
             }
             self.cached_route = Some(route.clone());
         }
+    }
+
+    /// Does one slice of `request`'s work ahead of [`Engine::compute`]: encodes one frame of the
+    /// generator's (else the e2e net's) window that is not cached yet. Returns whether it did
+    /// any; once it returns false, `compute` has only the last frame's remaining work left.
+    /// Errors are left for `compute` to report.
+    pub fn slice(&mut self, request: &Request) -> bool {
+        if self.alignment.is_none() {
+            return false;
+        }
+        let t = request.frame.min(self.drive.len().saturating_sub(1));
+        self.use_route(&request.route);
+        let route = &request.route;
+        if let Some(mut generator) = self.generator.take() {
+            let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
+            let done = generator.warm(t, |f| -> Result<_, String> {
+                let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
+                let route_image = if kind == ModelKind::Pix2pix { camera.clone() } else { self.route_image(route, f)? };
+                Ok(generator_input(kind, &config, &camera, &route_image))
+            });
+            self.generator = Some(generator);
+            if done == Ok(true) {
+                return true;
+            }
+        }
+        if let Some(mut e2e) = self.e2e.take() {
+            let config = e2e.net().config().clone();
+            let done = e2e.warm(t, |f| -> Result<_, String> {
+                let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
+                let route_image = self.route_image(route, f)?;
+                Ok((image_planes(&camera, &config), image_planes(&route_image, &config)))
+            });
+            self.e2e = Some(e2e);
+            if done == Ok(true) {
+                return true;
+            }
+        }
+        false
+    }
+
+    /// The intention probability of `frame` for `route`, camera size.
+    fn probability(&mut self, frame: usize, route: &RouteChoice) -> Result<Option<GrayImage>, String> {
+        if self.alignment.is_none() {
+            return Ok(None);
+        }
+        self.use_route(route);
         let Some(mut generator) = self.generator.take() else { return Ok(None) };
         let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
         let result = generator.predict(frame, |f| -> Result<_, String> {
@@ -501,7 +555,20 @@ pub fn threshold(probability: &GrayImage) -> GrayImage {
     mask
 }
 
-/// Runs the engine: on a thread natively, inline where there are none (wasm) or in tests.
+/// How the app runs its engine.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Compute {
+    /// On a worker thread (the desktop).
+    Thread,
+    /// On the UI thread, at once (tests).
+    #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
+    Inline,
+    /// On the UI thread, one slice per UI frame (the browser: no threads).
+    #[cfg_attr(not(any(test, target_arch = "wasm32")), allow(dead_code))]
+    Sliced,
+}
+
+/// Runs the engine: on a thread natively, inline in tests, in slices where there are no threads.
 pub enum Worker {
     /// A thread; the newest request wins.
     Thread {
@@ -516,6 +583,13 @@ pub enum Worker {
         engine: Box<Engine>,
         /// The result of the last request.
         ready: Option<Box<FrameView>>,
+    },
+    /// Computed a slice per [`Worker::receive`] call, on the caller's thread.
+    Sliced {
+        /// The engine.
+        engine: Box<Engine>,
+        /// The newest request not computed yet.
+        pending: Option<Request>,
     },
 }
 
@@ -559,6 +633,17 @@ impl Worker {
         Worker::Inline { engine: Box::new(engine), ready: None }
     }
 
+    /// A worker that computes a slice of the newest request each time it is polled.
+    pub fn sliced(engine: Engine) -> Self {
+        Worker::Sliced { engine: Box::new(engine), pending: None }
+    }
+
+    /// Whether a request is still being worked on in slices (the caller should poll again
+    /// next UI frame).
+    pub fn busy(&self) -> bool {
+        matches!(self, Worker::Sliced { pending: Some(_), .. })
+    }
+
     /// Asks for a job.
     pub fn send(&mut self, job: Job) {
         match self {
@@ -570,14 +655,27 @@ impl Worker {
                 Job::Frame(request) => *ready = Some(Box::new(engine.compute(&request))),
                 Job::Models(m) => engine.set_models(*m),
             },
+            Worker::Sliced { engine, pending } => match job {
+                Job::Frame(request) => *pending = Some(request),
+                Job::Models(m) => engine.set_models(*m),
+            },
         }
     }
 
-    /// The newest result, if one arrived.
+    /// The newest result, if one arrived. A sliced worker does one slice of work here.
     pub fn receive(&mut self) -> Option<FrameView> {
         match self {
             Worker::Thread { from, .. } => from.try_iter().last(),
             Worker::Inline { ready, .. } => ready.take().map(|v| *v),
+            Worker::Sliced { engine, pending } => {
+                let request = pending.as_ref()?;
+                if engine.slice(request) {
+                    return None;
+                }
+                let view = engine.compute(request);
+                *pending = None;
+                Some(view)
+            }
         }
     }
 }

@@ -9,7 +9,7 @@
 use std::collections::VecDeque;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, OnceLock};
-use std::time::Instant;
+use web_time::Instant;
 
 use deepgoal_core::geometry::{Pose2, Pose3};
 use deepgoal_core::map::RoadMap;

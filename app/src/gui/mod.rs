@@ -7,6 +7,7 @@
 //! presets), BEV (score map, curves, delay), junction probe, metrics; the timeline sits below.
 
 pub mod annotate;
+#[cfg(not(target_arch = "wasm32"))]
 pub mod bench;
 pub mod bev_view;
 pub mod camera_view;
@@ -19,10 +20,9 @@ pub mod state;
 mod tests;
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Context;
 use deepgoal_core::dataset::{DatasetConfig, FrameClass, classify_frames};
 use deepgoal_core::drive::Drive;
 use deepgoal_core::map::RoadMap;
@@ -31,16 +31,24 @@ use deepgoal_core::route::align::gps_track_m;
 use deepgoal_core::route::fake::Branch;
 use serde::{Deserialize, Serialize};
 
-use engine::{Engine, FrameView, Job, Models, Request, RouteChoice, Worker};
+use engine::{Compute, Engine, FrameView, Job, Models, Request, RouteChoice, Worker};
 use map_view::MapData;
 use panels::{FrameMetrics, Markers};
 use state::{Command, LiveCommand, Overlay, Session, Settings, State, Tool};
 
 /// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
+#[cfg(not(target_arch = "wasm32"))]
 pub const APP_ID: &str = "deepgoal";
 
-/// How the GUI starts.
+/// The app's data folder (the demo drive's corrected labels, autosaves).
+#[cfg(not(target_arch = "wasm32"))]
+pub fn app_data_dir() -> Option<PathBuf> {
+    eframe::storage_dir(APP_ID)
+}
+
+/// How the GUI starts (the web demo takes only `frame` and `branch`, from the page's query).
 #[derive(Debug, Clone, Default)]
+#[cfg_attr(target_arch = "wasm32", allow(dead_code))]
 pub struct Start {
     /// A drive folder (default: the embedded demo drive).
     pub drive: Option<PathBuf>,
@@ -58,10 +66,11 @@ pub struct Start {
 
 /// Opens the GUI as `start` says: a drive folder (roads from its map when given) or the
 /// embedded demo drive and its map.
+#[cfg(not(target_arch = "wasm32"))]
 pub fn run(start: Start) -> anyhow::Result<()> {
     let mut setup = match &start.drive {
         Some(path) => Setup::folder(path, start.map.as_deref())?,
-        None => Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive")))?,
+        None => Setup::demo(app_data_dir().map(|d| d.join("demo-drive")))?,
     };
     if let Some(path) = &start.weights {
         setup.models.load(&Weights::read(path)?)?;
@@ -74,24 +83,8 @@ pub fn run(start: Start) -> anyhow::Result<()> {
         APP_ID,
         options,
         Box::new(move |cc| {
-            let mut app = App::new(&cc.egui_ctx, cc.storage, setup, true);
-            match start.frame {
-                Some(frame) => app.state.session.frame = frame.min(app.state.session.drive.len().saturating_sub(1)),
-                None => app.state.session.playing = true,
-            }
-            if start.live {
-                app.live_command(&cc.egui_ctx, LiveCommand::Toggle);
-            }
-            if let Some(branch) = start.branch {
-                let t = app.state.session.frame;
-                match app.engine_junction(t).into_iter().find(|b| b.branch == branch) {
-                    Some(b) => {
-                        let route = RouteChoice::Fake { name: branch.name().into(), points_m: b.points_m };
-                        let _ = app.state.apply(Command::SetRoute(route));
-                    }
-                    None => app.state.status = format!("no {} branch ahead of frame {t}", branch.name()),
-                }
-            }
+            let mut app = App::new(&cc.egui_ctx, cc.storage, setup, Compute::Thread);
+            app.start(&cc.egui_ctx, &start);
             Ok(Box::new(app))
         }),
     )
@@ -115,7 +108,9 @@ pub struct Setup {
 impl Setup {
     /// The embedded demo drive, its map and the shipped weights; labels corrected earlier are
     /// read from (and saved to) `label_dir`.
+    #[cfg(not(target_arch = "wasm32"))]
     pub fn demo(label_dir: Option<PathBuf>) -> anyhow::Result<Self> {
+        use anyhow::Context as _;
         let drive = crate::demo::demo_drive_with_labels(label_dir.as_deref()).context("the embedded demo drive")?;
         let map = crate::demo::demo_map().context("the embedded map")?;
         let recovery_dir = label_dir.as_ref().map(|d| d.join("recovery"));
@@ -128,12 +123,25 @@ impl Setup {
         })
     }
 
+    /// A drive, its map and models already in memory (the web build fetches them); corrected
+    /// labels are not saved anywhere.
+    pub fn in_memory(drive: Drive, map: Option<RoadMap>, models: Models) -> Self {
+        Self { drive: Arc::new(drive), map: map.map(Arc::new), label_dir: None, recovery_dir: None, models }
+    }
+
+    /// A zip of a drive folder (`name` names it in messages), with the shipped models and no
+    /// road map; corrected labels are not saved anywhere.
+    pub fn zip(name: &str, bytes: &[u8], models: Models) -> anyhow::Result<Self> {
+        Ok(Self::in_memory(Drive::from_zip(name, bytes)?, None, models))
+    }
+
     /// A drive folder (native or KITTI raw), with the road map `map` (a file or builtin:grid).
-    pub fn folder(path: &Path, map: Option<&str>) -> anyhow::Result<Self> {
+    #[cfg(not(target_arch = "wasm32"))]
+    pub fn folder(path: &std::path::Path, map: Option<&str>) -> anyhow::Result<Self> {
         let drive = Drive::open(path)?;
         let map = map.map(crate::cli::load_map).transpose()?.map(Arc::new);
         // Autosaves live in the app's data folder, one per drive folder.
-        let recovery_dir = eframe::storage_dir(APP_ID).map(|d| {
+        let recovery_dir = app_data_dir().map(|d| {
             use std::hash::{Hash, Hasher};
             let mut h = std::collections::hash_map::DefaultHasher::new();
             path.canonicalize().unwrap_or_else(|_| path.to_path_buf()).hash(&mut h);
@@ -247,14 +255,23 @@ pub struct App {
     pub history: BTreeMap<usize, FrameMetrics>,
     elapsed_s: f64,
     rate_hz: f64,
-    last_result: Option<std::time::Instant>,
+    last_result: Option<web_time::Instant>,
     confirm_close: bool,
     closing: bool,
-    threaded: bool,
+    compute: Compute,
     live: Option<Live>,
-    last_autosave: std::time::Instant,
-    /// A drive folder being opened.
+    last_autosave: web_time::Instant,
+    /// A drive folder (or zip) being opened.
     opening: Option<(PathBuf, std::sync::mpsc::Receiver<anyhow::Result<Setup>>)>,
+    /// A weight file being read (the browser's file dialog answers later).
+    picked_weights: Option<std::sync::mpsc::Receiver<(String, Vec<u8>)>>,
+    /// A drive zip being read (the browser's file dialog answers later).
+    #[cfg(target_arch = "wasm32")]
+    picked_drive: Option<std::sync::mpsc::Receiver<(String, Vec<u8>)>>,
+    /// The models the engine runs (a drive opened next gets them too).
+    models: Models,
+    /// Frame results taken in so far.
+    pub results: u64,
 }
 
 /// How often unsaved label edits are autosaved.
@@ -273,13 +290,13 @@ const SETTINGS_KEY: &str = "settings";
 const LAYOUT_KEY: &str = "layout";
 
 impl App {
-    /// The app on `setup`; settings and layout come from `storage` when given. `threaded`:
-    /// compute on a worker thread (the desktop), else inline (tests, wasm).
-    pub fn new(ctx: &egui::Context, storage: Option<&dyn eframe::Storage>, setup: Setup, threaded: bool) -> Self {
+    /// The app on `setup`; settings and layout come from `storage` when given; `compute` says
+    /// where the engine runs.
+    pub fn new(ctx: &egui::Context, storage: Option<&dyn eframe::Storage>, setup: Setup, compute: Compute) -> Self {
         let settings: Settings = storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
         let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
         let Setup { drive, map, label_dir, recovery_dir, models } = setup;
-        let engine = Engine::new(drive.clone(), map.clone(), models);
+        let engine = Engine::new(drive.clone(), map.clone(), models.clone());
         let junctions = engine.branches();
         let markers = markers(&drive, &junctions);
         let data = MapData {
@@ -289,11 +306,13 @@ impl App {
             gps_m: gps_track_m(&drive),
             live: None,
         };
-        let worker = if threaded {
-            let ctx = ctx.clone();
-            Worker::spawn(engine, move || ctx.request_repaint())
-        } else {
-            Worker::inline(engine)
+        let worker = match compute {
+            Compute::Thread => {
+                let ctx = ctx.clone();
+                Worker::spawn(engine, move || ctx.request_repaint())
+            }
+            Compute::Inline => Worker::inline(engine),
+            Compute::Sliced => Worker::sliced(engine),
         };
         let mut session = Session::new(drive, label_dir);
         session.recovery_dir = recovery_dir;
@@ -327,11 +346,49 @@ impl App {
             last_result: None,
             confirm_close: false,
             closing: false,
-            threaded,
+            compute,
             live: None,
-            last_autosave: std::time::Instant::now(),
+            last_autosave: web_time::Instant::now(),
             opening: None,
+            picked_weights: None,
+            #[cfg(target_arch = "wasm32")]
+            picked_drive: None,
+            models,
+            results: 0,
         }
+    }
+
+    /// Applies the start options: the frame (paused there; else play from the first), a live
+    /// drive, a junction branch.
+    pub fn start(&mut self, ctx: &egui::Context, start: &Start) {
+        match start.frame {
+            Some(frame) => self.state.session.frame = frame.min(self.state.session.drive.len().saturating_sub(1)),
+            None => self.state.session.playing = true,
+        }
+        if start.live {
+            self.live_command(ctx, LiveCommand::Toggle);
+        }
+        if let Some(branch) = start.branch {
+            let t = self.state.session.frame;
+            match self.engine_junction(t).into_iter().find(|b| b.branch == branch) {
+                Some(b) => {
+                    let route = RouteChoice::Fake { name: branch.name().into(), points_m: b.points_m };
+                    let _ = self.state.apply(Command::SetRoute(route));
+                }
+                None => self.state.status = format!("no {} branch ahead of frame {t}", branch.name()),
+            }
+        }
+    }
+
+    /// Where the camera image was drawn last (screen points): the web page reports it.
+    #[cfg_attr(not(any(test, target_arch = "wasm32")), allow(dead_code))]
+    pub fn camera_rect(&self) -> Option<egui::Rect> {
+        self.views.camera.image_rect
+    }
+
+    /// Results taken in per second (smoothed).
+    pub fn rate_hz(&self) -> f64 {
+        self.rate_hz
     }
 
     /// Applies a live-drive command.
@@ -339,6 +396,10 @@ impl App {
         if command == LiveCommand::Toggle {
             if self.live.take().is_some() {
                 self.state.status = "live drive stopped".into();
+                return;
+            }
+            if self.compute != Compute::Thread {
+                self.state.status = "the live drive simulates on a thread: it runs in the desktop app".into();
                 return;
             }
             let Some(map) = self.data.map.clone() else {
@@ -424,22 +485,70 @@ impl App {
     fn open(&mut self, ctx: &egui::Context, setup: Setup) {
         let settings = self.state.settings.clone();
         let storage: Option<&dyn eframe::Storage> = None;
-        let mut next = App::new(ctx, storage, setup, self.threaded);
+        let mut next = App::new(ctx, storage, setup, self.compute);
         next.state.settings = settings;
         next.tree = std::mem::replace(&mut self.tree, default_layout());
         *self = next;
     }
 
-    /// Opens a drive folder on a thread (a long drive takes a while to validate); the app
-    /// goes on with the current drive and shows a spinner until it is there.
+    /// Opens a drive folder (or a zip of one) on a thread (a long drive takes a while to
+    /// validate); the app goes on with the current drive and shows a spinner until it is there.
+    #[cfg(not(target_arch = "wasm32"))]
     fn open_folder(&mut self, path: PathBuf) {
+        use anyhow::Context as _;
         let (send, receive) = std::sync::mpsc::channel();
         let folder = path.clone();
         std::thread::spawn(move || {
+            let setup = if folder.extension().is_some_and(|e| e.eq_ignore_ascii_case("zip")) {
+                std::fs::read(&folder)
+                    .with_context(|| format!("cannot read {}", folder.display()))
+                    .and_then(|bytes| Setup::zip(&folder.display().to_string(), &bytes, Models::shipped()))
+            } else {
+                Setup::folder(&folder, None)
+            };
             // The app may have closed meanwhile.
-            let _ = send.send(Setup::folder(&folder, None));
+            let _ = send.send(setup);
         });
         self.opening = Some((path, receive));
+    }
+
+    /// Opens the bytes of a zip of a drive folder (a file dropped on the page or picked in the
+    /// browser), keeping the current models.
+    #[cfg(target_arch = "wasm32")]
+    fn open_zip(&mut self, name: String, bytes: Vec<u8>) {
+        let (send, receive) = std::sync::mpsc::channel();
+        let _ = send.send(Setup::zip(&name, &bytes, self.worker_models()));
+        self.opening = Some((PathBuf::from(name), receive));
+    }
+
+    /// The models a newly opened drive gets: the ones running now.
+    fn worker_models(&self) -> Models {
+        self.models.clone()
+    }
+
+    /// Asks the browser for a file (rfd's async dialog; the answer comes in a later frame).
+    #[cfg(target_arch = "wasm32")]
+    fn pick_file(filter: (&'static str, &'static [&'static str])) -> std::sync::mpsc::Receiver<(String, Vec<u8>)> {
+        let (send, receive) = std::sync::mpsc::channel();
+        wasm_bindgen_futures::spawn_local(async move {
+            if let Some(file) = rfd::AsyncFileDialog::new().add_filter(filter.0, filter.1).pick_file().await {
+                let _ = send.send((file.file_name(), file.read().await));
+            }
+        });
+        receive
+    }
+
+    /// Takes in a file the browser's dialog picked.
+    fn poll_picked(&mut self) {
+        if let Some((name, bytes)) = self.picked_weights.as_ref().and_then(|r| r.try_recv().ok()) {
+            self.picked_weights = None;
+            self.load_weight_bytes(&name, &bytes);
+        }
+        #[cfg(target_arch = "wasm32")]
+        if let Some((name, bytes)) = self.picked_drive.as_ref().and_then(|r| r.try_recv().ok()) {
+            self.picked_drive = None;
+            self.open_zip(name, bytes);
+        }
     }
 
     /// Takes in a drive folder that finished opening.
@@ -469,19 +578,29 @@ impl App {
         }
     }
 
-    fn load_weights(&mut self, path: &Path) {
-        let result = Weights::read(path).map_err(anyhow::Error::from).and_then(|w| {
-            let mut models = Models::shipped();
+    #[cfg(not(target_arch = "wasm32"))]
+    fn load_weights(&mut self, path: &std::path::Path) {
+        match std::fs::read(path) {
+            Ok(bytes) => self.load_weight_bytes(&path.display().to_string(), &bytes),
+            Err(e) => self.state.status = format!("cannot load {}: {e}", path.display()),
+        }
+    }
+
+    /// Loads a weight file's bytes (`name` names it) into the slot of its kind.
+    fn load_weight_bytes(&mut self, name: &str, bytes: &[u8]) {
+        let result = Weights::from_bytes(bytes, name).map_err(anyhow::Error::from).and_then(|w| {
+            let mut models = self.worker_models();
             let kind = models.load(&w)?;
             Ok((models, kind))
         });
         match result {
             Ok((models, kind)) => {
+                self.models = models.clone();
                 self.worker.send(Job::Models(Box::new(models)));
                 self.requested = None;
-                self.state.status = format!("loaded {kind} weights from {}", path.display());
+                self.state.status = format!("loaded {kind} weights from {name}");
             }
-            Err(e) => self.state.status = format!("cannot load {}: {e:#}", path.display()),
+            Err(e) => self.state.status = format!("cannot load {name}: {e:#}"),
         }
     }
 
@@ -500,7 +619,8 @@ impl App {
     /// Sends the wanted request when it differs from the last, takes in results.
     pub fn sync(&mut self) {
         if let Some(view) = self.worker.receive() {
-            let now = std::time::Instant::now();
+            self.results += 1;
+            let now = web_time::Instant::now();
             if let Some(last) = self.last_result {
                 let hz = 1.0 / now.duration_since(last).as_secs_f64().max(1e-3);
                 self.rate_hz = if self.rate_hz == 0.0 { hz } else { 0.8 * self.rate_hz + 0.2 * hz };
@@ -517,6 +637,7 @@ impl App {
             self.worker.send(Job::Frame(wanted));
             if let Some(view) = self.worker.receive() {
                 // Inline: the result is there at once.
+                self.results += 1;
                 if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
                     self.history.insert(view.request.frame, FrameMetrics::of(&view));
                 }
@@ -648,31 +769,49 @@ impl App {
     }
 
     fn menu(&mut self, ui: &mut egui::Ui, commands: &mut Vec<Command>) {
-        let ctx = ui.ctx().clone();
         egui::MenuBar::new().ui(ui, |ui| {
             ui.menu_button("File", |ui| {
-                if ui.button("Open drive folder…").clicked()
-                    && let Some(path) = rfd::FileDialog::new().pick_folder()
+                #[cfg(not(target_arch = "wasm32"))]
                 {
-                    self.open_folder(path);
-                }
-                if ui.button("Open the demo drive").clicked() {
-                    match Setup::demo(eframe::storage_dir(APP_ID).map(|d| d.join("demo-drive"))) {
-                        Ok(setup) => self.open(&ctx, setup),
-                        Err(e) => self.state.status = format!("{e:#}"),
+                    if ui.button("Open drive folder…").clicked()
+                        && let Some(path) = rfd::FileDialog::new().pick_folder()
+                    {
+                        self.open_folder(path);
                     }
-                }
-                ui.menu_button("Recent drives", |ui| {
-                    for path in self.state.settings.recent_drives.clone() {
-                        if ui.button(path.display().to_string()).clicked() {
-                            self.open_folder(path);
+                    if ui.button("Open drive zip…").clicked()
+                        && let Some(path) = rfd::FileDialog::new().add_filter("zip", &["zip"]).pick_file()
+                    {
+                        self.open_folder(path);
+                    }
+                    if ui.button("Open the demo drive").clicked() {
+                        match Setup::demo(app_data_dir().map(|d| d.join("demo-drive"))) {
+                            Ok(setup) => self.open(&ui.ctx().clone(), setup),
+                            Err(e) => self.state.status = format!("{e:#}"),
                         }
                     }
-                });
-                if ui.button("Load weights…").clicked()
-                    && let Some(path) = rfd::FileDialog::new().add_filter("safetensors", &["safetensors"]).pick_file()
+                    ui.menu_button("Recent drives", |ui| {
+                        for path in self.state.settings.recent_drives.clone() {
+                            if ui.button(path.display().to_string()).clicked() {
+                                self.open_folder(path);
+                            }
+                        }
+                    });
+                    if ui.button("Load weights…").clicked()
+                        && let Some(path) =
+                            rfd::FileDialog::new().add_filter("safetensors", &["safetensors"]).pick_file()
+                    {
+                        self.load_weights(&path);
+                    }
+                }
+                #[cfg(target_arch = "wasm32")]
                 {
-                    self.load_weights(&path);
+                    // A browser has no folders to read: a zip of a drive folder instead.
+                    if ui.button("Open drive zip…").on_hover_text("a zip of a native drive folder").clicked() {
+                        self.picked_drive = Some(Self::pick_file(("zip", &["zip"])));
+                    }
+                    if ui.button("Load weights…").clicked() {
+                        self.picked_weights = Some(Self::pick_file(("safetensors", &["safetensors"])));
+                    }
                 }
                 if ui.button("Save labels (Ctrl+S)").clicked() {
                     commands.push(Command::Save);
@@ -706,7 +845,7 @@ impl App {
             ui.separator();
             if let Some(view) = &self.view {
                 ui.label(view.model.map_or("no network".to_string(), |k| format!("network: {k}")));
-                ui.label(format!("inference {:.0} ms · {:.1} Hz", view.latency_ms, self.rate_hz));
+                ui.label(format!("inference {:.0} ms · {:.1} Hz", view.latency_ms, self.rate_hz()));
                 if let Some(e) = view.errors.first() {
                     ui.colored_label(egui::Color32::RED, e);
                 }
@@ -772,11 +911,24 @@ impl App {
     pub fn frame_ui(&mut self, ui: &mut egui::Ui) {
         let ctx = ui.ctx().clone();
         let mut commands = self.keys(&ctx);
-        // Drives dropped on the window open.
-        if let Some(path) = ctx.input(|i| i.raw.dropped_files.iter().map(|f| f.path().to_path_buf()).next()) {
-            self.open_folder(path);
+        // Drives dropped on the window open: folders (or zips) natively, zips in the browser.
+        if let Some(file) = ctx.input(|i| i.raw.dropped_files.first().cloned()) {
+            #[cfg(not(target_arch = "wasm32"))]
+            self.open_folder(file.path().to_path_buf());
+            #[cfg(target_arch = "wasm32")]
+            {
+                let (send, receive) = std::sync::mpsc::channel();
+                wasm_bindgen_futures::spawn_local(async move {
+                    let name = file.path().display().to_string();
+                    if let Ok(bytes) = file.bytes_async().await {
+                        let _ = send.send((name, bytes));
+                    }
+                });
+                self.picked_drive = Some(receive);
+            }
         }
         self.poll_open(&ctx);
+        self.poll_picked();
         self.advance(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu(ui, &mut commands));
         let status = self.state.status.clone();
@@ -839,8 +991,12 @@ impl App {
         if self.live.is_none() {
             self.sync();
         }
+        if self.worker.busy() {
+            // Sliced computation: the next slice runs next frame.
+            ctx.request_repaint();
+        }
         if self.last_autosave.elapsed() >= AUTOSAVE_EVERY {
-            self.last_autosave = std::time::Instant::now();
+            self.last_autosave = web_time::Instant::now();
             if let Err(e) = self.state.session.autosave() {
                 self.state.status = format!("autosave failed: {e}");
             }

@@ -14,7 +14,9 @@ use super::{App, Setup};
 
 fn harness(label_dir: &std::path::Path) -> Harness<'static, App> {
     let setup = Setup::demo(Some(label_dir.to_path_buf())).expect("the embedded demo");
-    Harness::builder().with_size(vec2(1400.0, 860.0)).build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, false))
+    Harness::builder()
+        .with_size(vec2(1400.0, 860.0))
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Inline))
 }
 
 fn drag(h: &mut Harness<'_, App>, points: &[Pos2]) {
@@ -210,7 +212,7 @@ fn the_window_renders_the_camera_with_its_overlay() {
     let mut h = Harness::builder()
         .with_size(vec2(1400.0, 860.0))
         .wgpu()
-        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, false));
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Inline));
     h.state_mut().state.session.frame = 90;
     h.run_steps(4);
     let rendered = match h.render() {
@@ -274,4 +276,61 @@ fn a_bad_folder_or_weights_file_gives_a_message_and_keeps_the_drive() {
     assert!(status.starts_with("cannot load") && status.contains("bad weights.safetensors"), "{status}");
     h.run_steps(2);
     assert!(h.state().view.as_ref().unwrap().probability.is_some(), "the shipped network still runs");
+}
+
+#[test]
+fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() {
+    // The web build's path (no threads): one slice of work per UI frame.
+    use super::engine::{Engine, Job, Models, Request, Worker};
+    use std::sync::Arc;
+    let drive = Arc::new(crate::demo::demo_drive().unwrap());
+    let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
+    let request =
+        |frame| Request { frame, route: RouteChoice::Recorded, resolution_n: 7, delay_frames: 0, probe: false };
+    let mut inline = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
+    let mut sliced = Worker::sliced(Engine::new(drive, map, Models::shipped()));
+    let polls_for = |worker: &mut Worker, frame| {
+        worker.send(Job::Frame(request(frame)));
+        let mut polls = 1;
+        loop {
+            assert!(worker.busy());
+            if let Some(view) = worker.receive() {
+                assert!(!worker.busy());
+                return (polls, view);
+            }
+            polls += 1;
+            assert!(polls < 50, "no result after {polls} polls");
+        }
+    };
+    let (polls, b) = polls_for(&mut sliced, 40);
+    // An lstm window of 4 frames and the e2e net's window, each frame encoded in its own slice.
+    assert!(polls >= 5, "the first frame came after {polls} polls: not sliced");
+    inline.send(Job::Frame(request(40)));
+    let a = inline.receive().expect("inline computes at once");
+    assert_eq!(b.request.frame, 40);
+    assert!(b.probability.is_some() && b.plan.is_some(), "{:?}", b.errors);
+    assert_eq!(a.probability, b.probability, "same intention either way");
+    assert_eq!(a.e2e_curvature_per_m, b.e2e_curvature_per_m);
+    // The next frame needs one new encoding of each net.
+    let (polls, next) = polls_for(&mut sliced, 41);
+    assert_eq!(next.request.frame, 41);
+    assert!((2..=3).contains(&polls), "{polls} polls for one more frame");
+}
+
+#[test]
+fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
+    let dir = tempfile::tempdir().unwrap();
+    let setup = Setup::demo(Some(dir.path().to_path_buf())).expect("the embedded demo");
+    let mut h = Harness::builder()
+        .with_size(vec2(1400.0, 860.0))
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Sliced));
+    let ctx = h.ctx.clone();
+    h.state_mut().start(&ctx, &super::Start { frame: Some(40), ..Default::default() });
+    h.run_steps(12);
+    assert_eq!(h.state().view.as_ref().expect("computed in slices").request.frame, 40);
+    assert!(h.state().camera_rect().is_some_and(|r| r.width() > 100.0));
+    h.key_press(Key::ArrowRight);
+    h.run_steps(6);
+    assert_eq!(h.state().view.as_ref().unwrap().request.frame, 41);
+    assert!(h.state().results >= 2 && h.state().rate_hz() > 0.0);
 }

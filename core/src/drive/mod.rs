@@ -5,6 +5,7 @@
 //! opened, so a bad folder fails early with an error naming the file (and, for text files, the
 //! line); the layout is DESIGN.md §4.
 
+pub mod archive;
 mod frame;
 mod geojson;
 mod kitti;

@@ -23,7 +23,7 @@ pub mod weights;
 pub use config::{ModelKind, NetConfig};
 pub use e2e::E2eNet;
 pub use generator::Generator;
-pub use weights::{NamedTensor, Weights};
+pub use weights::{NamedTensor, StoredDtype, Weights};
 
 use thiserror::Error;
 

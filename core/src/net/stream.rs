@@ -42,6 +42,23 @@ impl<T> FrameCache<T> {
         Ok(self.entries.iter().map(|(_, v)| v).collect())
     }
 
+    /// The oldest frame of the window ending at `t` that is not cached yet.
+    pub fn missing(&self, t: usize) -> Option<usize> {
+        self.window_of(t).find(|frame| !self.entries.iter().any(|(f, _)| f == frame))
+    }
+
+    /// Computes and caches one missing frame of the window ending at `t` with `make`; returns
+    /// whether there was one. Lets a caller with no threads (wasm) spread a window's work over
+    /// several UI frames; [`FrameCache::fill`] then finds it cached.
+    pub fn fill_one<E>(&mut self, t: usize, make: impl FnOnce(usize) -> Result<T, E>) -> Result<bool, E> {
+        let window = self.window_of(t);
+        self.entries.retain(|(f, _)| window.contains(f));
+        let Some(frame) = self.missing(t) else { return Ok(false) };
+        let value = make(frame)?;
+        self.entries.push_back((frame, value));
+        Ok(true)
+    }
+
     /// Frames currently cached.
     pub fn len(&self) -> usize {
         self.entries.len()
@@ -85,6 +102,18 @@ impl StreamingGenerator {
         Ok(generator.decode(window.last().expect("the window holds t"), &bottleneck, None))
     }
 
+    /// Encodes one frame of `t`'s window that is not cached yet (a slice of
+    /// [`StreamingGenerator::predict`]'s work); returns whether there was one.
+    pub fn warm<E>(&mut self, t: usize, input_of: impl FnOnce(usize) -> Result<Tensor, E>) -> Result<bool, E> {
+        let generator = &self.generator;
+        self.cache.fill_one(t, |f| Ok(generator.encode(&input_of(f)?, None)))
+    }
+
+    /// Whether frame `t`'s window is all encoded (predict then only runs the ConvLSTM and decoder).
+    pub fn is_warm(&self, t: usize) -> bool {
+        self.cache.missing(t).is_none()
+    }
+
     /// Forgets the cached encodings (their inputs changed).
     pub fn clear(&mut self) {
         self.cache.clear();
@@ -125,6 +154,20 @@ impl StreamingE2e {
         Ok(net.command(&window))
     }
 
+    /// Computes one frame's features of `t`'s window that are not cached yet; returns whether
+    /// there was one.
+    pub fn warm<E>(
+        &mut self,
+        t: usize,
+        input_of: impl FnOnce(usize) -> Result<(Tensor, Tensor), E>,
+    ) -> Result<bool, E> {
+        let net = &self.net;
+        self.cache.fill_one(t, |f| {
+            let (camera, route) = input_of(f)?;
+            Ok(net.features(&camera, &route))
+        })
+    }
+
     /// Forgets the cached features.
     pub fn clear(&mut self) {
         self.cache.clear();
@@ -148,6 +191,15 @@ mod tests {
         assert_eq!(cache.fill(6, &mut make).unwrap(), [&30, &40, &50, &60]);
         assert_eq!(*made.borrow(), [0, 1, 2, 3, 4, 5, 6], "no frame computed twice");
         assert_eq!(cache.fill(4, &mut make).unwrap(), [&10, &20, &30, &40], "stepping back refills");
+        made.borrow_mut().clear();
+        assert_eq!(cache.missing(6), Some(5));
+        assert!(cache.fill_one(6, make).unwrap());
+        assert_eq!(cache.missing(6), Some(6));
+        assert!(cache.fill_one(6, make).unwrap());
+        assert_eq!(cache.missing(6), None);
+        assert!(!cache.fill_one(6, make).unwrap(), "nothing left to fill");
+        assert_eq!(cache.fill(6, &mut make).unwrap(), [&30, &40, &50, &60]);
+        assert_eq!(*made.borrow(), [5, 6], "fill_one made only the missing frames, fill none again");
         assert_eq!(cache.len(), 4);
     }
 }

@@ -1,5 +1,6 @@
 //! Weight files: f32 safetensors whose metadata carries the model kind and its `NetConfig`, the
-//! one format the trainer writes and every engine reads (DESIGN.md §5).
+//! one format the trainer writes and every engine reads (DESIGN.md §5). f16 and bf16 files are
+//! read too (widened to f32): the web demo ships its weights as f16 to halve the download.
 
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
@@ -23,6 +24,15 @@ pub struct NamedTensor {
     pub shape: Vec<usize>,
     /// Row-major values.
     pub values: Vec<f32>,
+}
+
+/// How a weight file stores its tensors.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum StoredDtype {
+    /// 32-bit floats: what the trainer writes and the shipped weights are.
+    F32,
+    /// 16-bit floats: half the size; values rounded (relative error ≤ 2⁻¹¹).
+    F16,
 }
 
 /// The contents of a weight file, validated: known kind, valid config, f32 tensors.
@@ -86,17 +96,26 @@ impl Weights {
         let config = NetConfig::from_toml(&config_text).map_err(|e| fail(e.to_string()))?;
         let mut tensors = HashMap::new();
         for (name, view) in file.tensors() {
-            if view.dtype() != Dtype::F32 {
-                return Err(fail(format!("tensor {name} is {:?}, expected F32", view.dtype())));
-            }
-            let values = view.data().chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect();
+            let data = view.data();
+            let values = match view.dtype() {
+                Dtype::F32 => data.chunks_exact(4).map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]])).collect(),
+                Dtype::F16 => data.chunks_exact(2).map(|b| half::f16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+                Dtype::BF16 => data.chunks_exact(2).map(|b| half::bf16::from_le_bytes([b[0], b[1]]).to_f32()).collect(),
+                other => return Err(fail(format!("tensor {name} is {other:?}, expected F32 (or F16/BF16)"))),
+            };
             tensors.insert(name.clone(), NamedTensor { name, shape: view.shape().to_vec(), values });
         }
         Ok(Self { origin: origin.to_string(), kind, config, extra: meta, tensors })
     }
 
-    /// The serialized file.
+    /// The serialized file (f32 tensors).
     pub fn to_bytes(&self) -> Result<Vec<u8>, NetError> {
+        self.to_bytes_as(StoredDtype::F32)
+    }
+
+    /// The serialized file with its tensors stored as `dtype` (f16 rounds every value to the
+    /// nearest half-precision number: half the size, for downloads).
+    pub fn to_bytes_as(&self, dtype: StoredDtype) -> Result<Vec<u8>, NetError> {
         let fail = |message: String| NetError::Weights { origin: self.origin.clone(), message };
         let mut meta: HashMap<String, String> = self.extra.clone().into_iter().collect();
         meta.insert(KIND_KEY.into(), self.kind.name().into());
@@ -104,14 +123,22 @@ impl Weights {
         let bytes: Vec<(String, Vec<u8>, Vec<usize>)> = self
             .sorted()
             .into_iter()
-            .map(|t| (t.name.clone(), t.values.iter().flat_map(|v| v.to_le_bytes()).collect(), t.shape.clone()))
+            .map(|t| {
+                let data = match dtype {
+                    StoredDtype::F32 => t.values.iter().flat_map(|v| v.to_le_bytes()).collect(),
+                    StoredDtype::F16 => t.values.iter().flat_map(|v| half::f16::from_f32(*v).to_le_bytes()).collect(),
+                };
+                (t.name.clone(), data, t.shape.clone())
+            })
             .collect();
+        let stored = match dtype {
+            StoredDtype::F32 => Dtype::F32,
+            StoredDtype::F16 => Dtype::F16,
+        };
         let views = bytes
             .iter()
             .map(|(name, data, shape)| {
-                TensorView::new(Dtype::F32, shape.clone(), data)
-                    .map(|v| (name.clone(), v))
-                    .map_err(|e| fail(e.to_string()))
+                TensorView::new(stored, shape.clone(), data).map(|v| (name.clone(), v)).map_err(|e| fail(e.to_string()))
             })
             .collect::<Result<Vec<_>, _>>()?;
         safetensors::serialize(views, Some(meta)).map_err(|e| fail(e.to_string()))
@@ -210,5 +237,42 @@ mod tests {
         let meta = HashMap::from([(KIND_KEY.to_string(), "basic".to_string())]);
         let bytes = safetensors::serialize([("a", view)], Some(meta)).unwrap();
         assert!(Weights::from_bytes(&bytes, "f").unwrap_err().to_string().contains(CONFIG_KEY));
+    }
+
+    #[test]
+    fn f16_files_round_trip_to_within_half_precision_and_are_half_the_size() {
+        let w = sample();
+        let f32_bytes = w.to_bytes().unwrap();
+        let f16_bytes = w.to_bytes_as(StoredDtype::F16).unwrap();
+        let back = Weights::from_bytes(&f16_bytes, "h").unwrap();
+        assert_eq!(back.config, NetConfig::demo());
+        assert_eq!(back.get("b", &[2]).unwrap(), [1.5, -2.0], "exact in f16");
+        let big = Weights::random(ModelKind::Basic, &NetConfig::demo(), 3);
+        let (full, halved) = (big.to_bytes().unwrap(), big.to_bytes_as(StoredDtype::F16).unwrap());
+        assert!(halved.len() * 10 < full.len() * 6, "{} vs {} bytes", halved.len(), full.len());
+        let back = Weights::from_bytes(&halved, "h").unwrap();
+        for (a, b) in big.sorted().iter().zip(back.sorted()) {
+            for (x, y) in a.values.iter().zip(&b.values) {
+                assert!((x - y).abs() <= x.abs() / 1024.0 + 1e-7, "{}: {x} vs {y}", a.name);
+            }
+        }
+        assert!(f32_bytes.len() > f16_bytes.len());
+    }
+
+    #[test]
+    fn a_tensor_of_another_dtype_or_a_truncated_file_is_rejected_by_name() {
+        let view = TensorView::new(Dtype::I32, vec![1], &[0, 0, 0, 0]).unwrap();
+        let meta = HashMap::from([
+            (KIND_KEY.to_string(), "basic".to_string()),
+            (CONFIG_KEY.to_string(), NetConfig::demo().to_toml()),
+        ]);
+        let bytes = safetensors::serialize([("g.enc.0.weight", view)], Some(meta)).unwrap();
+        let err = Weights::from_bytes(&bytes, "int.safetensors").unwrap_err().to_string();
+        assert!(err.contains("int.safetensors") && err.contains("g.enc.0.weight is I32"), "{err}");
+        let full = sample().to_bytes().unwrap();
+        for cut in [full.len() - 1, full.len() / 2, 9, 3] {
+            let err = Weights::from_bytes(&full[..cut], "cut.safetensors").unwrap_err().to_string();
+            assert!(err.contains("cut.safetensors") && err.contains("not a safetensors file"), "cut at {cut}: {err}");
+        }
     }
 }
