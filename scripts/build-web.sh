@@ -22,6 +22,8 @@ for tool in "${tools}/bin/wasm-bindgen" "${tools}/node_modules/.bin/wasm-opt"; d
 done
 
 echo "== cargo build --release --target wasm32-unknown-unknown (the web app)"
+# SIMD128 (every current browser has it): the gemm crate's wasm kernels need it at compile time.
+export CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="-C target-feature=+simd128"
 cargo build --release -p deepgoal-app --target wasm32-unknown-unknown --no-default-features
 
 staging="$(mktemp -d "${dist%/}.partial.XXXX")"
@@ -34,7 +36,7 @@ echo "== wasm-bindgen"
 
 echo "== wasm-opt -O3"
 "${tools}/node_modules/.bin/wasm-opt" -O3 --enable-bulk-memory --enable-nontrapping-float-to-int \
-    --enable-sign-ext --enable-mutable-globals --enable-reference-types --enable-multivalue \
+    --enable-sign-ext --enable-mutable-globals --enable-reference-types --enable-multivalue --enable-simd \
     "${staging}/pkg/deepgoal_bg.wasm" -o "${staging}/pkg/deepgoal_bg.opt.wasm"
 mv "${staging}/pkg/deepgoal_bg.opt.wasm" "${staging}/pkg/deepgoal_bg.wasm"
 

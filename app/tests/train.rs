@@ -143,3 +143,59 @@ fn training_refuses_bad_runs_with_the_reason() {
     let err = fails(&["train", "--model", "basic", "--dataset", &fx.path("drives"), "--out", &fx.path("x")]);
     assert!(err.contains("dataset.toml"), "{err}");
 }
+
+#[test]
+fn training_killed_at_random_points_resumes_to_the_weights_of_an_uninterrupted_run() {
+    // Issue 9: SIGKILL mid-run (mid-epoch or mid-checkpoint), resume from the last checkpoint,
+    // and end bit-identical to a run never interrupted; one thread (--threads 1) so libtorch's
+    // reductions run in one order.
+    use rand::{Rng, SeedableRng};
+    let fx = Fixture::new();
+    let run = |out: &str| -> Vec<String> {
+        let (ds, config, out) = (fx.path("ds"), fx.path("tiny.toml"), fx.path(out));
+        ["train", "--model", "basic", "--dataset", &ds, "--config", &config, "--out", &out]
+            .into_iter()
+            .map(String::from)
+            .chain(["--batch-size", "2", "--max-batches", "6", "--threads", "1", "--epochs", "4"].map(String::from))
+            .collect()
+    };
+    let started = std::time::Instant::now();
+    ok(&run("straight").iter().map(String::as_str).collect::<Vec<_>>());
+    let wall_ms = started.elapsed().as_millis() as u64;
+    let straight = weights(&fx.path("straight"));
+
+    let checkpoint = fx.root.join("killed/checkpoint.safetensors");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(4);
+    let mut kills = 0;
+    for attempt in 0..4 {
+        let mut args = run("killed");
+        if attempt > 0 && checkpoint.exists() {
+            // Later attempts resume (the model and config come from the checkpoint).
+            args = vec!["train".into(), "--resume".into(), "--dataset".into(), fx.path("ds"), "--out".into()];
+            args.extend([fx.path("killed"), "--threads".into(), "1".into(), "--epochs".into(), "4".into()]);
+        }
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_deepgoal"))
+            .args(&args)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        // Somewhere between 30 % and 95 % of an uninterrupted run's time: past loading, in an
+        // epoch or writing its files.
+        std::thread::sleep(std::time::Duration::from_millis(rng.random_range(wall_ms * 3 / 10..wall_ms * 95 / 100)));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+        if checkpoint.exists() {
+            // Whatever the moment of the kill, the checkpoint on disk is a whole one.
+            Weights::read(&checkpoint).unwrap_or_else(|e| panic!("attempt {attempt}: {e}"));
+        }
+    }
+    let log = ok(&["train", "--resume", "--dataset", &fx.path("ds"), "--out", &fx.path("killed"), "--threads", "1"]);
+    assert!(log.contains("resuming"), "{log}");
+    assert!(kills >= 1, "no attempt was killed");
+    let resumed = weights(&fx.path("killed"));
+    assert!(same_tensors(&resumed, &straight), "resumed after {kills} kills ≠ the uninterrupted run");
+}

@@ -1,1 +1,4 @@
-//! Workspace-level end-to-end tests live in `tests/`; this library is empty on purpose.
+//! Workspace-level end-to-end tests live in `tests/`; this library holds what they share with
+//! the helper binaries in `src/bin/`.
+
+pub mod faults;

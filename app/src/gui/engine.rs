@@ -477,38 +477,47 @@ impl Engine {
         n: usize,
         keep: &mut impl FnMut(Result<(), String>),
     ) -> Vec<ProbeResult> {
-        let Some(generator) = self.generator.as_ref().map(|g| g.generator().clone()) else { return Vec::new() };
-        let (kind, config) = (generator.kind(), generator.config().clone());
-        let window = t.saturating_sub(generator.window() - 1)..=t;
         let mut out = Vec::new();
         for branch in junction {
-            let route = RouteChoice::Fake { name: branch.branch.name().into(), points_m: branch.points_m.clone() };
-            let result = (|| -> Result<ProbeResult, String> {
-                let mut inputs = Vec::new();
-                let mut shown = None;
-                for f in window.clone() {
-                    let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
-                    let route_image = self.route_image(&route, f)?;
-                    inputs.push(generator_input(kind, &config, &camera, &route_image));
-                    shown = Some(route_image);
-                }
-                let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
-                let mask = threshold(&probability_image(&generator.predict(&inputs, None), w, h));
-                let plan = self.planner(n)?.plan(&mask, points).ok();
-                Ok(ProbeResult {
-                    branch: branch.branch,
-                    on_road: branch.on_road,
-                    mask: Arc::new(mask),
-                    route_image: Arc::new(shown.ok_or("an empty window")?),
-                    plan,
-                })
-            })();
-            match result {
-                Ok(r) => out.push(r),
+            match self.probe_branch(t, branch, points, n) {
+                Ok(Some(r)) => out.push(r),
+                Ok(None) => {}
                 Err(e) => keep(Err(format!("probe {}: {e}", branch.branch.name()))),
             }
         }
         out
+    }
+
+    /// The prediction and chosen curve of frame `t` shown `branch` (none without a generator).
+    fn probe_branch(
+        &mut self,
+        t: usize,
+        branch: &BranchRoute,
+        points: &[nalgebra::Point3<f64>],
+        n: usize,
+    ) -> Result<Option<ProbeResult>, String> {
+        let Some(generator) = self.generator.as_ref().map(|g| g.generator().clone()) else { return Ok(None) };
+        let (kind, config) = (generator.kind(), generator.config().clone());
+        let window = t.saturating_sub(generator.window() - 1)..=t;
+        let route = RouteChoice::Fake { name: branch.branch.name().into(), points_m: branch.points_m.clone() };
+        let mut inputs = Vec::new();
+        let mut shown = None;
+        for f in window {
+            let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
+            let route_image = self.route_image(&route, f)?;
+            inputs.push(generator_input(kind, &config, &camera, &route_image));
+            shown = Some(route_image);
+        }
+        let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
+        let mask = threshold(&probability_image(&generator.predict(&inputs, None), w, h));
+        let plan = self.planner(n)?.plan(&mask, points).ok();
+        Ok(Some(ProbeResult {
+            branch: branch.branch,
+            on_road: branch.on_road,
+            mask: Arc::new(mask),
+            route_image: Arc::new(shown.ok_or("an empty window")?),
+            plan,
+        }))
     }
 }
 
@@ -590,6 +599,8 @@ pub enum Worker {
         engine: Box<Engine>,
         /// The newest request not computed yet.
         pending: Option<Request>,
+        /// A frame shown without its junction probe yet, with the probe's next branch.
+        probing: Option<(Box<FrameView>, usize)>,
     },
 }
 
@@ -635,13 +646,13 @@ impl Worker {
 
     /// A worker that computes a slice of the newest request each time it is polled.
     pub fn sliced(engine: Engine) -> Self {
-        Worker::Sliced { engine: Box::new(engine), pending: None }
+        Worker::Sliced { engine: Box::new(engine), pending: None, probing: None }
     }
 
     /// Whether a request is still being worked on in slices (the caller should poll again
     /// next UI frame).
     pub fn busy(&self) -> bool {
-        matches!(self, Worker::Sliced { pending: Some(_), .. })
+        matches!(self, Worker::Sliced { pending: Some(_), .. } | Worker::Sliced { probing: Some(_), .. })
     }
 
     /// Asks for a job.
@@ -655,10 +666,13 @@ impl Worker {
                 Job::Frame(request) => *ready = Some(Box::new(engine.compute(&request))),
                 Job::Models(m) => engine.set_models(*m),
             },
-            Worker::Sliced { engine, pending } => match job {
-                Job::Frame(request) => *pending = Some(request),
-                Job::Models(m) => engine.set_models(*m),
-            },
+            Worker::Sliced { engine, pending, probing } => {
+                *probing = None;
+                match job {
+                    Job::Frame(request) => *pending = Some(request),
+                    Job::Models(m) => engine.set_models(*m),
+                }
+            }
         }
     }
 
@@ -667,13 +681,32 @@ impl Worker {
         match self {
             Worker::Thread { from, .. } => from.try_iter().last(),
             Worker::Inline { ready, .. } => ready.take().map(|v| *v),
-            Worker::Sliced { engine, pending } => {
-                let request = pending.as_ref()?;
-                if engine.slice(request) {
+            Worker::Sliced { engine, pending, probing } => {
+                if let Some((view, next)) = probing {
+                    // One branch of the probe per slice; the frame was shown meanwhile.
+                    let Some(branch) = view.junction.get(*next).cloned() else {
+                        return probing.take().map(|(v, _)| *v);
+                    };
+                    *next += 1;
+                    let (t, n) = (view.request.frame, view.request.resolution_n);
+                    let points = engine.laser_points(t);
+                    match engine.probe_branch(t, &branch, &points, n) {
+                        Ok(Some(r)) => view.probe.push(r),
+                        Ok(None) => {}
+                        Err(e) => view.errors.push(format!("probe {}: {e}", branch.branch.name())),
+                    }
                     return None;
                 }
-                let view = engine.compute(request);
-                *pending = None;
+                if engine.slice(pending.as_ref()?) {
+                    return None;
+                }
+                let request = pending.take()?;
+                // The frame without the probe first, then the probe a branch at a time.
+                let mut view = engine.compute(&Request { probe: false, ..request.clone() });
+                view.request = request.clone();
+                if request.probe && !view.junction.is_empty() && view.model.is_some() {
+                    *probing = Some((Box::new(view.clone()), 0));
+                }
                 Some(view)
             }
         }

@@ -619,17 +619,7 @@ impl App {
     /// Sends the wanted request when it differs from the last, takes in results.
     pub fn sync(&mut self) {
         if let Some(view) = self.worker.receive() {
-            self.results += 1;
-            let now = web_time::Instant::now();
-            if let Some(last) = self.last_result {
-                let hz = 1.0 / now.duration_since(last).as_secs_f64().max(1e-3);
-                self.rate_hz = if self.rate_hz == 0.0 { hz } else { 0.8 * self.rate_hz + 0.2 * hz };
-            }
-            self.last_result = Some(now);
-            if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
-                self.history.insert(view.request.frame, FrameMetrics::of(&view));
-            }
-            self.view = Some(view);
+            self.take(view);
         }
         let wanted = self.wanted();
         if self.requested.as_ref() != Some(&wanted) {
@@ -637,13 +627,28 @@ impl App {
             self.worker.send(Job::Frame(wanted));
             if let Some(view) = self.worker.receive() {
                 // Inline: the result is there at once.
-                self.results += 1;
-                if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
-                    self.history.insert(view.request.frame, FrameMetrics::of(&view));
-                }
-                self.view = Some(view);
+                self.take(view);
             }
         }
+    }
+
+    /// Takes in a computed frame. The same request again (the sliced engine's frame with its
+    /// junction probe added) is no new result for the rate.
+    fn take(&mut self, view: FrameView) {
+        let again = self.view.as_ref().is_some_and(|v| v.request == view.request);
+        if !again {
+            self.results += 1;
+            let now = web_time::Instant::now();
+            if let Some(last) = self.last_result {
+                let hz = 1.0 / now.duration_since(last).as_secs_f64().max(1e-3);
+                self.rate_hz = if self.rate_hz == 0.0 { hz } else { 0.8 * self.rate_hz + 0.2 * hz };
+            }
+            self.last_result = Some(now);
+        }
+        if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
+            self.history.insert(view.request.frame, FrameMetrics::of(&view));
+        }
+        self.view = Some(view);
     }
 
     fn advance(&mut self, ctx: &egui::Context) {

@@ -684,4 +684,111 @@ mod tests {
         let text = toml::to_string(&Settings::default()).unwrap();
         assert_eq!(toml::from_str::<Settings>(&text).unwrap(), Settings::default());
     }
+
+    /// Random command sequences (issue 9's GUI fuzz): any sequence keeps the state valid, an
+    /// undo after a redo (and a redo after an undo) returns the same state, and every save
+    /// writes files that read back equal to the edits.
+    mod fuzz {
+        use super::*;
+        use deepgoal_core::route::local::RouteOffset;
+        use proptest::prelude::*;
+
+        fn point() -> impl Strategy<Value = [f32; 2]> {
+            // Inside the 648 × 314 image and well outside it.
+            [(-100.0f32..760.0), (-100.0f32..420.0)]
+        }
+
+        fn command() -> impl Strategy<Value = Command> {
+            let route = prop_oneof![
+                Just(RouteChoice::Recorded),
+                (-5.0f64..5.0, -5.0f64..5.0, -0.5f64..0.5)
+                    .prop_map(|(dx_m, dy_m, dyaw_rad)| RouteChoice::Offset(RouteOffset { dx_m, dy_m, dyaw_rad })),
+                prop::collection::vec((-200.0f64..200.0, -200.0f64..200.0), 0..5).prop_map(|p| RouteChoice::Fake {
+                    name: "drawn".into(),
+                    points_m: Arc::new(p.into_iter().map(|(x, y)| nalgebra::Point2::new(x, y)).collect()),
+                }),
+            ];
+            let edit = prop_oneof![
+                (prop::collection::vec(point(), 0..6), -5.0f32..80.0, any::<bool>())
+                    .prop_map(|(points, radius_px, erase)| Edit::Stroke { points, radius_px, erase }),
+                prop::collection::vec(point(), 0..7).prop_map(|vertices| Edit::Polygon { vertices }),
+                ((0u32..800), (0u32..500), 0usize..4).prop_map(|(u, v, c)| Edit::Fill {
+                    at: [u, v],
+                    class: [Class::Unknown, Class::Free, Class::Obstacle, Class::Intention][c],
+                }),
+            ];
+            prop_oneof![
+                1 => Just(Command::TogglePlay),
+                1 => (-400i64..400).prop_map(Command::Step),
+                1 => (0usize..1000).prop_map(Command::Seek),
+                1 => Just(Command::JumpStart),
+                1 => Just(Command::JumpEnd),
+                1 => any::<f32>().prop_map(Command::SetSpeed),
+                1 => (0usize..40).prop_map(Command::SetResolution),
+                1 => (0usize..40).prop_map(Command::SetDelay),
+                1 => any::<f32>().prop_map(Command::SetBrush),
+                1 => any::<f32>().prop_map(Command::SetOpacity),
+                1 => (0usize..Overlay::ALL.len()).prop_map(|i| Command::ToggleOverlay(Overlay::ALL[i])),
+                1 => (0usize..Tool::ALL.len()).prop_map(|i| Command::SetTool(Tool::ALL[i])),
+                1 => route.prop_map(Command::SetRoute),
+                3 => edit.prop_map(Command::Edit),
+                1 => Just(Command::Propagate),
+                3 => Just(Command::Undo),
+                2 => Just(Command::Redo),
+                1 => Just(Command::Save),
+            ]
+        }
+
+        /// What undo/redo act on.
+        fn snapshot(s: &State) -> (RouteChoice, BTreeMap<usize, LabelMap>) {
+            (s.session.route.clone(), s.session.edits.clone())
+        }
+
+        proptest! {
+            #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+            #[test]
+            fn random_command_sequences_keep_the_state_valid(commands in prop::collection::vec(command(), 1..30)) {
+                let dir = tempfile::tempdir().unwrap();
+                let drive = Arc::new(crate::demo::demo_drive().unwrap());
+                let last = drive.len() - 1;
+                let mut s = State::new(Settings::default(), Session::new(drive, Some(dir.path().to_path_buf())));
+                for command in commands {
+                    let saving = command == Command::Save;
+                    // Errors are fine (a propagation from the last frame); panics are not.
+                    let _ = s.apply(command);
+                    let (st, se) = (&s.settings, &s.session);
+                    prop_assert!(se.frame <= last);
+                    prop_assert!(st.resolution_n % 2 == 1 && (3..=23).contains(&st.resolution_n));
+                    prop_assert!(st.delay_frames <= MAX_DELAY_FRAMES);
+                    prop_assert!((0.25..=4.0).contains(&st.speed) && (0.05..=1.0).contains(&st.opacity));
+                    prop_assert!(st.brush_radius_px.is_finite() && st.brush_radius_px >= 1.0);
+                    for map in se.edits.values() {
+                        let size = (map.width(), map.height());
+                        prop_assert_eq!(size, (se.drive.camera().width(), se.drive.camera().height()));
+                    }
+                    let (undo, redo) = se.can_undo();
+                    let before = snapshot(&s);
+                    if undo {
+                        s.apply(Command::Undo).unwrap();
+                        s.apply(Command::Redo).unwrap();
+                        prop_assert!(snapshot(&s) == before, "undo then redo changed the state");
+                    }
+                    if redo {
+                        s.apply(Command::Redo).unwrap();
+                        s.apply(Command::Undo).unwrap();
+                        prop_assert!(snapshot(&s) == before, "redo then undo changed the state");
+                    }
+                    if saving && s.session.dirty_frames().is_empty() {
+                        // Everything saved reads back as it is in the session.
+                        let reopened = crate::demo::demo_drive_with_labels(Some(dir.path())).unwrap();
+                        for (frame, map) in &s.session.edits {
+                            let (on_disk, corrected) = stored_label(&reopened, *frame).unwrap();
+                            prop_assert!(corrected, "frame {} saved as corrected", frame);
+                            prop_assert!(&on_disk == map, "frame {} reads back different", frame);
+                        }
+                    }
+                }
+            }
+        }
+    }
 }

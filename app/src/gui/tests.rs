@@ -315,6 +315,26 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
     let (polls, next) = polls_for(&mut sliced, 41);
     assert_eq!(next.request.frame, 41);
     assert!((2..=3).contains(&polls), "{polls} polls for one more frame");
+
+    // With the junction probe: the frame first, then the probe a branch per poll.
+    let probed = |frame| Request { probe: true, ..request(frame) };
+    inline.send(Job::Frame(probed(42)));
+    let a = inline.receive().unwrap();
+    assert!(a.probe.len() >= 2, "a junction with branches ahead of frame 42");
+    sliced.send(Job::Frame(probed(42)));
+    let mut views = Vec::new();
+    for _ in 0..20 {
+        if let Some(v) = sliced.receive() {
+            views.push(v);
+        }
+        if !sliced.busy() {
+            break;
+        }
+    }
+    assert_eq!(views.len(), 2, "the frame, then the frame with its probe");
+    assert!(views[0].probe.is_empty() && views[0].probability == a.probability);
+    let masks = |v: &super::engine::FrameView| v.probe.iter().map(|p| (p.branch, p.mask.clone())).collect::<Vec<_>>();
+    assert_eq!(masks(&views[1]), masks(&a), "the sliced probe predicts what the inline one does");
 }
 
 #[test]
@@ -333,4 +353,39 @@ fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
     h.run_steps(6);
     assert_eq!(h.state().view.as_ref().unwrap().request.frame, 41);
     assert!(h.state().results >= 2 && h.state().rate_hz() > 0.0);
+}
+
+#[test]
+fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
+    // The web build downloads the shipped weights rounded to f16 (scripts/build-web.sh).
+    use super::engine::{Engine, Job, Models, Request, Worker, threshold};
+    use deepgoal_core::net::{StoredDtype, Weights};
+    use std::sync::Arc;
+    let drive = Arc::new(crate::demo::demo_drive().unwrap());
+    let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
+    let halved = |kind: &str| {
+        let w = crate::demo::shipped_weights(kind).unwrap().unwrap();
+        Weights::from_bytes(&w.to_bytes_as(StoredDtype::F16).unwrap(), "f16").unwrap()
+    };
+    let mut f16 = Models { generator: None, e2e: None };
+    f16.load(&halved("lstm")).unwrap();
+    f16.load(&halved("e2e")).unwrap();
+    let mut full = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
+    let mut half = Worker::inline(Engine::new(drive, map, f16));
+    let mut differing = 0;
+    let mut total = 0;
+    for frame in [10, 40, 70, 95] {
+        let request = Request { frame, route: RouteChoice::Recorded, resolution_n: 7, delay_frames: 0, probe: false };
+        full.send(Job::Frame(request.clone()));
+        half.send(Job::Frame(request));
+        let (va, vb) = (full.receive().unwrap(), half.receive().unwrap());
+        let (a, b) = (threshold(va.probability.as_ref().unwrap()), threshold(vb.probability.as_ref().unwrap()));
+        differing += a.pixels().zip(b.pixels()).filter(|(p, q)| p != q).count();
+        total += a.pixels().len();
+        let index = |v: &super::engine::FrameView| v.plan.as_ref().map(|p| p.command.index);
+        assert_eq!(index(&va), index(&vb), "frame {frame}: the same curve is chosen");
+    }
+    let share = differing as f64 / total as f64;
+    eprintln!("f16 vs f32 mask pixels differing: {:.4} %", 100.0 * share);
+    assert!(share < 0.005, "{:.3} % of mask pixels differ", 100.0 * share);
 }

@@ -212,4 +212,26 @@ mod tests {
         let err = Drive::from_zip("cut.zip", &whole[..whole.len() / 2]).unwrap_err().to_string();
         assert!(err.contains("cut.zip"), "{err}");
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn damaged_zips_never_panic(
+            flips in proptest::collection::vec((0usize..1 << 20, proptest::prelude::any::<u8>()), 0..8),
+            cut in 0usize..1 << 20,
+        ) {
+            static ZIP: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+            let zip = ZIP.get_or_init(|| {
+                let (_dir, drive) = fixture_drive();
+                write_zip(&clip(&drive, 0..drive.len()).unwrap()).unwrap()
+            });
+            let mut bytes = zip.clone();
+            for (at, value) in flips {
+                let at = at % bytes.len();
+                bytes[at] = value;
+            }
+            bytes.truncate(bytes.len() - cut % bytes.len());
+            let _ = Drive::from_zip("fuzz.zip", &bytes);
+        }
+    }
 }

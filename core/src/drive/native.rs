@@ -423,7 +423,7 @@ mod tests {
         #![proptest_config(ProptestConfig::with_cases(96))]
         #[test]
         fn arbitrary_bytes_in_a_text_file_never_panic(
-            which in 0usize..3,
+            which in 0usize..5,
             bytes in prop_oneof![
                 proptest::collection::vec(any::<u8>(), 0..300),
                 "[ -~\n]{0,300}".prop_map(String::into_bytes),
@@ -437,7 +437,12 @@ mod tests {
                     files_of(&write_drive(&tmp.path().join("d")))
                 })
                 .clone();
-            let name = ["drive.toml", "poses.csv", "route.csv"][which];
+            let name = ["drive.toml", "poses.csv", "route.csv", "gps.csv", "route.geojson"][which];
+            if name == "route.geojson" {
+                // A GeoJSON route instead of the CSV one.
+                files.remove("route.csv");
+                files.insert(name.into(), br#"{"type": "LineString", "coordinates": [[0, 0], [10, 0], [20, 5]]}"#.to_vec());
+            }
             let mut mutated = files.get(name).unwrap().clone();
             mutated.truncate(mutated.len() / 2);
             mutated.extend_from_slice(&bytes);

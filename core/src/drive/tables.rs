@@ -265,6 +265,8 @@ mod tests {
     fn a_route_with_one_point_is_refused() {
         let err = parse_route(b"x_m,y_m\n1,2\n", Path::new("d/route.csv")).unwrap_err();
         assert_eq!(err.to_string(), "d/route.csv: the route needs at least 2 points, found 1");
+        let err = parse_route(b"x_m,y_m\n", Path::new("d/route.csv")).unwrap_err();
+        assert_eq!(err.to_string(), "d/route.csv: the route needs at least 2 points, found 0");
     }
 
     #[test]

@@ -275,4 +275,23 @@ mod tests {
             assert!(err.contains("cut.safetensors") && err.contains("not a safetensors file"), "cut at {cut}: {err}");
         }
     }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(128))]
+        #[test]
+        fn damaged_weight_files_never_panic(
+            flips in proptest::collection::vec((0usize..4096, proptest::prelude::any::<u8>()), 0..6),
+            cut in 0usize..4096,
+            noise in proptest::collection::vec(proptest::prelude::any::<u8>(), 0..256),
+        ) {
+            let mut bytes = sample().to_bytes().unwrap();
+            for (at, value) in flips {
+                let at = at % bytes.len();
+                bytes[at] = value;
+            }
+            bytes.truncate(bytes.len() - cut % bytes.len());
+            let _ = Weights::from_bytes(&bytes, "fuzz.safetensors");
+            let _ = Weights::from_bytes(&noise, "noise.safetensors");
+        }
+    }
 }

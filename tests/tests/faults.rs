@@ -1,0 +1,133 @@
+//! Faults (issue 9): a process killed while it saves never leaves a half-written file. The
+//! helper binary `fault_writer` rewrites label files (the GUI's save) or a dataset manifest
+//! (`prepare`'s last write) in a loop, alternating two versions; each round here kills it with
+//! SIGKILL after a random delay and checks every file on disk is one complete version or the
+//! other. Training checkpoints get the same treatment in `app/tests/train.rs` (feature train).
+
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+use deepgoal_core::dataset::parse_manifest;
+use deepgoal_core::label::read_label_dir;
+use deepgoal_tests::faults::{FRAMES, SIZE, label_version, manifest_version};
+use rand::{Rng, SeedableRng};
+
+fn writer(mode: &str, target: &Path) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_fault_writer"))
+        .args([mode, target.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .expect("the fault writer starts")
+}
+
+/// Kills `child` after a random 0–`max_ms` ms (SIGKILL: no chance to clean up).
+fn kill_after(mut child: Child, rng: &mut impl Rng, max_ms: u64) {
+    std::thread::sleep(Duration::from_micros(rng.random_range(0..max_ms * 1000)));
+    if let Some(status) = child.try_wait().unwrap() {
+        panic!("the writer stopped by itself: {status}");
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+}
+
+/// Files in `dir` (recursively) that are neither `keep` nor a writer's temporary file.
+fn strays(dir: &Path, keep: &[&str]) -> Vec<String> {
+    let mut out = Vec::new();
+    for entry in std::fs::read_dir(dir).unwrap().flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if entry.path().is_dir() {
+            out.extend(strays(&entry.path(), keep).into_iter().map(|n| format!("{name}/{n}")));
+        } else if !keep.contains(&name.as_str()) && !name.starts_with('.') && !name.ends_with(".tmp") {
+            out.push(name);
+        }
+    }
+    out
+}
+
+#[test]
+fn a_label_save_killed_at_any_point_leaves_each_label_old_or_new() {
+    let dir = tempfile::tempdir().unwrap();
+    let versions = [label_version(0), label_version(1)];
+    // Start from version 0 of every frame, written completely.
+    for frame in 0..FRAMES {
+        deepgoal_core::label::write_label(dir.path(), frame, &versions[0].0, &versions[0].1).unwrap();
+    }
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
+    let mut seen = [0usize; 2];
+    let rounds = 200;
+    for round in 0..rounds {
+        kill_after(writer("labels", dir.path()), &mut rng, 40);
+        let labels = read_label_dir(dir.path(), SIZE).unwrap_or_else(|e| panic!("round {round}: {e}"));
+        assert_eq!(labels.len(), FRAMES, "round {round}: every label file is there");
+        for (frame, map) in &labels {
+            let v = versions.iter().position(|(m, _)| m == map);
+            let v = v.unwrap_or_else(|| panic!("round {round}: frame {frame} is neither version"));
+            seen[v] += 1;
+        }
+        // The provenance table parses and names a version for each frame.
+        let table = std::fs::read_to_string(dir.path().join("labels/provenance.csv")).unwrap();
+        let rows: Vec<&str> = table.lines().skip(1).collect();
+        assert_eq!(rows.len(), FRAMES, "round {round}: {table}");
+        assert!(rows.iter().all(|r| r.contains("version 0") || r.contains("version 1")), "round {round}: {table}");
+        let stray = strays(dir.path(), &["provenance.csv"]);
+        assert!(stray.iter().all(|n| n.starts_with("labels/") && n.ends_with(".png")), "round {round}: {stray:?}");
+    }
+    // The kills landed on both sides of the rewrites, not always before the first one.
+    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+}
+
+#[test]
+fn a_manifest_write_killed_at_any_point_leaves_the_old_or_the_new_manifest() {
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = dir.path().join("manifest.csv");
+    let versions = [manifest_version(0), manifest_version(1)];
+    std::fs::write(&manifest, &versions[0]).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
+    let mut seen = [0usize; 2];
+    for round in 0..200 {
+        kill_after(writer("manifest", &manifest), &mut rng, 25);
+        let text = std::fs::read_to_string(&manifest).unwrap();
+        let v = versions.iter().position(|m| *m == text);
+        let v = v.unwrap_or_else(|| panic!("round {round}: a manifest of {} bytes is neither version", text.len()));
+        seen[v] += 1;
+        parse_manifest(&text, &manifest).unwrap();
+        assert!(strays(dir.path(), &["manifest.csv"]).is_empty());
+    }
+    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+}
+
+#[test]
+fn writing_into_a_read_only_folder_fails_naming_it_and_keeps_what_was_there() {
+    use deepgoal_core::label::{LabelMap, read_label_dir, write_label};
+    use deepgoal_core::net::{ModelKind, NetConfig, Weights};
+    use deepgoal_tests::faults::ReadOnlyDir;
+
+    let dir = tempfile::tempdir().unwrap();
+    let (old, old_provenance) = label_version(0);
+    write_label(dir.path(), 0, &old, &old_provenance).unwrap();
+    let labels = dir.path().join("labels");
+    let weights_dir = dir.path().join("run");
+    std::fs::create_dir(&weights_dir).unwrap();
+    let locked = (ReadOnlyDir::new(&labels), ReadOnlyDir::new(&weights_dir));
+
+    // The GUI's label save.
+    let (new, new_provenance) = label_version(1);
+    let err = write_label(dir.path(), 0, &new, &new_provenance).unwrap_err().to_string();
+    assert!(err.contains("labels") && err.contains("000000.png"), "{err}");
+    let on_disk: LabelMap = read_label_dir(dir.path(), SIZE).unwrap().remove(&0).unwrap();
+    assert_eq!(on_disk, old, "the old label is still there");
+    // A trainer's weights.
+    let path = weights_dir.join("weights.safetensors");
+    let err = Weights::random(ModelKind::Basic, &NetConfig::demo(), 1).write(&path).unwrap_err().to_string();
+    assert!(err.contains("weights.safetensors"), "{err}");
+    // A simulated drive's folder.
+    let sim_target = weights_dir.join("drive_00");
+    let drive =
+        deepgoal_core::drive::Drive::open(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo")).unwrap();
+    let err = deepgoal_core::drive::DriveWriter::create(&sim_target, drive.meta()).unwrap_err().to_string();
+    assert!(err.contains("drive_00") || err.contains("run"), "{err}");
+    drop(locked);
+    assert_eq!(std::fs::read_dir(&weights_dir).unwrap().count(), 0, "nothing half-written in the locked folder");
+}
