@@ -3,7 +3,7 @@
 //!
 //! No threads in a browser: the engine computes in slices, one per UI frame
 //! ([`Compute::Sliced`]). The page's `<body>` carries the app's state as `data-*` attributes
-//! (`data-state`, `data-frame`, `data-results`, `data-hz`, `data-camera-rect`, …) for the
+//! (`data-state`, `data-frame`, `data-results`, `data-hz`, `data-camera-rect`, `data-probe`, …) for the
 //! browser test (app/web/test.mjs) and anyone scripting the demo.
 
 use std::sync::mpsc::{Receiver, channel};
@@ -139,6 +139,7 @@ fn report(app: &App, first_frame_reported: &mut bool) {
         set_data("shown-frame", &view.request.frame.to_string());
         set_data("inference-ms", &format!("{:.0}", view.latency_ms));
         set_data("shown-route", &view.request.route.describe());
+        set_data("probe", &view.probe.len().to_string());
         set_data(
             "intention-pixels",
             &view.probability.as_ref().map_or(0, |p| p.pixels().filter(|q| q.0[0] > 127).count()).to_string(),

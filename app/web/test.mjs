@@ -122,6 +122,9 @@ try {
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
   report.first_frame_ms_in_page = Number(state.firstFrameMs);
   report.inference_ms_first = Number(state.inferenceMs);
+  // The junction probe follows a branch per UI frame: left (no road), straight, right.
+  state = await waitFor("the junction probe", (s) => Number(s.probe) >= 3, 60_000);
+  report.probe_done_s = (Date.now() - t0) / 1000;
   await settle();
   const first = await shot("first-frame");
   const s1 = await cameraStats(first);

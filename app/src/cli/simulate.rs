@@ -32,7 +32,7 @@ pub struct SimulateArgs {
     /// Lighting preset for every drive (default: cycle through all).
     #[arg(long)]
     pub preset: Option<Preset>,
-    /// random | demo | paper
+    /// random | demo | paper | varied (the paper's test drive, 21 training drives on routes of their own)
     #[arg(long, default_value = "random")]
     pub scenario: Scenario,
     /// Simulator configuration (TOML, fields of SimConfig; missing fields take defaults).

@@ -1,6 +1,9 @@
 //! Which drives to simulate: routes, presets and seeds for a scenario. `Paper` makes the
 //! paper's setting (a ~1.2 km training loop driven 21 times under varied conditions and a
-//! ~4.8 km test route that runs part of it in the opposite direction).
+//! ~4.8 km test route that runs part of it in the opposite direction). `Varied` keeps that
+//! test drive and gives each of the 21 training drives its own ~1.2 km turn-rich route, so
+//! the same junctions are passed in different directions: the route image is then the only
+//! thing that tells which way (with one loop, a network can learn the loop instead).
 
 use super::SimError;
 use super::illumination::Preset;
@@ -26,6 +29,9 @@ pub enum Scenario {
     Demo,
     /// The paper's setting: 21 training drives of one ~1.2 km loop and one ~4.8 km test drive.
     Paper,
+    /// `Paper`'s test drive (the same drive for the same seed) and 21 training drives on
+    /// routes of their own, ~1.2 km each, turning at junctions both ways.
+    Varied,
 }
 
 impl FromStr for Scenario {
@@ -36,7 +42,8 @@ impl FromStr for Scenario {
             "random" => Ok(Scenario::Random),
             "demo" => Ok(Scenario::Demo),
             "paper" => Ok(Scenario::Paper),
-            _ => Err(format!("unknown scenario {s:?}; expected random, demo or paper")),
+            "varied" => Ok(Scenario::Varied),
+            _ => Err(format!("unknown scenario {s:?}; expected random, demo, paper or varied")),
         }
     }
 }
@@ -207,10 +214,19 @@ pub fn plan_drives(
             s.preset = preset.unwrap_or(Preset::Noon);
             Ok(vec![s])
         }
-        Scenario::Paper => {
+        Scenario::Paper | Scenario::Varied => {
             let (train, [_, b, c]) = loop_route(map, &mut rng, 1200.0)?;
-            let mut out: Vec<DriveSpec> =
-                (0..21).map(|i| spec(format!("train_{i:02}"), train.clone(), i, max_frames)).collect();
+            let mut out: Vec<DriveSpec> = if scenario == Scenario::Paper {
+                (0..21).map(|i| spec(format!("train_{i:02}"), train.clone(), i, max_frames)).collect()
+            } else {
+                // Their own generator: the test route below is drawn exactly as for `Paper`.
+                let mut own = ChaCha8Rng::seed_from_u64(seed ^ 0x7661_7269_6564);
+                (0..21)
+                    .map(|i| {
+                        Ok(spec(format!("train_{i:02}"), turn_rich_route(map, &mut own, 1200.0, 200)?, i, max_frames))
+                    })
+                    .collect::<Result<_, SimError>>()?
+            };
             // The test route runs the training loop's C→B leg against its training direction.
             let mut best: Option<(f64, Route)> = None;
             for _ in 0..300 {
@@ -244,6 +260,31 @@ mod tests {
         let (l, r) = count_turns(&map, &junctions, &drives[0].route);
         assert!(l >= 1 && r >= 1, "{l} left, {r} right");
         assert_eq!(drives[0].max_frames, Some(300));
+    }
+
+    #[test]
+    fn the_varied_scenario_keeps_the_papers_test_drive_and_varies_the_training_routes() {
+        let map = grid_layout(&GridSpec::default());
+        let (paper, varied) = match (
+            plan_drives(&map, Scenario::Paper, 0, 11, Some(5), None),
+            plan_drives(&map, Scenario::Varied, 0, 11, Some(5), None),
+        ) {
+            (Ok(p), Ok(v)) => (p, v),
+            (p, v) => panic!("{:?} / {:?}", p.err(), v.err()),
+        };
+        assert_eq!((paper.len(), varied.len()), (22, 22));
+        assert_eq!(paper[21], varied[21], "the same test drive");
+        let routes: HashSet<Vec<usize>> = varied[..21].iter().map(|d| d.route.nodes.clone()).collect();
+        assert!(routes.len() >= 15, "only {} distinct training routes of 21", routes.len());
+        let junctions: HashSet<usize> = map.junctions().into_iter().collect();
+        let (l, r) = varied[..21].iter().fold((0, 0), |(l, r), d| {
+            let (dl, dr) = count_turns(&map, &junctions, &d.route);
+            (l + dl, r + dr)
+        });
+        assert!(l >= 21 && r >= 21, "{l} left and {r} right turns over the training drives");
+        for (a, b) in paper[..21].iter().zip(&varied[..21]) {
+            assert_eq!((a.seed, a.preset), (b.seed, b.preset), "conditions as in the paper scenario");
+        }
     }
 
     #[test]
