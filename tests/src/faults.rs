@@ -32,6 +32,13 @@ pub fn label_version(v: u8) -> (LabelMap, Provenance) {
     (map, provenance)
 }
 
+/// Version `v` (0 or 1) of a weight file: random demo-config basic weights (10 MB, the size of
+/// a shipped file), seeded by the version.
+pub fn checkpoint_version(v: u8) -> deepgoal_core::net::Weights {
+    use deepgoal_core::net::{ModelKind, NetConfig, Weights};
+    Weights::random(ModelKind::Basic, &NetConfig::demo(), u64::from(v))
+}
+
 /// Version `v` (0 or 1) of a dataset manifest.
 pub fn manifest_version(v: u8) -> String {
     let samples: Vec<Sample> = (0..2000)

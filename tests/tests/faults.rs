@@ -2,7 +2,8 @@
 //! helper binary `fault_writer` rewrites label files (the GUI's save) or a dataset manifest
 //! (`prepare`'s last write) in a loop, alternating two versions; each round here kills it with
 //! SIGKILL after a random delay and checks every file on disk is one complete version or the
-//! other. Training checkpoints get the same treatment in `app/tests/train.rs` (feature train).
+//! other; the same for weight files (how the trainer writes its checkpoints). Killing the
+//! trainer itself and resuming is `app/tests/train.rs` (feature train).
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -10,7 +11,7 @@ use std::time::Duration;
 
 use deepgoal_core::dataset::parse_manifest;
 use deepgoal_core::label::read_label_dir;
-use deepgoal_tests::faults::{FRAMES, SIZE, label_version, manifest_version};
+use deepgoal_tests::faults::{FRAMES, SIZE, checkpoint_version, label_version, manifest_version};
 use rand::{Rng, SeedableRng};
 
 fn writer(mode: &str, target: &Path) -> Child {
@@ -94,6 +95,28 @@ fn a_manifest_write_killed_at_any_point_leaves_the_old_or_the_new_manifest() {
         seen[v] += 1;
         parse_manifest(&text, &manifest).unwrap();
         assert!(strays(dir.path(), &["manifest.csv"]).is_empty());
+    }
+    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+}
+
+#[test]
+fn a_checkpoint_write_killed_at_any_point_leaves_the_old_or_the_new_checkpoint() {
+    use deepgoal_core::net::Weights;
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("checkpoint.safetensors");
+    let versions = [checkpoint_version(0), checkpoint_version(1)];
+    // By content: safetensors writes the metadata map in no fixed order.
+    let tensors = |w: &Weights| w.sorted().into_iter().cloned().collect::<Vec<_>>();
+    let contents = [tensors(&versions[0]), tensors(&versions[1])];
+    versions[0].write(&path).unwrap();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+    let mut seen = [0usize; 2];
+    for round in 0..200 {
+        kill_after(writer("checkpoint", &path), &mut rng, 400);
+        let on_disk = Weights::read(&path).unwrap_or_else(|e| panic!("round {round}: {e}"));
+        let v = contents.iter().position(|c| *c == tensors(&on_disk));
+        seen[v.unwrap_or_else(|| panic!("round {round}: the checkpoint is neither version"))] += 1;
+        assert!(strays(dir.path(), &["checkpoint.safetensors"]).is_empty());
     }
     assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
 }

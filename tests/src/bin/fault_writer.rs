@@ -5,15 +5,17 @@
 //! `provenance.csv` rows through `core::label::write_label` (the GUI's save).
 //! `fault_writer manifest FILE`: a dataset manifest through `core::fsio::write_atomic` (what
 //! `deepgoal prepare` writes last).
+//! `fault_writer checkpoint FILE`: a weight file through `Weights::write` (how the trainer
+//! writes `checkpoint.safetensors` and `weights.safetensors`).
 
 use std::path::Path;
 
-use deepgoal_tests::faults::{FRAMES, label_version, manifest_version};
+use deepgoal_tests::faults::{FRAMES, checkpoint_version, label_version, manifest_version};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let (Some(mode), Some(target)) = (args.get(1), args.get(2)) else {
-        eprintln!("usage: fault_writer labels DIR | manifest FILE");
+        eprintln!("usage: fault_writer labels DIR | manifest FILE | checkpoint FILE");
         std::process::exit(2);
     };
     let target = Path::new(target);
@@ -28,6 +30,8 @@ fn main() {
             }
             "manifest" => deepgoal_core::fsio::write_atomic(target, manifest_version(version).as_bytes())
                 .map_err(|e| e.to_string()),
+            // Starting with version 1: the test starts from version 0 on disk.
+            "checkpoint" => checkpoint_version(1 - (round % 2) as u8).write(target).map_err(|e| e.to_string()),
             other => Err(format!("unknown mode {other}")),
         };
         if let Err(e) = result {
