@@ -33,6 +33,26 @@ fn kill_after(mut child: Child, rng: &mut impl Rng, max_ms: u64) {
     child.wait().unwrap();
 }
 
+/// 200 rounds of: start the writer in `mode` on `target`, kill it after 0–`max_ms` ms, and ask
+/// `version_on_disk` which whole version (0 or 1) the files hold (it panics on anything else).
+/// Asserts both versions were seen: kills landed on both sides of the rewrites.
+fn kill_rounds(
+    mode: &str,
+    target: &Path,
+    seed: u64,
+    max_ms: u64,
+    mut version_on_disk: impl FnMut(usize) -> [usize; 2],
+) {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut seen = [0usize; 2];
+    for round in 0..200 {
+        kill_after(writer(mode, target), &mut rng, max_ms);
+        let counts = version_on_disk(round);
+        seen = [seen[0] + counts[0], seen[1] + counts[1]];
+    }
+    assert!(seen[1] > 0 && seen[0] > 0, "{mode}: versions seen {seen:?}");
+}
+
 /// Files in `dir` (recursively) that are neither `keep` nor a writer's temporary file.
 fn strays(dir: &Path, keep: &[&str]) -> Vec<String> {
     let mut out = Vec::new();
@@ -55,17 +75,13 @@ fn a_label_save_killed_at_any_point_leaves_each_label_old_or_new() {
     for frame in 0..FRAMES {
         deepgoal_core::label::write_label(dir.path(), frame, &versions[0].0, &versions[0].1).unwrap();
     }
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(9);
-    let mut seen = [0usize; 2];
-    let rounds = 200;
-    for round in 0..rounds {
-        kill_after(writer("labels", dir.path()), &mut rng, 40);
+    kill_rounds("labels", dir.path(), 9, 40, |round| {
         let labels = read_label_dir(dir.path(), SIZE).unwrap_or_else(|e| panic!("round {round}: {e}"));
         assert_eq!(labels.len(), FRAMES, "round {round}: every label file is there");
+        let mut seen = [0; 2];
         for (frame, map) in &labels {
             let v = versions.iter().position(|(m, _)| m == map);
-            let v = v.unwrap_or_else(|| panic!("round {round}: frame {frame} is neither version"));
-            seen[v] += 1;
+            seen[v.unwrap_or_else(|| panic!("round {round}: frame {frame} is neither version"))] += 1;
         }
         // The provenance table parses and names a version for each frame.
         let table = std::fs::read_to_string(dir.path().join("labels/provenance.csv")).unwrap();
@@ -74,9 +90,8 @@ fn a_label_save_killed_at_any_point_leaves_each_label_old_or_new() {
         assert!(rows.iter().all(|r| r.contains("version 0") || r.contains("version 1")), "round {round}: {table}");
         let stray = strays(dir.path(), &["provenance.csv"]);
         assert!(stray.iter().all(|n| n.starts_with("labels/") && n.ends_with(".png")), "round {round}: {stray:?}");
-    }
-    // The kills landed on both sides of the rewrites, not always before the first one.
-    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+        seen
+    });
 }
 
 #[test]
@@ -85,18 +100,14 @@ fn a_manifest_write_killed_at_any_point_leaves_the_old_or_the_new_manifest() {
     let manifest = dir.path().join("manifest.csv");
     let versions = [manifest_version(0), manifest_version(1)];
     std::fs::write(&manifest, &versions[0]).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(10);
-    let mut seen = [0usize; 2];
-    for round in 0..200 {
-        kill_after(writer("manifest", &manifest), &mut rng, 25);
+    kill_rounds("manifest", &manifest, 10, 25, |round| {
         let text = std::fs::read_to_string(&manifest).unwrap();
         let v = versions.iter().position(|m| *m == text);
         let v = v.unwrap_or_else(|| panic!("round {round}: a manifest of {} bytes is neither version", text.len()));
-        seen[v] += 1;
         parse_manifest(&text, &manifest).unwrap();
         assert!(strays(dir.path(), &["manifest.csv"]).is_empty());
-    }
-    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+        if v == 0 { [1, 0] } else { [0, 1] }
+    });
 }
 
 #[test]
@@ -109,16 +120,16 @@ fn a_checkpoint_write_killed_at_any_point_leaves_the_old_or_the_new_checkpoint()
     let tensors = |w: &Weights| w.sorted().into_iter().cloned().collect::<Vec<_>>();
     let contents = [tensors(&versions[0]), tensors(&versions[1])];
     versions[0].write(&path).unwrap();
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-    let mut seen = [0usize; 2];
-    for round in 0..200 {
-        kill_after(writer("checkpoint", &path), &mut rng, 400);
+    kill_rounds("checkpoint", &path, 11, 400, |round| {
         let on_disk = Weights::read(&path).unwrap_or_else(|e| panic!("round {round}: {e}"));
         let v = contents.iter().position(|c| *c == tensors(&on_disk));
-        seen[v.unwrap_or_else(|| panic!("round {round}: the checkpoint is neither version"))] += 1;
         assert!(strays(dir.path(), &["checkpoint.safetensors"]).is_empty());
-    }
-    assert!(seen[1] > 0 && seen[0] > 0, "versions seen {seen:?}");
+        match v {
+            Some(0) => [1, 0],
+            Some(_) => [0, 1],
+            None => panic!("round {round}: the checkpoint is neither version"),
+        }
+    });
 }
 
 #[test]

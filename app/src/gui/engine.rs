@@ -20,8 +20,9 @@ use deepgoal_core::map::RoadMap;
 use deepgoal_core::motion::delay::DelayedIntention;
 use deepgoal_core::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
 use deepgoal_core::net::input::{generator_input, image_planes, probability_image};
+use deepgoal_core::net::ops::Tensor;
 use deepgoal_core::net::stream::{StreamingE2e, StreamingGenerator};
-use deepgoal_core::net::{E2eNet, Generator, ModelKind, Weights};
+use deepgoal_core::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::fake::{Branch, FakeRouteConfig, JunctionSet, junction_choice};
 use deepgoal_core::route::local::{
@@ -306,11 +307,7 @@ impl Engine {
         let route = &request.route;
         if let Some(mut generator) = self.generator.take() {
             let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
-            let done = generator.warm(t, |f| -> Result<_, String> {
-                let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
-                let route_image = if kind == ModelKind::Pix2pix { camera.clone() } else { self.route_image(route, f)? };
-                Ok(generator_input(kind, &config, &camera, &route_image))
-            });
+            let done = generator.warm(t, |f| self.generator_input_of(kind, &config, route, f));
             self.generator = Some(generator);
             if done == Ok(true) {
                 return true;
@@ -318,17 +315,34 @@ impl Engine {
         }
         if let Some(mut e2e) = self.e2e.take() {
             let config = e2e.net().config().clone();
-            let done = e2e.warm(t, |f| -> Result<_, String> {
-                let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
-                let route_image = self.route_image(route, f)?;
-                Ok((image_planes(&camera, &config), image_planes(&route_image, &config)))
-            });
+            let done = e2e.warm(t, |f| self.e2e_input_of(&config, route, f));
             self.e2e = Some(e2e);
             if done == Ok(true) {
                 return true;
             }
         }
         false
+    }
+
+    /// The generator's input of frame `f` shown `route`.
+    fn generator_input_of(
+        &self,
+        kind: ModelKind,
+        config: &NetConfig,
+        route: &RouteChoice,
+        f: usize,
+    ) -> Result<Tensor, String> {
+        let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
+        // pix2pix reads no route: draw none.
+        let route_image = if kind == ModelKind::Pix2pix { camera.clone() } else { self.route_image(route, f)? };
+        Ok(generator_input(kind, config, &camera, &route_image))
+    }
+
+    /// The e2e net's (camera, route) planes of frame `f` shown `route`.
+    fn e2e_input_of(&self, config: &NetConfig, route: &RouteChoice, f: usize) -> Result<(Tensor, Tensor), String> {
+        let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
+        let route_image = self.route_image(route, f)?;
+        Ok((image_planes(&camera, config), image_planes(&route_image, config)))
     }
 
     /// The intention probability of `frame` for `route`, camera size.
@@ -339,12 +353,7 @@ impl Engine {
         self.use_route(route);
         let Some(mut generator) = self.generator.take() else { return Ok(None) };
         let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
-        let result = generator.predict(frame, |f| -> Result<_, String> {
-            let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
-            // pix2pix reads no route: draw none.
-            let route_image = if kind == ModelKind::Pix2pix { camera.clone() } else { self.route_image(route, f)? };
-            Ok(generator_input(kind, &config, &camera, &route_image))
-        });
+        let result = generator.predict(frame, |f| self.generator_input_of(kind, &config, route, f));
         self.generator = Some(generator);
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
         result.map(|p| Some(probability_image(&p, w, h)))
@@ -353,11 +362,7 @@ impl Engine {
     fn e2e_curvature(&mut self, frame: usize, route: &RouteChoice) -> Result<Option<f64>, String> {
         let Some(mut e2e) = self.e2e.take() else { return Ok(None) };
         let config = e2e.net().config().clone();
-        let result = e2e.predict(frame, |f| -> Result<_, String> {
-            let camera = self.drive.frame_image(f).map_err(|e| e.to_string())?;
-            let route_image = self.route_image(route, f)?;
-            Ok((image_planes(&camera, &config), image_planes(&route_image, &config)))
-        });
+        let result = e2e.predict(frame, |f| self.e2e_input_of(&config, route, f));
         self.e2e = Some(e2e);
         Ok(result?.curvature_per_m().map(f64::from))
     }
