@@ -517,13 +517,8 @@ impl App {
     #[cfg(target_arch = "wasm32")]
     fn open_zip(&mut self, name: String, bytes: Vec<u8>) {
         let (send, receive) = std::sync::mpsc::channel();
-        let _ = send.send(Setup::zip(&name, &bytes, self.worker_models()));
+        let _ = send.send(Setup::zip(&name, &bytes, self.models.clone()));
         self.opening = Some((PathBuf::from(name), receive));
-    }
-
-    /// The models a newly opened drive gets: the ones running now.
-    fn worker_models(&self) -> Models {
-        self.models.clone()
     }
 
     /// Asks the browser for a file (rfd's async dialog; the answer comes in a later frame).
@@ -589,7 +584,7 @@ impl App {
     /// Loads a weight file's bytes (`name` names it) into the slot of its kind.
     fn load_weight_bytes(&mut self, name: &str, bytes: &[u8]) {
         let result = Weights::from_bytes(bytes, name).map_err(anyhow::Error::from).and_then(|w| {
-            let mut models = self.worker_models();
+            let mut models = self.models.clone();
             let kind = models.load(&w)?;
             Ok((models, kind))
         });
