@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Benchmarks our per-frame motion generation (intention mask + laser points → cells → Gaussian
+# Benchmarks our per-frame motion generation (intention mask + the laser's range image → cells → Gaussian
 # score map → 23 scored curves → command) against numpy/scipy on the same inputs and checks
 # both give the same cells, scores and best curve: criterion bench core/benches/motion.rs
 # exports its inputs and results, scripts/bench_motion.py runs the peer and prints both times.

@@ -1,14 +1,15 @@
 """Compares our motion generation (core/benches/motion.rs) with numpy/scipy on the same inputs.
 
-Reads what the bench exported: mask.pgm (the 648 x 314 intention mask, binary PGM), points.csv (the laser
-points in the vehicle frame), case.json (camera, grid, config, curvatures, and our pixel->cell
+Reads what the bench exported: mask.pgm (the 648 x 314 intention mask, binary PGM), ranges.u16 (the
+laser's 16 x 1800 range image in millimetres, 0 = no return), rays.csv (each ray's direction in
+the vehicle frame), case.json (camera, laser, grid, config, curvatures, and our pixel->cell
 table, cells, score map, candidate scores and best index). Both sides compute, per frame:
 
   1. intention cells: every cell that one of its pixels sees with mask value > 127, through a
      pixel->cell table built once from the camera (pixel centre back-projected to the ground;
      cells no pixel centre falls in take the pixel that sees their centre);
-  2. obstacle cells: cells holding a laser point with z in [obstacle_min_height_m,
-     obstacle_max_height_m];
+  2. obstacle cells: each return's point, origin + direction * range (ray directions built once),
+     and the cells holding a point with z in [obstacle_min_height_m, obstacle_max_height_m];
   3. the score map: (intention_weight * intention - obstacle_weight * obstacles) convolved with
      a Gaussian of sigma_m truncated at 3 sigma, zero outside the grid, peak 1 (scipy's
      gaussian_filter normalises its kernel to sum 1, so its result is scaled back);
@@ -16,8 +17,10 @@ table, cells, score map, candidate scores and best index). Both sides compute, p
      arc_length_m or until it leaves the grid, bilinear samples summed times arc_step_m; the
      best index is the highest score, ties to the straighter curve.
 
-The table (1) and the arc sample points (4) are built once, outside the timed part, on both
-sides. The peer builds its own table from the camera and the check compares it with ours.
+The tables (1, 2) and the arc sample points (4) are built once, outside the timed part, on both
+sides. The peer builds its own pixel table from the camera and its own ray directions from the
+laser, and the check compares them with ours. (Ours folds the height and grid tests of each ray
+into an interval of ranges once; the peer tests every point, as numpy code would.)
 Run through scripts/bench-motion.sh.
 """
 
@@ -31,7 +34,7 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import gaussian_filter
 
-REPEATS = 200
+REPEATS = 1000
 TRUNCATE_SIGMAS = 3.0
 RELATIVE_TOLERANCE = 1e-9
 
@@ -74,6 +77,16 @@ def build_table(camera, grid):
     seen = front & (pu >= 0) & (pv >= 0) & (pu < w) & (pv < h)
     extra_pixels = pv[seen].astype(np.int64) * w + pu[seen].astype(np.int64)
     return np.concatenate([pixels, extra_pixels]), np.concatenate([cells, missing[seen]])
+
+
+def build_rays(laser):
+    """Each ray's vehicle-frame direction, beam by beam, bin by bin (as Laser::beam_direction_vehicle)."""
+    elevations = np.array(laser["beam_elevations_rad"])
+    bins = laser["azimuth_bins"]
+    azimuths = -np.pi + 2.0 * np.pi * (np.arange(bins) + 0.5) / bins
+    e, a = np.meshgrid(elevations, azimuths, indexing="ij")
+    d = np.stack([np.cos(e) * np.cos(a), np.cos(e) * np.sin(a), np.sin(e)], axis=-1).reshape(-1, 3)
+    return d @ np.array(laser["vehicle_from_laser_rotation"]).T
 
 
 def read_pgm(path):
@@ -126,7 +139,11 @@ def main():
     camera, grid, config, ours = case["camera"], case["grid"], case["config"], case["ours"]
     curvatures = np.array(case["curvatures_per_m"])
     mask = read_pgm(inputs / "mask.pgm")
-    points = np.loadtxt(inputs / "points.csv", delimiter=",", skiprows=1, dtype=np.double)
+    laser = case["laser"]
+    ranges = np.fromfile(inputs / "ranges.u16", dtype="<u2")
+    if len(ranges) != laser["beams"] * laser["bins"] or laser["bins"] != laser["azimuth_bins"]:
+        sys.exit(f"ERROR: {inputs / 'ranges.u16'}: {len(ranges)} ranges, not a full {laser['beams']} x {laser['azimuth_bins']} image")
+    rays = np.loadtxt(inputs / "rays.csv", delimiter=",", skiprows=1, dtype=np.double)
     rows, cols, cell = grid["rows"], grid["cols"], grid["cell_size_m"]
     x_min, y_min = grid["x_min_m"], grid["y_min_m"]
     x_max, y_max = x_min + rows * cell, y_min + cols * cell
@@ -139,13 +156,18 @@ def main():
     scale = kernel_sum(config["sigma_m"] / cell) ** 2
     zmin, zmax = config["obstacle_min_height_m"], config["obstacle_max_height_m"]
     w_int, w_obs, step = config["intention_weight"], config["obstacle_weight"], config["arc_step_m"]
-    px, py, pz = points[:, 0].copy(), points[:, 1].copy(), points[:, 2].copy()
+    ray_err = np.max(np.abs(build_rays(laser) - rays))
+    dx, dy, dz = rays[:, 0].copy(), rays[:, 1].copy(), rays[:, 2].copy()
+    ox, oy, oz = laser["vehicle_from_laser_translation"]
     order = np.lexsort((np.abs(curvatures),))
     inv_cell = 1.0 / cell
 
     def frame():
         intention = np.zeros(rows * cols, dtype=bool)
         intention[table_cells[mask[table_pixels] > 127]] = True
+        returned = ranges > 0
+        r = ranges[returned] * 1e-3
+        px, py, pz = ox + dx[returned] * r, oy + dy[returned] * r, oz + dz[returned] * r
         keep = (pz >= zmin) & (pz <= zmax) & (px >= x_min) & (px < x_max) & (py >= y_min) & (py < y_max)
         r = np.minimum(((px[keep] - x_min) * inv_cell).astype(np.int64), rows - 1)
         c = np.minimum(((py[keep] - y_min) * inv_cell).astype(np.int64), cols - 1)
@@ -184,14 +206,20 @@ def main():
     score_err = np.max(np.abs(scores - ours_scores)) / max(np.max(np.abs(ours_scores)), 1e-300)
     intention_diff = int(np.sum(intention != np.array(ours["intention"], dtype=bool)))
     obstacle_diff = int(np.sum(obstacles != np.array(ours["obstacles"], dtype=bool)))
-    print(f"frame: {camera['width']}x{camera['height']} mask, {len(points)} laser points, {rows}x{cols} cells, {len(curvatures)} curves")
+    print(f"frame: {camera['width']}x{camera['height']} mask, {laser['beams']}x{laser['bins']} range image "
+          f"({int(np.sum(ranges > 0))} returns), {rows}x{cols} cells, {len(curvatures)} curves")
     print(f"pixel->cell table: ours {len(ours_pairs)} pairs, peer {len(peer_pairs)}, differing {table_diff}")
+    print(f"ray directions: ours and the peer's differ by at most {ray_err:.1e}")
     print(f"cells: {int(intention.sum())} intention ({intention_diff} differ), {int(obstacles.sum())} obstacle ({obstacle_diff} differ)")
     print(f"score map max relative difference {map_err:.2e}; candidate scores {score_err:.2e}")
     print(f"best index: ours {ours['best_index']}, peer {best}")
+    peer_fastest_s = min(times)
     print(f"per frame: ours {ours_s * 1e6:.1f} us (criterion median), numpy/scipy {peer_s * 1e6:.1f} us "
-          f"(median of {REPEATS}); peer/ours {peer_s / ours_s:.1f}x")
+          f"(median of {REPEATS}); peer/ours {peer_s / ours_s:.1f}x "
+          f"(the peer's fastest run {peer_fastest_s * 1e6:.1f} us: {peer_fastest_s / ours_s:.1f}x)")
     failures = []
+    if ray_err > 1e-12:
+        failures.append("the ray directions differ")
     if table_diff or intention_diff or obstacle_diff:
         failures.append("the cells differ")
     if map_err > RELATIVE_TOLERANCE or score_err > RELATIVE_TOLERANCE:

@@ -1,18 +1,20 @@
 //! Motion generation per frame: a 648 × 314 intention mask (frame 90 of the demo drive, its
-//! label standing in for a prediction) and that frame's laser points (vehicle frame) → cells
-//! → navigation score map → 23 candidate curves → command, on one core.
+//! label standing in for a prediction) and that frame's laser scan (the 16 × 1800 range image
+//! the drive stores) → cells → navigation score map → 23 candidate curves → command, on one
+//! core.
 //!
-//! The pixel→cell table and the arcs are built once, outside the timed loop, as in use. With
+//! The pixel→cell table, the laser's ray table and the arcs are built once, outside the timed
+//! loop, as in use. `obstacle_cells_points` is the same obstacle step from the scan's points
+//! already in the vehicle frame (what a point-cloud scan takes), without the conversion. With
 //! `DEEPGOAL_MOTION_BENCH_DIR` set, the inputs, the camera, the grid, the arcs' curvatures and
 //! our cells, score map and candidate scores are written there for `scripts/bench-motion.sh`.
 //! Run: `cargo bench -p deepgoal-core --bench motion`.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use deepgoal_core::drive::Drive;
+use deepgoal_core::drive::{Drive, LaserScan};
 use deepgoal_core::label::{Class, LabelConfig, label_frame};
-use deepgoal_core::motion::{Layout, MotionConfig, MotionPlanner, Plan, ScoreMap, obstacle_cells};
+use deepgoal_core::motion::{LaserProjector, Layout, MotionConfig, MotionPlanner, Plan, ScoreMap, obstacle_cells};
 use image::GrayImage;
-use nalgebra::Point3;
 use std::fmt::Write as _;
 use std::hint::black_box;
 use std::path::{Path, PathBuf};
@@ -23,13 +25,13 @@ const FRAME: usize = 90;
 /// The finest control resolution of the paper.
 const CURVES: usize = 23;
 
-fn inputs() -> (Drive, GrayImage, Vec<Point3<f64>>) {
+fn inputs() -> (Drive, GrayImage, LaserScan) {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/demo");
     let drive = Drive::open(&dir).unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
     let label = label_frame(&drive, FRAME, &LabelConfig::default()).unwrap_or_else(|e| panic!("label: {e}"));
     let scan = drive.laser_scan(FRAME).unwrap_or_else(|e| panic!("laser: {e}"));
-    let points = scan.map(|s| s.points_vehicle(drive.laser())).unwrap_or_default();
-    (drive, label.map.mask(Class::Intention), points)
+    let scan = scan.unwrap_or_else(|| panic!("frame {FRAME} of the demo drive has no laser scan"));
+    (drive, label.map.mask(Class::Intention), scan)
 }
 
 fn write(path: &Path, text: String) {
@@ -41,17 +43,30 @@ fn bits(cells: &deepgoal_core::motion::Grid<bool>) -> Vec<u8> {
 }
 
 /// Writes what `scripts/bench_motion.py` reads: mask.pgm (binary 8-bit PGM, so the peer needs
-/// no image library), points.csv and case.json.
-fn export(dir: &Path, drive: &Drive, mask: &GrayImage, points: &[Point3<f64>], planner: &MotionPlanner, plan: &Plan) {
+/// no image library), ranges.u16 (the range image, little-endian, row by row), rays.csv (each
+/// ray's vehicle-frame direction, as `Laser::point` uses it) and case.json.
+fn export(dir: &Path, drive: &Drive, mask: &GrayImage, scan: &LaserScan, planner: &MotionPlanner, plan: &Plan) {
     let mask_path = dir.join("mask.pgm");
     let mut pgm = format!("P5\n{} {}\n255\n", mask.width(), mask.height()).into_bytes();
     pgm.extend_from_slice(mask.as_raw());
     std::fs::write(&mask_path, pgm).unwrap_or_else(|e| panic!("{}: {e}", mask_path.display()));
-    let mut csv = String::from("x_m,y_m,z_m\n");
-    for p in points {
-        let _ = writeln!(csv, "{},{},{}", p.x, p.y, p.z);
+    let LaserScan::RangeImage { beams, bins, range_mm } = scan else {
+        panic!("the demo drive's scans are range images")
+    };
+    let ranges: Vec<u8> = range_mm.iter().flat_map(|mm| mm.to_le_bytes()).collect();
+    std::fs::write(dir.join("ranges.u16"), ranges).unwrap_or_else(|e| panic!("ranges.u16: {e}"));
+    let laser = drive.laser();
+    let mut csv = String::from("dx,dy,dz\n");
+    for beam in 0..laser.beam_elevations_rad().len() {
+        for bin in 0..laser.azimuth_bins() {
+            let d = laser.beam_direction_vehicle(beam, bin);
+            let _ = writeln!(csv, "{:?},{:?},{:?}", d.x, d.y, d.z);
+        }
     }
-    write(&dir.join("points.csv"), csv);
+    write(&dir.join("rays.csv"), csv);
+    let origin = laser.vehicle_from_laser().translation.vector;
+    let laser_rotation = laser.vehicle_from_laser().rotation.to_rotation_matrix();
+    let lr = laser_rotation.matrix();
     let camera = drive.camera();
     let mount = camera.vehicle_from_camera();
     let rotation = mount.rotation.to_rotation_matrix();
@@ -64,6 +79,12 @@ fn export(dir: &Path, drive: &Drive, mask: &GrayImage, points: &[Point3<f64>], p
             "fx": i.fx, "fy": i.fy, "cx": i.cx, "cy": i.cy, "width": i.width, "height": i.height,
             "vehicle_from_camera_rotation": [[r[(0, 0)], r[(0, 1)], r[(0, 2)]], [r[(1, 0)], r[(1, 1)], r[(1, 2)]], [r[(2, 0)], r[(2, 1)], r[(2, 2)]]],
             "vehicle_from_camera_translation": [mount.translation.x, mount.translation.y, mount.translation.z],
+        },
+        "laser": {
+            "beams": beams, "bins": bins,
+            "beam_elevations_rad": laser.beam_elevations_rad(), "azimuth_bins": laser.azimuth_bins(),
+            "vehicle_from_laser_rotation": [[lr[(0, 0)], lr[(0, 1)], lr[(0, 2)]], [lr[(1, 0)], lr[(1, 1)], lr[(1, 2)]], [lr[(2, 0)], lr[(2, 1)], lr[(2, 2)]]],
+            "vehicle_from_laser_translation": [origin.x, origin.y, origin.z],
         },
         "grid": {
             "cell_size_m": spec.cell_size_m(), "x_min_m": spec.x_min_m(), "y_min_m": spec.y_min_m(),
@@ -84,19 +105,27 @@ fn export(dir: &Path, drive: &Drive, mask: &GrayImage, points: &[Point3<f64>], p
 }
 
 fn bench_motion(c: &mut Criterion) {
-    let (drive, mask, points) = inputs();
+    let (drive, mask, scan) = inputs();
     let config = MotionConfig { curves: CURVES, ..MotionConfig::default() };
     let planner = MotionPlanner::new(drive.camera(), config).unwrap_or_else(|e| panic!("planner: {e}"));
-    let plan = planner.plan(&mask, &points).unwrap_or_else(|e| panic!("plan: {e}"));
+    let lasers = LaserProjector::new(drive.laser(), planner.spec(), planner.config());
+    let plan = planner.plan_scan(&mask, Some(&scan), &lasers).unwrap_or_else(|e| panic!("plan: {e}"));
+    let points = scan.points_vehicle(drive.laser());
+    assert_eq!(plan, planner.plan(&mask, &points).unwrap_or_else(|e| panic!("plan: {e}")), "scan and points differ");
     if let Some(dir) = std::env::var_os("DEEPGOAL_MOTION_BENCH_DIR") {
-        export(&PathBuf::from(dir), &drive, &mask, &points, &planner, &plan);
+        export(&PathBuf::from(dir), &drive, &mask, &scan, &planner, &plan);
     }
     let mut group = c.benchmark_group("motion");
-    group.bench_function("plan_648x314_n23", |b| b.iter(|| planner.plan(black_box(&mask), black_box(&points))));
+    group.bench_function("plan_648x314_n23", |b| {
+        b.iter(|| planner.plan_scan(black_box(&mask), Some(black_box(&scan)), &lasers))
+    });
     group.bench_function("intention_cells", |b| {
         b.iter(|| planner.projector().intention_cells(black_box(&mask), Layout::RowMajor))
     });
-    group.bench_function("obstacle_cells", |b| {
+    group.bench_function("obstacle_cells_scan", |b| {
+        b.iter(|| lasers.obstacle_cells(black_box(&scan), Layout::RowMajor))
+    });
+    group.bench_function("obstacle_cells_points", |b| {
         b.iter(|| obstacle_cells(black_box(&points), planner.spec(), planner.config(), Layout::RowMajor))
     });
     group.bench_function("score_map", |b| {

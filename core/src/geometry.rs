@@ -406,9 +406,16 @@ impl Laser {
         Vector3::new(ce * ca, ce * sa, se)
     }
 
-    /// The vehicle-frame point of a return at `range_m` on `beam` and `bin`.
+    /// Unit direction of a beam at a column, in the vehicle frame.
+    pub fn beam_direction_vehicle(&self, beam: usize, bin: usize) -> Vector3<f64> {
+        self.vehicle_from_laser.rotation * self.beam_direction(beam, bin)
+    }
+
+    /// The vehicle-frame point of a return at `range_m` on `beam` and `bin`: the mount's origin
+    /// plus `range_m` along [`Laser::beam_direction_vehicle`], coordinate by coordinate
+    /// `origin + direction · range` (the form `motion::LaserProjector` reproduces exactly).
     pub fn point(&self, beam: usize, bin: usize, range_m: f64) -> Point3<f64> {
-        self.vehicle_from_laser * Point3::from(self.beam_direction(beam, bin) * range_m)
+        Point3::from(self.vehicle_from_laser.translation.vector + self.beam_direction_vehicle(beam, bin) * range_m)
     }
 }
 

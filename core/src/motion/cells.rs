@@ -155,20 +155,37 @@ impl GroundProjector {
     }
 }
 
-/// Bytes per block when scanning a mask row for intention (a vector register's worth).
-const SPAN_BLOCK: usize = 32;
+/// The top bit of each byte of a word: a mask byte is above [`INTENTION_THRESHOLD`] (127)
+/// exactly when its top bit is set, so a row is scanned eight pixels per test.
+const TOP_BITS: u64 = 0x8080_8080_8080_8080;
+const _: () = assert!(INTENTION_THRESHOLD == 127, "the word scan tests the top bit");
 
-/// The first and last column of `row` above [`INTENTION_THRESHOLD`], scanning block maxima
-/// first so empty stretches cost one vector compare per block.
+/// The first and last column of `row` above [`INTENTION_THRESHOLD`]: 32-pixel blocks tested
+/// four words at a time from either end, then the pixels of the block that has one.
 fn intention_span(row: &[u8]) -> Option<(usize, usize)> {
-    let hit = |block: &[u8]| block.iter().fold(0u8, |m, &p| m.max(p)) > INTENTION_THRESHOLD;
-    let first_block = row.chunks(SPAN_BLOCK).position(hit)?;
-    let last_block = row.chunks(SPAN_BLOCK).rposition(hit)?;
-    let in_block = |block: usize| &row[block * SPAN_BLOCK..((block + 1) * SPAN_BLOCK).min(row.len())];
-    let first = in_block(first_block).iter().position(|&p| p > INTENTION_THRESHOLD)?;
-    let last = in_block(last_block).iter().rposition(|&p| p > INTENTION_THRESHOLD)?;
-    Some((first_block * SPAN_BLOCK + first, last_block * SPAN_BLOCK + last))
+    let (blocks, tail) = row.as_chunks::<SPAN_BLOCK>();
+    let hit = |block: &[u8; SPAN_BLOCK]| {
+        let (words, _) = block.as_chunks::<8>();
+        words.iter().fold(0, |bits, word| bits | u64::from_le_bytes(*word)) & TOP_BITS != 0
+    };
+    let above = |p: &u8| *p > INTENTION_THRESHOLD;
+    let tail_start = blocks.len() * SPAN_BLOCK;
+    let first = match blocks.iter().position(hit) {
+        Some(b) => b * SPAN_BLOCK + blocks[b].iter().position(above)?,
+        None => tail_start + tail.iter().position(above)?,
+    };
+    let last = match tail.iter().rposition(above) {
+        Some(j) => tail_start + j,
+        None => {
+            let b = blocks.iter().rposition(hit)?;
+            b * SPAN_BLOCK + blocks[b].iter().rposition(above)?
+        }
+    };
+    Some((first, last))
 }
+
+/// Pixels per block of [`intention_span`]'s scan.
+const SPAN_BLOCK: usize = 32;
 
 /// The cells holding a laser point (vehicle frame) between the configured obstacle heights.
 pub fn obstacle_cells(
@@ -249,6 +266,20 @@ mod tests {
         let cells = projector.intention_cells(&mask, Layout::RowMajor).unwrap();
         assert!(cells.count() > 100);
         assert_eq!(cells.values(), &expected[..]);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_word_scan_finds_the_first_and_last_intention_pixel(
+            row in proptest::collection::vec(proptest::sample::select(vec![0u8, 1, 126, 127, 128, 129, 200, 255]), 0..80),
+            sparse in proptest::bool::ANY,
+        ) {
+            // Sparse rows: mostly zeros, so hits land anywhere, the tail included.
+            let row: Vec<u8> = row.iter().enumerate().map(|(i, &p)| if sparse && i % 7 != 3 { 0 } else { p }).collect();
+            let above = |p: &u8| *p > INTENTION_THRESHOLD;
+            let expected = row.iter().position(above).zip(row.iter().rposition(above));
+            proptest::prop_assert_eq!(intention_span(&row), expected);
+        }
     }
 
     #[test]

@@ -5,7 +5,7 @@ use nalgebra::Point2;
 
 use super::config::check_curve_count;
 use super::grid::GridSpec;
-use super::score::{BilinearTap, ScoreMap};
+use super::score::{BilinearTap, ScoreMap, StridedValues};
 use super::{MotionConfig, MotionError};
 
 /// N curvatures evenly spaced over a range: a control resolution.
@@ -82,8 +82,9 @@ pub struct Candidate {
     /// Curvature, 1/m.
     pub curvature_per_m: f64,
     /// The arc in the vehicle frame from the origin, every `arc_step_m`, up to its length or
-    /// to where it leaves the grid, metres.
-    pub points_m: Vec<Point2<f64>>,
+    /// to where it leaves the grid, metres. Shared with the curve set (the arcs are fixed),
+    /// so a plan costs no copy of them.
+    pub points_m: std::sync::Arc<[Point2<f64>]>,
     /// Line integral of the score map along the arc (origin excluded), score · m.
     pub score: f64,
 }
@@ -100,7 +101,7 @@ pub struct CurveSet {
 #[derive(Debug, Clone, PartialEq)]
 struct Arc {
     /// Origin first, then one point per tap.
-    points_m: Vec<Point2<f64>>,
+    points_m: std::sync::Arc<[Point2<f64>]>,
     taps: Vec<BilinearTap>,
 }
 
@@ -112,16 +113,17 @@ impl CurveSet {
         let arcs = (0..resolution.n())
             .map(|index| {
                 let curvature = resolution.curvature_per_m(index);
-                let mut arc = Arc { points_m: vec![Point2::origin()], taps: Vec::with_capacity(steps) };
+                let mut points_m = vec![Point2::origin()];
+                let mut taps = Vec::with_capacity(steps);
                 for k in 1..=steps {
                     let p = arc_point(curvature, k as f64 * config.arc_step_m);
                     if !spec.contains(p.x, p.y) {
                         break;
                     }
-                    arc.points_m.push(p);
-                    arc.taps.push(BilinearTap::at(spec, p.x, p.y));
+                    points_m.push(p);
+                    taps.push(BilinearTap::at(spec, p.x, p.y));
                 }
-                arc
+                Arc { points_m: points_m.into(), taps }
             })
             .collect();
         Ok(Self { spec: *spec, resolution, step_m: config.arc_step_m, arcs })
@@ -137,10 +139,11 @@ impl CurveSet {
         if map.spec() != &self.spec {
             return Err(MotionError::GridMismatch { what: "the score map and the candidate curves" });
         }
+        let values = StridedValues::of(map.grid());
         Ok(self
             .arcs
             .iter()
-            .map(|arc| self.step_m * arc.taps.iter().map(|t| t.apply(map.grid())).sum::<f64>())
+            .map(|arc| self.step_m * arc.taps.iter().map(|t| t.apply_to(&values)).sum::<f64>())
             .collect())
     }
 

@@ -92,10 +92,20 @@ impl GridSpec {
     /// The cell covering (x, y) for a point on the grid; off the grid (NaN included) some cell
     /// on its edge, never out of bounds.
     pub(super) fn clamped_cell(&self, x_m: f64, y_m: f64) -> (usize, usize) {
-        // Float-to-int casts saturate (NaN → 0), and `min` covers rounding at the far edge.
-        let row = (((x_m - self.x_min_m) * self.cells_per_m) as usize).min(self.rows - 1);
-        let col = (((y_m - self.y_min_m) * self.cells_per_m) as usize).min(self.cols - 1);
-        (row, col)
+        self.clamped_cell_of_scaled(self.scaled(x_m, y_m))
+    }
+
+    /// (x, y) in cells from the grid's corner: the cell is the integer part of each.
+    pub(super) fn scaled(&self, x_m: f64, y_m: f64) -> (f64, f64) {
+        ((x_m - self.x_min_m) * self.cells_per_m, (y_m - self.y_min_m) * self.cells_per_m)
+    }
+
+    /// [`GridSpec::clamped_cell`] of a point already [`GridSpec::scaled`].
+    pub(super) fn clamped_cell_of_scaled(&self, (row, col): (f64, f64)) -> (usize, usize) {
+        // Float-to-int casts saturate (NaN → 0), and the clamp covers rounding at the far edge.
+        // Through i32: x86 converts f64 to i32 in one instruction, to usize in several.
+        let index = |f: f64, cells: usize| (f as i32).clamp(0, cells as i32 - 1) as usize;
+        (index(row, self.rows), index(col, self.cols))
     }
 
     /// The centre of a cell in the vehicle frame, metres.
@@ -203,22 +213,15 @@ impl<T: Copy> Grid<T> {
         self.to_layout(Layout::RowMajor).values
     }
 
-    /// Mutable values in memory order, for the score map's convolution passes.
-    pub(super) fn values_mut(&mut self) -> &mut [T] {
-        &mut self.values
-    }
-
-    /// Cell by cell `f(self, other)`, in this grid's layout; `other` must have the same spec.
-    pub(super) fn zip_with<U: Copy, V: Copy>(&self, other: &Grid<U>, f: impl Fn(T, U) -> V) -> Grid<V> {
-        let converted;
-        let other = if other.layout == self.layout {
-            other
-        } else {
-            converted = other.to_layout(self.layout);
-            &converted
-        };
-        let values = self.values.iter().zip(&other.values).map(|(&a, &b)| f(a, b)).collect();
-        Grid { spec: self.spec, layout: self.layout, values }
+    /// Row by row, the values of all cells, borrowed when the grid is row-major already.
+    pub(super) fn row_major_values(&self) -> std::borrow::Cow<'_, [T]>
+    where
+        [T]: ToOwned<Owned = Vec<T>>,
+    {
+        match self.layout {
+            Layout::RowMajor => std::borrow::Cow::Borrowed(&self.values),
+            Layout::ColumnMajor => std::borrow::Cow::Owned(self.to_row_major_vec()),
+        }
     }
 
     fn index(&self, row: usize, col: usize) -> Option<usize> {

@@ -36,13 +36,14 @@ mod curves;
 pub mod delay;
 mod grid;
 mod human;
+mod laser;
 mod score;
 
 use image::GrayImage;
 use nalgebra::Point3;
 use thiserror::Error;
 
-use crate::drive::DriveError;
+use crate::drive::{DriveError, LaserScan};
 use crate::geometry::{Camera, GeometryError};
 use crate::label::LabelError;
 
@@ -51,6 +52,7 @@ pub use config::{MAX_CELLS_PER_SIDE, MAX_CURVES, MIN_CURVES, MotionConfig};
 pub use curves::{Candidate, Command, CurveSet, Resolution, arc_point};
 pub use grid::{Grid, GridSpec, Layout};
 pub use human::{human_curvature, speed_mps};
+pub use laser::LaserProjector;
 pub use score::{ScoreMap, TRUNCATE_SIGMAS};
 
 /// Why motion could not be generated.
@@ -184,6 +186,26 @@ impl MotionPlanner {
     /// Motion generation for one frame.
     pub fn plan(&self, mask: &GrayImage, points_vehicle: &[Point3<f64>]) -> Result<Plan, MotionError> {
         let (intention, obstacles) = self.cells(mask, points_vehicle)?;
+        self.plan_cells(intention, obstacles)
+    }
+
+    /// Motion generation for one frame from the laser's own scan (`None`: no scan, no
+    /// obstacles), its obstacle cells through `lasers`, the drive laser's table over this
+    /// planner's grid: the plan [`MotionPlanner::plan`] makes of the scan's points.
+    pub fn plan_scan(
+        &self,
+        mask: &GrayImage,
+        scan: Option<&LaserScan>,
+        lasers: &LaserProjector,
+    ) -> Result<Plan, MotionError> {
+        if lasers.spec() != self.spec() {
+            return Err(MotionError::GridMismatch { what: "the laser table and the planner" });
+        }
+        let intention = self.projector.intention_cells(mask, Layout::RowMajor)?;
+        let obstacles = match scan {
+            Some(scan) => lasers.obstacle_cells(scan, Layout::RowMajor),
+            None => Grid::filled(*self.spec(), Layout::RowMajor, false),
+        };
         self.plan_cells(intention, obstacles)
     }
 

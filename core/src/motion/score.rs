@@ -29,11 +29,22 @@ impl ScoreMap {
             return Err(MotionError::GridMismatch { what: "the intention and obstacle grids" });
         }
         let spec = *intention.spec();
-        let signed = intention.zip_with(obstacles, |i, o| {
+        let (intention_rows, obstacle_rows) = (intention.row_major_values(), obstacles.row_major_values());
+        let signed = |i: bool, o: bool| {
             f64::from(u8::from(i)) * config.intention_weight - f64::from(u8::from(o)) * config.obstacle_weight
-        });
+        };
+        // The nonzero cells, row-major: a few hundred of the grid's thousands.
+        let nonzero: Vec<(usize, f64)> = intention_rows
+            .iter()
+            .zip(obstacle_rows.iter())
+            .enumerate()
+            .filter(|&(_, (&i, &o))| i | o)
+            .map(|(cell, (&i, &o))| (cell, signed(i, o)))
+            .filter(|&(_, x)| x != 0.0)
+            .collect();
         let kernel = gaussian_kernel(config.sigma_m / spec.cell_size_m());
-        Ok(Self { scores: convolve_separable(&signed, &kernel) })
+        let scores = convolve_separable(&nonzero, spec.rows(), spec.cols(), &kernel);
+        Ok(Self { scores: Grid::from_row_major(spec, intention.layout(), scores) })
     }
 
     /// The scores, one per cell.
@@ -86,10 +97,30 @@ impl BilinearTap {
 
     /// The interpolated value of `grid` (of the spec the tap was made for).
     pub(super) fn apply(&self, grid: &Grid<f64>) -> f64 {
-        let g = |r: usize, c: usize| grid.get(self.row[r], self.col[c]).unwrap_or(0.0);
+        self.apply_to(&StridedValues::of(grid))
+    }
+
+    /// [`BilinearTap::apply`] with the grid's memory order looked up once, for many taps.
+    pub(super) fn apply_to(&self, grid: &StridedValues<'_>) -> f64 {
+        let g = |r: usize, c: usize| grid.values[self.row[r] * grid.row_stride + self.col[c] * grid.col_stride];
         let near = g(0, 0) * (1.0 - self.t_col) + g(0, 1) * self.t_col;
         let far = g(1, 0) * (1.0 - self.t_col) + g(1, 1) * self.t_col;
         near * (1.0 - self.t_row) + far * self.t_row
+    }
+}
+
+/// A grid's values with the offsets between rows and between columns, so a cell is one
+/// multiply-add away whatever the layout.
+pub(super) struct StridedValues<'a> {
+    values: &'a [f64],
+    row_stride: usize,
+    col_stride: usize,
+}
+
+impl<'a> StridedValues<'a> {
+    pub(super) fn of(grid: &'a Grid<f64>) -> Self {
+        let (col_stride, row_stride) = strides(grid.layout(), grid.spec().rows(), grid.spec().cols());
+        Self { values: grid.values(), row_stride, col_stride }
     }
 }
 
@@ -100,81 +131,61 @@ pub(super) fn gaussian_kernel(sigma_cells: f64) -> Vec<f64> {
     (-radius..=radius).map(|k| (-0.5 * (k * k) as f64 / (sigma_cells * sigma_cells)).exp()).collect()
 }
 
-/// Convolves along the columns (within each row), then along the rows, with zero padding.
-/// Both passes give every output the sum of its taps in kernel order whatever the strides,
-/// so the result is the same in either layout.
-fn convolve_separable(grid: &Grid<f64>, kernel: &[f64]) -> Grid<f64> {
-    let spec = grid.spec();
-    let (rows, cols) = (spec.rows(), spec.cols());
-    let (along_row, along_col) = strides(grid.layout(), rows, cols);
-    let mut pass = Grid::filled(*spec, grid.layout(), 0.0);
-    // Lines of the first pass: one per row, `cols` long, stepping to the next column.
-    convolve_lines(
-        grid.values(),
-        pass.values_mut(),
-        Lines { count: rows, stride: along_col, len: cols, step: along_row },
-        kernel,
-    );
-    let mut out = Grid::filled(*spec, grid.layout(), 0.0);
-    convolve_lines(
-        pass.values(),
-        out.values_mut(),
-        Lines { count: cols, stride: along_row, len: rows, step: along_col },
-        kernel,
-    );
+/// Convolves a `rows × cols` grid, zero but for `nonzero` ((row-major cell, value), in
+/// row-major order), along the columns (within each row), then along the rows, zero beyond
+/// the edges; the result is row-major.
+///
+/// The cells are sparse (a strip of intention, a few obstacles), so the first pass scatters
+/// each nonzero cell's weighted kernel into its row, inputs in column order, and the second
+/// gathers, for each output row, only the rows that hold something. Either way every output
+/// sums its taps in kernel order, exactly as the textbook gather over all taps does (the taps
+/// left out would add zeros). Computed row-major whatever the grids' layout, so the sums, and
+/// the scores, do not depend on it.
+fn convolve_separable(nonzero: &[(usize, f64)], rows: usize, cols: usize, kernel: &[f64]) -> Vec<f64> {
+    let radius = kernel.len() / 2;
+    // Along the columns, into `pass`: input column c0 reaches output c0 + radius − k through
+    // tap k.
+    let mut pass = vec![0.0; rows * cols];
+    let mut nonzero_rows = vec![false; rows];
+    for &(cell, x) in nonzero {
+        let (r, c0) = (cell / cols, cell % cols);
+        nonzero_rows[r] = true;
+        let line = &mut pass[r * cols..(r + 1) * cols];
+        for k in (c0 + radius + 1).saturating_sub(cols)..kernel.len().min(c0 + radius + 1) {
+            line[c0 + radius - k] += kernel[k] * x;
+        }
+    }
+    // Along the rows: output row r gathers the rows r + k − radius that hold something, a
+    // block of columns at a time kept in registers.
+    let mut out = vec![0.0; rows * cols];
+    let mut taps: Vec<(f64, usize)> = Vec::with_capacity(kernel.len());
+    for (r, out_row) in out.chunks_exact_mut(cols).enumerate() {
+        taps.clear();
+        taps.extend(kernel.iter().enumerate().filter_map(|(k, &w)| {
+            let source = (r + k).checked_sub(radius).filter(|&s| s < rows && nonzero_rows[s])?;
+            Some((w, source * cols))
+        }));
+        let mut blocks = out_row.chunks_exact_mut(COLUMN_BLOCK);
+        for (b, block) in blocks.by_ref().enumerate() {
+            let mut sums = [0.0; COLUMN_BLOCK];
+            for &(w, source) in &taps {
+                let start = source + b * COLUMN_BLOCK;
+                for (sum, &x) in sums.iter_mut().zip(&pass[start..start + COLUMN_BLOCK]) {
+                    *sum += w * x;
+                }
+            }
+            block.copy_from_slice(&sums);
+        }
+        let done = cols - blocks.into_remainder().len();
+        for c in done..cols {
+            out_row[c] = taps.iter().fold(0.0, |sum, &(w, source)| sum + w * pass[source + c]);
+        }
+    }
     out
 }
 
-/// `count` lines of `len` values in a buffer: value i of line l at `l · stride + i · step`.
-/// In a grid one of `stride` and `step` is 1.
-#[derive(Debug, Clone, Copy)]
-struct Lines {
-    count: usize,
-    stride: usize,
-    len: usize,
-    step: usize,
-}
-
-/// 1-D convolution of every line with zero padding. Either way the inner loop runs over
-/// independent, contiguous outputs (vectorised) and adds the taps in kernel order: lines that
-/// are contiguous are copied into a padded buffer and convolved one by one; lines that are
-/// interleaved (`stride` 1) are convolved all at once, a contiguous slice of every line's
-/// value i at a time. Skipped taps past an edge would only have added zero.
-fn convolve_lines(src: &[f64], dst: &mut [f64], lines: Lines, kernel: &[f64]) {
-    let radius = kernel.len() / 2;
-    let Lines { count, stride, len, step } = lines;
-    if step == 1 {
-        let mut padded = vec![0.0; len + 2 * radius];
-        for line in 0..count {
-            let base = line * stride;
-            let input = &src[base..base + len];
-            let out = &mut dst[base..base + len];
-            out.fill(0.0);
-            if input.iter().all(|&x| x == 0.0) {
-                continue;
-            }
-            padded[radius..radius + len].copy_from_slice(input);
-            for (k, &w) in kernel.iter().enumerate() {
-                for (o, &x) in out.iter_mut().zip(&padded[k..k + len]) {
-                    *o += w * x;
-                }
-            }
-        }
-    } else {
-        for i in 0..len {
-            let out = &mut dst[i * step..i * step + count];
-            out.fill(0.0);
-            for (k, &w) in kernel.iter().enumerate() {
-                let Some(j) = (i + k).checked_sub(radius).filter(|&j| j < len) else {
-                    continue;
-                };
-                for (o, &x) in out.iter_mut().zip(&src[j * step..j * step + count]) {
-                    *o += w * x;
-                }
-            }
-        }
-    }
-}
+/// Columns summed at once in the second pass (registers' worth; measured 12 against 4, 6, 20).
+const COLUMN_BLOCK: usize = 12;
 
 #[cfg(test)]
 mod tests {
