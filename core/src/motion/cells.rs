@@ -5,7 +5,7 @@
 use image::GrayImage;
 use nalgebra::Point3;
 
-use super::grid::{Grid, GridSpec, Layout};
+use super::grid::{CellMarker, Grid, GridSpec, Layout};
 use super::{MotionConfig, MotionError};
 use crate::geometry::Camera;
 
@@ -195,13 +195,11 @@ pub fn obstacle_cells(
     layout: Layout,
 ) -> Grid<bool> {
     let (low_m, high_m) = (config.obstacle_min_height_m, config.obstacle_max_height_m);
-    let cols = spec.cols();
-    let mut cells = vec![false; spec.len()];
-    // Most points fail the cheap tests and never reach the cell computation.
+    let (mut marker, mut cells) = (CellMarker::new(), vec![false; spec.len()]);
     for p in points_vehicle {
-        if (p.z >= low_m) & (p.z <= high_m) & spec.contains(p.x, p.y) {
-            let (row, col) = spec.clamped_cell(p.x, p.y);
-            cells[row * cols + col] = true;
+        // The height first: half of a scan is ground, in long runs, so this branch predicts well.
+        if (p.z >= low_m) & (p.z <= high_m) && spec.contains(p.x, p.y) {
+            marker.mark(spec, &mut cells, spec.scaled(p.x, p.y));
         }
     }
     Grid::from_row_major(*spec, layout, cells)

@@ -79,6 +79,7 @@ impl GridSpec {
     }
 
     /// Whether the ground point (x, y) lies on the grid (false for NaN).
+    #[inline]
     pub fn contains(&self, x_m: f64, y_m: f64) -> bool {
         // Non-short-circuit `&`, so callers testing many points stay free of branches.
         (x_m >= self.x_min_m) & (x_m < self.x_max_m) & (y_m >= self.y_min_m) & (y_m < self.y_max_m)
@@ -96,11 +97,13 @@ impl GridSpec {
     }
 
     /// (x, y) in cells from the grid's corner: the cell is the integer part of each.
+    #[inline]
     pub(super) fn scaled(&self, x_m: f64, y_m: f64) -> (f64, f64) {
         ((x_m - self.x_min_m) * self.cells_per_m, (y_m - self.y_min_m) * self.cells_per_m)
     }
 
     /// [`GridSpec::clamped_cell`] of a point already [`GridSpec::scaled`].
+    #[inline]
     pub(super) fn clamped_cell_of_scaled(&self, (row, col): (f64, f64)) -> (usize, usize) {
         // Float-to-int casts saturate (NaN → 0), and the clamp covers rounding at the far edge.
         // Through i32: x86 converts f64 to i32 in one instruction, to usize in several.
@@ -129,6 +132,38 @@ impl GridSpec {
     /// Whether the grid has no cells (never, for a spec built from a valid config).
     pub fn is_empty(&self) -> bool {
         self.len() == 0
+    }
+}
+
+/// Marks the cells of points given [`GridSpec::scaled`], remembering the last cell marked:
+/// a scan's neighbouring returns mostly fall in one cell, and then the scaled point lies in
+/// [row, row + 1) × [col, col + 1), whose integer parts are that cell, so nothing needs
+/// converting or storing. The cells are exactly those of [`GridSpec::clamped_cell`].
+///
+/// The marked cells live in the caller's row-major `Vec<bool>`, the last cell in two locals
+/// (a struct holding both made the bench's obstacle step 25 µs against 18 µs: the stores to
+/// the cells kept the last cell out of registers).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct CellMarker {
+    /// The last cell marked, as (row, col); (−1, −1) before the first.
+    last: (f64, f64),
+}
+
+impl CellMarker {
+    pub(super) fn new() -> Self {
+        Self { last: (-1.0, -1.0) }
+    }
+
+    /// Marks the cell of `scaled` in `cells` (row-major over `spec`).
+    #[inline]
+    pub(super) fn mark(&mut self, spec: &GridSpec, cells: &mut [bool], scaled: (f64, f64)) {
+        let (row, col) = self.last;
+        if (scaled.0 >= row) & (scaled.0 < row + 1.0) & (scaled.1 >= col) & (scaled.1 < col + 1.0) {
+            return;
+        }
+        let (row, col) = spec.clamped_cell_of_scaled(scaled);
+        cells[row * spec.cols + col] = true;
+        self.last = (row as f64, col as f64);
     }
 }
 
@@ -283,6 +318,33 @@ mod tests {
         assert_eq!(s.cell_of(30.0, 0.0), None);
         assert_eq!(s.cell_of(f64::NAN, 0.0), None);
         assert_eq!(s.cell_centre(20, 30), Point2::new(10.25, 0.25));
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn the_marker_marks_exactly_the_clamped_cells(
+            points in proptest::collection::vec(
+                (proptest::sample::select(vec![0.0, 0.5, 1.0, 7.25, 29.5, 29.999_999_999_999_996, 30.0]), -0.6f64..0.6,
+                 proptest::sample::select(vec![-15.0, -14.5, -0.5, 0.0, 0.25, 14.5, 14.999_999_999_999_998]), -0.6f64..0.6),
+                0..60,
+            ),
+            jitter in proptest::bool::ANY,
+        ) {
+            // Points on cell edges and the grid's far edges, in runs (repeated) and not.
+            let s = spec();
+            let mut marker = CellMarker::new();
+            let mut marked = vec![false; s.len()];
+            let mut expected = vec![false; s.len()];
+            for &(x, dx, y, dy) in &points {
+                let (x, y) = if jitter { (x + dx, y + dy) } else { (x, y) };
+                for _ in 0..2 {
+                    let (row, col) = s.clamped_cell(x, y);
+                    expected[row * s.cols() + col] = true;
+                    marker.mark(&s, &mut marked, s.scaled(x, y));
+                }
+            }
+            proptest::prop_assert_eq!(marked, expected);
+        }
     }
 
     #[test]

@@ -12,7 +12,7 @@
 
 use super::MotionConfig;
 use super::cells::obstacle_cells;
-use super::grid::{Grid, GridSpec, Layout};
+use super::grid::{CellMarker, Grid, GridSpec, Layout};
 use crate::drive::LaserScan;
 use crate::geometry::Laser;
 
@@ -108,10 +108,7 @@ impl LaserProjector {
         // As `LaserScan::points_vehicle`: the rays both the scan and the laser have.
         let rows = (*beams).min(self.laser.beam_elevations_rad().len());
         let cols = (*bins).min(laser_bins);
-        let mut cells = vec![false; self.spec.len()];
-        let grid_cols = self.spec.cols();
-        // The cell of the last obstacle, as the scaled coordinates of its corner.
-        let mut last = (-1.0, -1.0);
+        let (mut marker, mut cells) = (CellMarker::new(), vec![false; self.spec.len()]);
         for (beam, span) in self.spans.iter().enumerate().take(rows) {
             let span = span.start..span.end.min(cols);
             let Some(ranges) = range_mm.get(beam * bins + span.start..beam * bins + span.end) else {
@@ -121,22 +118,11 @@ impl LaserProjector {
             for ((&mm, interval), &[dx, dy]) in
                 ranges.iter().zip(&self.intervals[rays.clone()]).zip(&self.directions_xy[rays])
             {
-                // Obstacles come in long runs of neighbouring rays, so both branches predict
-                // well, and a run's returns mostly fall in the cell of the one before: then
-                // the scaled point lies in [row, row + 1) × [col, col + 1), whose integer
-                // parts are that cell, and nothing needs converting or storing.
+                // Obstacles come in long runs of neighbouring rays, so this branch predicts well.
                 if (interval.lo <= mm) & (mm <= interval.hi) {
                     let r = f64::from(mm) * 1e-3;
                     let scaled = self.spec.scaled(self.origin_xy[0] + dx * r, self.origin_xy[1] + dy * r);
-                    let same = (scaled.0 >= last.0)
-                        & (scaled.0 < last.0 + 1.0)
-                        & (scaled.1 >= last.1)
-                        & (scaled.1 < last.1 + 1.0);
-                    if !same {
-                        let (row, col) = self.spec.clamped_cell_of_scaled(scaled);
-                        cells[row * grid_cols + col] = true;
-                        last = (row as f64, col as f64);
-                    }
+                    marker.mark(&self.spec, &mut cells, scaled);
                 }
             }
         }
