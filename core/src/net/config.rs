@@ -117,9 +117,20 @@ impl NetConfig {
     /// The shipped demo weights' configuration: trains on two CPU cores and runs live. The input
     /// keeps the paper's 128 rows (a turn 10–25 m ahead spans ~20 → 8 rows; at 64 rows ~10 → 4,
     /// see ARCHITECTURE.md); width 16 → widths 16…128; a 3×3 ConvLSTM, which on the 1×2
-    /// bottleneck reaches exactly the taps a 5×5 one does, at 36 % of its weights.
+    /// bottleneck reaches exactly the taps a 5×5 one does, at 36 % of its weights. Dropout only
+    /// in the decoder's first three blocks, none in the encoder: the route can only reach the
+    /// output through the deep blocks, and at 128 channels the paper's 50 % dropout there
+    /// held training back (same data and batches: L1 0.059 against 0.043 after two epochs,
+    /// branch-following 54.2 % against 56.7 %; ARCHITECTURE.md).
     pub fn demo() -> Self {
-        Self { base_width: 16, max_width: 128, lstm_hidden: 128, lstm_kernel: 3, ..Self::paper() }
+        Self {
+            base_width: 16,
+            max_width: 128,
+            encoder_dropout_from: 8,
+            lstm_hidden: 128,
+            lstm_kernel: 3,
+            ..Self::paper()
+        }
     }
 
     /// A preset by name (`paper` or `demo`).
