@@ -145,13 +145,13 @@ impl GridSpec {
 /// the cells kept the last cell out of registers).
 #[derive(Debug, Clone, Copy)]
 pub(super) struct CellMarker {
-    /// The last cell marked, as (row, col); (−1, −1) before the first.
+    /// The last cell marked, as (row, col); NaN before the first (no point is in its cell).
     last: (f64, f64),
 }
 
 impl CellMarker {
     pub(super) fn new() -> Self {
-        Self { last: (-1.0, -1.0) }
+        Self { last: (f64::NAN, f64::NAN) }
     }
 
     /// Marks the cell of `scaled` in `cells` (row-major over `spec`).
