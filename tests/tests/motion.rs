@@ -7,8 +7,8 @@ use deepgoal_core::geometry::{Camera, Pose2, forward_camera_rotation};
 use deepgoal_core::label::{Class, IntentionStrip, LabelConfig, intention_mask, label_frame};
 use deepgoal_core::motion::delay::{DelayedFrame, evaluate_delay};
 use deepgoal_core::motion::{
-    CurveSet, GridSpec, GroundProjector, Layout, MotionConfig, MotionError, MotionPlanner, Resolution, ScoreMap,
-    arc_point, human_curvature, obstacle_cells, speed_mps,
+    CurveSet, GridSpec, GroundProjector, LaserProjector, Layout, MotionConfig, MotionError, MotionPlanner, Resolution,
+    ScoreMap, arc_point, human_curvature, obstacle_cells, speed_mps,
 };
 use image::GrayImage;
 use nalgebra::{Isometry3, Point3, Translation3};
@@ -117,6 +117,34 @@ fn the_plan_does_not_depend_on_the_grid_layout() {
     assert_eq!(rows, cols);
     assert_eq!(command_rows, command_cols);
     assert_eq!(candidates_rows, candidates_cols);
+}
+
+#[test]
+fn the_laser_table_gives_the_cells_of_each_scans_points_on_the_demo_drive() {
+    let drive = demo();
+    let planner = planner(23);
+    let (spec, config) = (planner.spec(), planner.config());
+    let lasers = LaserProjector::new(drive.laser(), spec, config);
+    let mut obstacle_cells_seen = 0;
+    for t in (0..drive.len()).step_by(15) {
+        let Some(scan) = drive.laser_scan(t).unwrap() else { continue };
+        // The definition, point by point: a return between the heights, on the grid.
+        let mut expected = vec![false; spec.len()];
+        for p in scan.points_vehicle(drive.laser()) {
+            let height = (config.obstacle_min_height_m..=config.obstacle_max_height_m).contains(&p.z);
+            if let Some((row, col)) = spec.cell_of(p.x, p.y).filter(|_| height) {
+                expected[row * spec.cols() + col] = true;
+            }
+        }
+        let cells = lasers.obstacle_cells(&scan, Layout::RowMajor);
+        assert_eq!(cells.values(), &expected[..], "frame {t}");
+        obstacle_cells_seen += cells.count();
+    }
+    assert!(obstacle_cells_seen > 500, "{obstacle_cells_seen} obstacle cells over the frames tried");
+    let mask = label_frame(&drive, 60, &LabelConfig::default()).unwrap().map.mask(Class::Intention);
+    let scan = drive.laser_scan(60).unwrap().unwrap();
+    let from_points = planner.plan(&mask, &scan.points_vehicle(drive.laser())).unwrap();
+    assert_eq!(planner.plan_scan(&mask, Some(&scan), &lasers).unwrap(), from_points);
 }
 
 #[test]
