@@ -35,6 +35,40 @@ pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut File) -> io::Resul
     result
 }
 
+/// Removes the temporary files [`write_atomic`] leaves in `dir` when its process is killed
+/// mid-write: `.NAME.PID.tmp` of a PID that no longer runs. Returns how many went. Where the
+/// platform cannot tell whether a process runs (no `/proc`), nothing is removed; neither is
+/// a temporary file of a running process (a writer beside this one).
+pub fn remove_stale_temps(dir: &Path) -> io::Result<usize> {
+    let proc = Path::new("/proc");
+    if !proc.join("self").exists() {
+        return Ok(0);
+    }
+    let mut removed = 0;
+    for entry in fs::read_dir(dir)? {
+        let entry = entry?;
+        let Some(pid) = temp_pid(&entry.file_name().to_string_lossy()) else { continue };
+        if pid == std::process::id() || proc.join(pid.to_string()).exists() {
+            continue;
+        }
+        match fs::remove_file(entry.path()) {
+            Ok(()) => removed += 1,
+            Err(e) if e.kind() == io::ErrorKind::NotFound => {}
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(removed)
+}
+
+/// The writer's PID in a temporary file name of [`write_atomic_with`] (`.NAME.PID.tmp`).
+fn temp_pid(file_name: &str) -> Option<u32> {
+    let (name, pid) = file_name.strip_prefix('.')?.strip_suffix(".tmp")?.rsplit_once('.')?;
+    if name.is_empty() || !pid.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    pid.parse().ok()
+}
+
 /// Flushes a folder's entries (the rename) to disk where the platform allows it.
 pub fn sync_dir(dir: &Path) -> io::Result<()> {
     #[cfg(unix)]
@@ -60,6 +94,33 @@ mod tests {
         write_atomic(&path, b"new content").unwrap();
         assert_eq!(fs::read(&path).unwrap(), b"new content");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn stale_temporaries_of_dead_writers_go_and_the_others_stay() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut child = std::process::Command::new("true").spawn().unwrap();
+        let dead = child.id();
+        child.wait().unwrap();
+        let names = [
+            format!(".label.png.{dead}.tmp"),
+            format!(".label.png.{}.tmp", std::process::id()),
+            ".label.png.1.tmp".to_string(), // PID 1 always runs
+            ".label.png.x1.tmp".to_string(),
+            format!(".{dead}.tmp"),
+            "label.png".to_string(),
+        ];
+        for name in &names {
+            fs::write(dir.path().join(name), b"x").unwrap();
+        }
+        assert_eq!(remove_stale_temps(dir.path()).unwrap(), 1);
+        let mut left: Vec<String> =
+            fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+        left.sort();
+        let mut expected: Vec<String> = names[1..].to_vec();
+        expected.sort();
+        assert_eq!(left, expected);
+        assert!(remove_stale_temps(&dir.path().join("missing")).is_err(), "a missing folder is an error");
     }
 
     #[test]

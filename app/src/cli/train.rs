@@ -101,6 +101,8 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let checkpoint_path = args.out.join(CHECKPOINT);
     let (mut trainer, mut steps) = if args.resume {
+        // A run killed while writing its checkpoint or logs leaves their temporary files.
+        let _ = deepgoal_core::fsio::remove_stale_temps(&args.out);
         let checkpoint = Weights::read(&checkpoint_path).context("--resume needs the run's checkpoint")?;
         let mut trainer = Trainer::resume(&checkpoint)?;
         if let Some(epochs) = args.epochs {

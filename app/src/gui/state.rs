@@ -440,6 +440,8 @@ impl Session {
             self.on_disk.insert(frame, map.clone());
             self.corrected.insert(frame);
         }
+        // What an earlier save killed mid-write left behind; the labels are saved either way.
+        let _ = deepgoal_core::fsio::remove_stale_temps(&dir.join("labels"));
         self.clear_recovery()?;
         Ok(dirty.len())
     }
@@ -628,9 +630,14 @@ mod tests {
         let mut s = State::new(Settings::default(), Session::new(drive, Some(dir.path().to_path_buf())));
         s.apply(Command::Seek(12)).unwrap();
         s.apply(stroke()).unwrap();
+        // A save killed mid-write by a process that is gone (PID beyond the kernel's maximum).
+        std::fs::create_dir_all(dir.path().join("labels")).unwrap();
+        let stale = dir.path().join("labels/.000012.png.4194305.tmp");
+        std::fs::write(&stale, b"half a png").unwrap();
         s.apply(Command::Save).unwrap();
         assert!(s.session.dirty_frames().is_empty(), "{}", s.status);
         assert!(dir.path().join("labels/000012.png").is_file());
+        assert!(!stale.exists(), "the dead writer's temporary file is swept up by the save");
         let table = std::fs::read_to_string(dir.path().join("labels/provenance.csv")).unwrap();
         assert!(table.lines().any(|l| l.starts_with("12,corrected,")), "{table}");
         assert!(s.session.corrected_frames().contains(&12));
