@@ -200,6 +200,9 @@ pub struct Conv2d {
     pad_w: usize,
     weight: Vec<f32>,
     bias: Option<Vec<f32>>,
+    /// For the U-Net's `k4, s2, p1` convolutions: the weights as `[out, (in, dy, dx, ry, rx)]`,
+    /// the polyphase form's gemm (see [`Conv2d::forward_polyphase`]).
+    polyphase: Option<Vec<f32>>,
 }
 
 impl Conv2d {
@@ -208,7 +211,35 @@ impl Conv2d {
         let [out_channels, in_channels, kernel_h, kernel_w] = shape;
         assert_eq!(weight.len(), shape.iter().product::<usize>(), "conv weight length");
         assert!(bias.as_ref().is_none_or(|b| b.len() == out_channels), "conv bias length");
-        Self { out_channels, in_channels, kernel_h, kernel_w, stride, pad_h: pad[0], pad_w: pad[1], weight, bias }
+        let polyphase = (kernel_h == 4 && kernel_w == 4 && stride == 2 && pad == [1, 1]).then(|| {
+            // Column (c, tap (dy, dx), ry, rx) ← kernel element (2·dy + ry, 2·dx + rx).
+            let mut m = Vec::with_capacity(weight.len());
+            for oc in 0..out_channels {
+                for ic in 0..in_channels {
+                    for tap in 0..4 {
+                        let (dy, dx) = (tap / 2, tap % 2);
+                        for ry in 0..2 {
+                            for rx in 0..2 {
+                                m.push(weight[((oc * in_channels + ic) * 4 + 2 * dy + ry) * 4 + 2 * dx + rx]);
+                            }
+                        }
+                    }
+                }
+            }
+            m
+        });
+        Self {
+            out_channels,
+            in_channels,
+            kernel_h,
+            kernel_w,
+            stride,
+            pad_h: pad[0],
+            pad_w: pad[1],
+            weight,
+            bias,
+            polyphase,
+        }
     }
 
     /// The same convolution restricted to kernel rows `row0..row0 + rows` and columns
@@ -231,6 +262,7 @@ impl Conv2d {
             pad_h: self.pad_h - row0,
             pad_w: self.pad_w - col0,
             weight,
+            polyphase: None,
             ..self.clone()
         }
     }
@@ -248,6 +280,74 @@ impl Conv2d {
     /// The convolution of `x`.
     pub fn forward(&self, x: &Tensor) -> Tensor {
         assert_eq!(x.channels, self.in_channels, "conv input channels");
+        let mut out = match &self.polyphase {
+            Some(taps) if x.height.is_multiple_of(2) && x.width.is_multiple_of(2) => self.forward_polyphase(x, taps),
+            _ => self.forward_im2col(x),
+        };
+        if let Some(bias) = &self.bias {
+            let n = out.plane_len();
+            for (plane, b) in out.data.chunks_exact_mut(n).zip(bias) {
+                plane.iter_mut().for_each(|v| *v += b);
+            }
+        }
+        out
+    }
+
+    /// `k4, s2, p1` on an even-sized input. The zero-padded input split by row and column
+    /// parity, `q[(c, ry, rx)][a][b] = padded[c][2a + ry][2b + rx]` (`a ≤ H/2`, `b ≤ W/2`), turns
+    /// the convolution into a stride-1 2×2 one on 4·C planes: `out[oy][ox] = Σ_{dy, dx} W_(dy,dx)
+    /// · q[·][oy + dy][ox + dx]`. With the planes flat and one column wider than the output, a
+    /// tap's shift is one offset `dy·(W/2 + 1) + dx` into every plane, so the gemm's columns are
+    /// built by 16·C contiguous copies (im2col's strided gather happens once, in the split); the
+    /// extra column is computed and dropped.
+    fn forward_polyphase(&self, x: &Tensor, taps: &[f32]) -> Tensor {
+        let (h, w) = (x.height, x.width);
+        let (out_h, out_w) = (h / 2, w / 2);
+        let (grid_h, grid_w) = (out_h + 1, out_w + 1);
+        // One spare value per plane: the dropped column's last tap reads one past the grid.
+        let plane_len = grid_h * grid_w + 1;
+        let n = out_h * grid_w;
+        let mut q = vec![0.0f32; 4 * x.channels * plane_len];
+        let mut cols = vec![0.0f32; 16 * x.channels * n];
+        let lower = |((c, planes), cols): ((usize, &mut [f32]), &mut [f32])| {
+            let src = x.plane(c);
+            for (phase, dst) in planes.chunks_exact_mut(plane_len).enumerate() {
+                let (ry, rx) = (phase / 2, phase % 2);
+                // Grid row a holds input row 2a + ry − 1, grid column b input column 2b + rx − 1.
+                for a in (1 - ry)..(out_h + 1 - ry) {
+                    let row = &src[(2 * a + ry - 1) * w..][..w];
+                    let dst = &mut dst[a * grid_w + 1 - rx..][..out_w];
+                    for (b, d) in dst.iter_mut().enumerate() {
+                        *d = row[2 * b + 1 - rx];
+                    }
+                }
+            }
+            // Rows (tap, c, ry, rx) of the gemm's right-hand side, this channel's 16.
+            for (row, dst) in cols.chunks_exact_mut(n).enumerate() {
+                let (tap, phase) = (row / 4, row % 4);
+                let offset = (tap / 2) * grid_w + tap % 2;
+                dst.copy_from_slice(&planes[phase * plane_len + offset..][..n]);
+            }
+        };
+        #[cfg(feature = "parallel")]
+        {
+            use rayon::prelude::*;
+            q.par_chunks_exact_mut(4 * plane_len).enumerate().zip(cols.par_chunks_exact_mut(16 * n)).for_each(lower);
+        }
+        #[cfg(not(feature = "parallel"))]
+        q.chunks_exact_mut(4 * plane_len).enumerate().zip(cols.chunks_exact_mut(16 * n)).for_each(lower);
+
+        let mut grid = vec![0.0f32; self.out_channels * n];
+        matmul(self.out_channels, n, 16 * x.channels, taps, &cols, &mut grid);
+        let mut out = Tensor::zeros(self.out_channels, out_h, out_w);
+        for (dst, src) in out.data.chunks_exact_mut(out_w).zip(grid.chunks_exact(grid_w)) {
+            dst.copy_from_slice(&src[..out_w]);
+        }
+        out
+    }
+
+    /// Any convolution, lowered by im2col to one gemm.
+    fn forward_im2col(&self, x: &Tensor) -> Tensor {
         let (out_h, out_w) = self.output_size(x.height, x.width);
         let offsets = |k: usize, pad: usize| (0..k).map(|t| t as isize - pad as isize).collect::<Vec<_>>();
         let cols = im2col(
@@ -261,12 +361,6 @@ impl Conv2d {
         let mut out = Tensor::zeros(self.out_channels, out_h, out_w);
         let k = self.in_channels * self.kernel_h * self.kernel_w;
         matmul(self.out_channels, out_h * out_w, k, &self.weight, &cols, &mut out.data);
-        if let Some(bias) = &self.bias {
-            let n = out.plane_len();
-            for (plane, b) in out.data.chunks_exact_mut(n).zip(bias) {
-                plane.iter_mut().for_each(|v| *v += b);
-            }
-        }
         out
     }
 }
@@ -342,12 +436,14 @@ impl ConvTranspose2d {
 }
 
 /// The generator's output layer: `Upsample(×2, nearest) → ZeroPad(1, 0, 1, 0) → Conv2d(c → 1,
-/// k4, p1) + bias`, before tanh. Computed as one gemm of the 16 taps' channel sums on the
-/// low-resolution input, then a gather: the upsampled image repeats each input pixel 2×2.
+/// k4, p1) + bias`, before tanh. The upsampled image repeats each input pixel 2×2, so output
+/// pixel `(2a + py, 2b + px)` sums a 2×2, 2×3, 3×2 or 3×3 neighbourhood of input pixels with
+/// kernel taps added together; one gemm gives the channel sums of those 25 combined taps on the
+/// low-resolution input, then each output phase adds its shifted planes.
 #[derive(Debug, Clone)]
 pub struct UpsampleConvOut {
     in_channels: usize,
-    /// `[16 taps, in]`.
+    /// `[25 combined taps, in]`, in the order of [`Self::combined_taps`].
     taps: Vec<f32>,
     bias: f32,
 }
@@ -356,39 +452,71 @@ impl UpsampleConvOut {
     /// From PyTorch-layout weights `[1, in, 4, 4]` and the bias.
     pub fn new(in_channels: usize, weight: &[f32], bias: f32) -> Self {
         assert_eq!(weight.len(), in_channels * 16, "output conv weight length");
-        let mut taps = vec![0.0; 16 * in_channels];
-        for ic in 0..in_channels {
-            for t in 0..16 {
-                taps[t * in_channels + ic] = weight[ic * 16 + t];
+        let combined = Self::combined_taps();
+        let mut taps = vec![0.0; combined.len() * in_channels];
+        for (row, &(py, px, dy, dx)) in combined.iter().enumerate() {
+            for ky in (0..4).filter(|&ky| Self::shift(py, ky) == dy) {
+                for kx in (0..4).filter(|&kx| Self::shift(px, kx) == dx) {
+                    for ic in 0..in_channels {
+                        taps[row * in_channels + ic] += weight[ic * 16 + ky * 4 + kx];
+                    }
+                }
             }
         }
         Self { in_channels, taps, bias }
+    }
+
+    /// The input row (column) offset kernel row `k` reads for output parity `p`: output row
+    /// `2a + p` reads upsampled row `2a + p + k − 2` (two rows of padding above), input row
+    /// `a + ⌊(p + k − 2) / 2⌋`.
+    fn shift(p: usize, k: usize) -> isize {
+        (p + k) as isize / 2 - 1
+    }
+
+    /// `(py, px, dy, dx)`: every output phase and the input offsets its taps reach.
+    fn combined_taps() -> Vec<(usize, usize, isize, isize)> {
+        let offsets = |p: usize| if p == 0 { -1..=0 } else { -1..=1 };
+        let mut out = Vec::with_capacity(25);
+        for py in 0..2 {
+            for px in 0..2 {
+                for dy in offsets(py) {
+                    for dx in offsets(px) {
+                        out.push((py, px, dy, dx));
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// One channel at twice the input size.
     pub fn forward(&self, x: &Tensor) -> Tensor {
         assert_eq!(x.channels, self.in_channels, "output conv input channels");
         let (h, w) = (x.height, x.width);
-        let mut sums = vec![0.0f32; 16 * h * w];
-        matmul(16, h * w, self.in_channels, &self.taps, &x.data, &mut sums);
+        let combined = Self::combined_taps();
+        let mut sums = vec![0.0f32; combined.len() * h * w];
+        matmul(combined.len(), h * w, self.in_channels, &self.taps, &x.data, &mut sums);
+        // Each phase on its own low-resolution plane: `phase[a][b] += sums[a + dy][b + dx]`.
+        let mut phases = vec![self.bias; 4 * h * w];
+        for (&(py, px, dy, dx), plane) in combined.iter().zip(sums.chunks_exact(h * w)) {
+            let phase = &mut phases[(2 * py + px) * h * w..][..h * w];
+            let rows = (-dy).max(0) as usize..(h as isize - dy.max(0)) as usize;
+            let cols = (-dx).max(0) as usize..(w as isize - dx.max(0)) as usize;
+            for a in rows {
+                let src = &plane[(a as isize + dy) as usize * w..][..w];
+                let dst = &mut phase[a * w..][..w];
+                let src = &src[(cols.start as isize + dx) as usize..][..cols.len()];
+                dst[cols.clone()].iter_mut().zip(src).for_each(|(d, s)| *d += s);
+            }
+        }
         let (out_h, out_w) = (2 * h, 2 * w);
-        let mut out = Tensor::from_data(1, out_h, out_w, vec![self.bias; out_h * out_w]);
-        // Total padding before the conv: 1 (ZeroPad) + 1 (conv) on top/left, 0 + 1 bottom/right.
-        for ky in 0..4 {
-            for kx in 0..4 {
-                let plane = &sums[(ky * 4 + kx) * h * w..][..h * w];
-                for oy in 0..out_h {
-                    let uy = oy as isize + ky as isize - 2;
-                    if uy < 0 || uy >= out_h as isize {
-                        continue;
-                    }
-                    let src = &plane[(uy as usize / 2) * w..][..w];
-                    let row = &mut out.data[oy * out_w..][..out_w];
-                    let lo = 2usize.saturating_sub(kx);
-                    let hi = (out_w + 2 - kx).min(out_w);
-                    for (ox, v) in row.iter_mut().enumerate().take(hi).skip(lo) {
-                        *v += src[(ox + kx - 2) / 2];
-                    }
+        let mut out = Tensor::zeros(1, out_h, out_w);
+        for (p, phase) in phases.chunks_exact(h * w).enumerate() {
+            let (py, px) = (p / 2, p % 2);
+            for (a, src) in phase.chunks_exact(w).enumerate() {
+                let row = &mut out.data[(2 * a + py) * out_w..][..out_w];
+                for (d, v) in row[px..].iter_mut().step_by(2).zip(src) {
+                    *d = *v;
                 }
             }
         }
@@ -475,9 +603,16 @@ mod tests {
     #[test]
     fn gemm_convolution_matches_the_definition_for_strided_and_same_padding() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
-        for (shape, stride, pad, h, w) in
-            [([5, 3, 4, 4], 2, 1, 8, 12), ([4, 2, 3, 3], 1, 1, 5, 7), ([3, 2, 5, 5], 2, 0, 13, 11)]
-        {
+        // k4 s2 p1 on even sizes takes the polyphase path (down to the 1×2 bottleneck's 2×4 input
+        // and a 1×1 output), on odd sizes im2col; the others im2col.
+        for (shape, stride, pad, h, w) in [
+            ([5, 3, 4, 4], 2, 1, 8, 12),
+            ([6, 7, 4, 4], 2, 1, 2, 4),
+            ([2, 3, 4, 4], 2, 1, 2, 2),
+            ([3, 2, 4, 4], 2, 1, 7, 9),
+            ([4, 2, 3, 3], 1, 1, 5, 7),
+            ([3, 2, 5, 5], 2, 0, 13, 11),
+        ] {
             let x = Tensor::from_data(shape[1], h, w, random(&mut rng, shape[1] * h * w));
             let weight = random(&mut rng, shape.iter().product());
             let conv = Conv2d::new(shape, weight.clone(), None, stride, [pad, pad]);
@@ -534,9 +669,14 @@ mod tests {
     #[test]
     fn output_layer_matches_upsample_pad_then_convolve() {
         let mut rng = ChaCha8Rng::seed_from_u64(4);
-        let (ic, h, w) = (3, 4, 6);
-        let x = Tensor::from_data(ic, h, w, random(&mut rng, ic * h * w));
-        let weight = random(&mut rng, ic * 16);
+        for (ic, h, w) in [(3, 4, 6), (2, 1, 2), (5, 3, 1)] {
+            output_layer_case(&mut rng, ic, h, w);
+        }
+    }
+
+    fn output_layer_case(rng: &mut ChaCha8Rng, ic: usize, h: usize, w: usize) {
+        let x = Tensor::from_data(ic, h, w, random(rng, ic * h * w));
+        let weight = random(rng, ic * 16);
         // Upsample ×2 and zero-pad one row on top and one column on the left, then conv k4 p1.
         let mut padded = Tensor::zeros(ic, 2 * h + 1, 2 * w + 1);
         for c in 0..ic {
