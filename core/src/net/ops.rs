@@ -68,16 +68,27 @@ impl Tensor {
     }
 
     /// Instance normalisation without affine parameters (PyTorch `InstanceNorm2d`, eps 1e-5):
-    /// each channel to zero mean and unit (biased) variance over its plane.
+    /// each channel to zero mean and unit (biased) variance over its plane, channels in parallel
+    /// when the tensor is large.
     pub fn instance_norm(&mut self) {
         let n = self.plane_len();
-        for plane in self.data.chunks_exact_mut(n) {
+        if n == 0 {
+            return;
+        }
+        let normalise = |plane: &mut [f32]| {
             let mean = plane.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
             let var = plane.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n as f64;
             let scale = (1.0 / (var + 1e-5).sqrt()) as f32;
             let mean = mean as f32;
             plane.iter_mut().for_each(|v| *v = (*v - mean) * scale);
+        };
+        #[cfg(feature = "parallel")]
+        if self.data.len() >= 1 << 15 {
+            use rayon::prelude::*;
+            self.data.par_chunks_exact_mut(n).for_each(normalise);
+            return;
         }
+        self.data.chunks_exact_mut(n).for_each(normalise);
     }
 
     /// Inverted dropout (zero with probability `p`, scale the rest by 1 / (1 − p)), as the
