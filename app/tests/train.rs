@@ -95,6 +95,10 @@ fn every_model_trains_resumes_repeats_and_predicts() {
     assert_ne!(get(&lstm, "g.dec.0.weight"), get(&resumed, "g.dec.0.weight"), "decoder trained");
     assert!(lstm.has("g.lstm.weight"));
 
+    // Mirrored batches: same seed and data, other weights.
+    fx.train("basic", "mirrored", &["--epochs", "1", "--mirror"]);
+    assert!(!same_tensors(&first, &weights(&fx.path("mirrored"))), "--mirror changes what is learned");
+
     fx.train("pix2pix", "p2p", &["--epochs", "1"]);
     assert_eq!(weights(&fx.path("p2p")).kind, ModelKind::Pix2pix);
     fx.train("e2e", "e2e", &["--epochs", "1"]);
@@ -142,6 +146,31 @@ fn training_refuses_bad_runs_with_the_reason() {
     assert!(err.contains("--resume"), "{err}");
     let err = fails(&["train", "--model", "basic", "--dataset", &fx.path("drives"), "--out", &fx.path("x")]);
     assert!(err.contains("dataset.toml"), "{err}");
+    let err = fails(&["train", "--model", "e2e", "--mirror", "--dataset", &fx.path("ds"), "--out", &fx.path("m")]);
+    assert!(err.contains("mirror"), "{err}");
+}
+
+#[test]
+fn mirroring_flips_input_and_target_of_the_same_samples_and_only_along_the_width() {
+    use deepgoal_core::net::torch::train::mirror_half;
+    tch::manual_seed(3);
+    // Sample b's values encode (b, t, c, y, x); its target the same (b, x).
+    let (b, t, c, h, w) = (16i64, 2, 6, 3, 5);
+    let input = tch::Tensor::arange(b * t * c * h * w, (tch::Kind::Float, tch::Device::Cpu)).view([b, t, c, h, w]);
+    let target = tch::Tensor::arange(b * t * h * w, (tch::Kind::Float, tch::Device::Cpu)).view([b, t, 1, h, w]);
+    let (mi, mt) = mirror_half(&input, &target);
+    let mut flipped = 0;
+    for s in 0..b {
+        let same = |a: &tch::Tensor, b: &tch::Tensor| a.equal(b);
+        let (i, ti, m, tm) = (input.get(s), target.get(s), mi.get(s), mt.get(s));
+        if same(&m, &i) {
+            assert!(same(&tm, &ti), "sample {s}: input kept, so its target is kept");
+        } else {
+            assert!(same(&m, &i.flip([3])) && same(&tm, &ti.flip([3])), "sample {s}: both mirrored along x only");
+            flipped += 1;
+        }
+    }
+    assert!((3..=13).contains(&flipped), "about half of 16 mirrored, got {flipped}");
 }
 
 #[test]

@@ -66,6 +66,9 @@ pub struct TrainArgs {
     /// libtorch threads.
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Mirror a random half of every batch left ↔ right (camera, route and target together).
+    #[arg(long)]
+    pub mirror: bool,
 }
 
 const CHECKPOINT: &str = "checkpoint.safetensors";
@@ -89,6 +92,7 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
     c.seed = args.seed.unwrap_or(c.seed);
     c.threads = args.threads.unwrap_or(c.threads);
     c.max_batches_per_epoch = args.max_batches.or(c.max_batches_per_epoch);
+    c.mirror = args.mirror;
     c.gan_loss = match args.gan_loss.as_deref() {
         None | Some("least-squares") => GanLoss::LeastSquares,
         Some("vanilla") => GanLoss::Vanilla,

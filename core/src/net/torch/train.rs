@@ -51,6 +51,11 @@ pub struct TrainConfig {
     pub max_batches_per_epoch: Option<usize>,
     /// libtorch threads.
     pub threads: usize,
+    /// Mirror a random half of each batch left ↔ right (camera, route image and target
+    /// together): every junction is also seen with its turns swapped, so the turn can only come
+    /// from the route, not from remembering the place. GANs only (e2e would need ω negated).
+    #[serde(default)]
+    pub mirror: bool,
 }
 
 impl TrainConfig {
@@ -72,12 +77,18 @@ impl TrainConfig {
             seed: 1,
             max_batches_per_epoch: None,
             threads: 2,
+            mirror: false,
         }
     }
 
     fn validate(&self) -> Result<(), NetError> {
         if self.batch_size == 0 || self.epochs == 0 || self.threads == 0 || self.lr <= 0.0 || self.lambda_l1 < 0.0 {
             return Err(NetError::Config(format!("train config: {self:?} has a zero or negative value")));
+        }
+        if self.mirror && self.model == ModelKind::E2e {
+            return Err(NetError::Config(
+                "mirror: only for the generators (e2e's ω would need its sign flipped)".into(),
+            ));
         }
         Ok(())
     }
@@ -287,6 +298,7 @@ impl Trainer {
                     camera
                 };
                 let real = batch_planes(data, batch, sequential, Plane::Target);
+                let (input, real) = if self.config.mirror { mirror_half(&input, &real) } else { (input, real) };
                 gan_step(
                     generator,
                     critic,
@@ -364,6 +376,14 @@ pub fn batch_planes(data: &TrainingSet, batch: &[&Sample], sequential: bool, pla
         }
     }
     Tensor::from_slice(&values).view([batch.len() as i64, t, channels, h, w])
+}
+
+/// `input` and `target` (`[b, t, c, H, W]`) with the same random half of the samples (each with
+/// probability ½, from libtorch's generator, seeded per batch) mirrored left ↔ right.
+pub fn mirror_half(input: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
+    let flip = Tensor::rand([input.size()[0], 1, 1, 1, 1], (Kind::Float, Device::Cpu)).lt(0.5);
+    let mirrored = |x: &Tensor| x.flip([4]).where_self(&flip, x);
+    (mirrored(input), mirrored(target))
 }
 
 fn adversarial(logits: &Tensor, real: bool, form: GanLoss) -> Tensor {
