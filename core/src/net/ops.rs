@@ -106,16 +106,38 @@ pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32
 
 /// [`matmul`], on threads when `threads` and the product is large enough.
 fn gemm_into(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32], threads: bool) {
-    assert!(a.len() == m * k && b.len() == k * n && out.len() == m * n, "matmul sizes");
+    assert!(b.len() == k * n, "matmul sizes");
+    gemm_rows(m, n, k, a, b, n, out, false, threads);
+}
+
+/// `out (m×n) (+)= a (m×k) · B`, where row `r` of the k×n matrix `B` is `b[r·b_row_stride..][..n]`
+/// (rows may overlap: shifted views of one padded image), added to `out` when `accumulate`.
+#[allow(clippy::too_many_arguments)]
+fn gemm_rows(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: &[f32],
+    b: &[f32],
+    b_row_stride: usize,
+    out: &mut [f32],
+    accumulate: bool,
+    threads: bool,
+) {
+    assert!(a.len() == m * k && out.len() == m * n, "matmul sizes");
     if m == 0 || n == 0 {
         return;
     }
     if k == 0 {
-        out.fill(0.0);
+        if !accumulate {
+            out.fill(0.0);
+        }
         return;
     }
-    // SAFETY: the three slices hold exactly the m×k, k×n and m×n row-major matrices the
-    // strides describe (asserted above), and `out` does not alias the inputs (&mut).
+    assert!(b.len() >= (k - 1) * b_row_stride + n, "matmul right-hand side too short");
+    // SAFETY: `a` holds the m×k row-major matrix and `out` the m×n one (asserted), every element
+    // `b[r·b_row_stride + j]` with r < k, j < n lies inside `b` (asserted), and `out` does not
+    // alias the inputs (&mut).
     unsafe {
         gemm::gemm(
             m,
@@ -124,14 +146,14 @@ fn gemm_into(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]
             out.as_mut_ptr(),
             1,
             n as isize,
-            false,
+            accumulate,
             a.as_ptr(),
             1,
             k as isize,
             b.as_ptr(),
             1,
-            n as isize,
-            0.0,
+            b_row_stride as isize,
+            1.0,
             1.0,
             false,
             false,
@@ -377,13 +399,16 @@ impl Conv2d {
 }
 
 /// `ConvTranspose2d(k = 4, stride 2, padding 1, no bias)`: doubles the size. Run as four 2×2
-/// convolutions, one per output phase (row parity, column parity).
+/// convolutions, one per output phase (row parity, column parity), each as four gemms (one per
+/// tap) reading the zero-padded input in place: with the planes flat and two columns wider than
+/// the input, a tap's shift is one offset into every plane; the padding columns are computed and
+/// dropped.
 #[derive(Debug, Clone)]
 pub struct ConvTranspose2d {
     out_channels: usize,
     in_channels: usize,
-    /// Per phase `2·py + px`: the `[out, in·2·2]` weight matrix of its 2×2 convolution.
-    phases: [Vec<f32>; 4],
+    /// Per phase `2·py + px` and tap `2·ty + tx`: the `[out, in]` weight matrix.
+    taps: [[Vec<f32>; 4]; 4],
 }
 
 /// For output parity 0 the taps are kernel rows 3 and 1 at input offsets −1 and 0; for parity 1
@@ -394,34 +419,53 @@ impl ConvTranspose2d {
     /// From PyTorch-layout weights `[in, out, 4, 4]`.
     pub fn new(in_channels: usize, out_channels: usize, weight: &[f32]) -> Self {
         assert_eq!(weight.len(), in_channels * out_channels * 16, "conv-transpose weight length");
-        let phase = |py: usize, px: usize| {
-            let mut m = Vec::with_capacity(out_channels * in_channels * 4);
+        let tap = |p: usize, t: usize| {
+            let (ky, kx) = (PHASE_TAPS[p / 2][t / 2].0, PHASE_TAPS[p % 2][t % 2].0);
+            let mut m = Vec::with_capacity(out_channels * in_channels);
             for oc in 0..out_channels {
                 for ic in 0..in_channels {
-                    for &(ky, _) in &PHASE_TAPS[py] {
-                        for &(kx, _) in &PHASE_TAPS[px] {
-                            m.push(weight[((ic * out_channels + oc) * 4 + ky) * 4 + kx]);
-                        }
-                    }
+                    m.push(weight[((ic * out_channels + oc) * 4 + ky) * 4 + kx]);
                 }
             }
             m
         };
-        Self { out_channels, in_channels, phases: [phase(0, 0), phase(0, 1), phase(1, 0), phase(1, 1)] }
+        let phase = |p: usize| [tap(p, 0), tap(p, 1), tap(p, 2), tap(p, 3)];
+        Self { out_channels, in_channels, taps: [phase(0), phase(1), phase(2), phase(3)] }
     }
 
     /// The transposed convolution of `x`: `2h × 2w`.
     pub fn forward(&self, x: &Tensor) -> Tensor {
         assert_eq!(x.channels, self.in_channels, "conv-transpose input channels");
         let (h, w) = (x.height, x.width);
-        let mut out = Tensor::zeros(self.out_channels, 2 * h, 2 * w);
+        let row = w + 2;
+        // Two spare values per plane: the dropped columns' last taps read past the padded image.
+        let plane_len = (h + 2) * row + 2;
+        let mut padded = vec![0.0f32; x.channels * plane_len];
+        for (dst, src) in padded.chunks_exact_mut(plane_len).zip(x.data.chunks_exact(h * w)) {
+            for (dst, src) in dst[row + 1..].chunks_mut(row).zip(src.chunks_exact(w)) {
+                dst[..w].copy_from_slice(src);
+            }
+        }
+        let n = h * row;
         // The four phases are independent: one task each, gemm on the task's thread.
         let phase = |p: usize| {
-            let offsets = |taps: &[(usize, isize); 2]| taps.iter().map(|t| t.1).collect::<Vec<isize>>();
-            let cols = im2col(x, 1, &offsets(&PHASE_TAPS[p / 2]), &offsets(&PHASE_TAPS[p % 2]), h, w);
-            let mut phase_out = vec![0.0f32; self.out_channels * h * w];
-            gemm_into(self.out_channels, h * w, self.in_channels * 4, &self.phases[p], &cols, &mut phase_out, false);
-            phase_out
+            let mut grid = vec![0.0f32; self.out_channels * n];
+            for (t, weights) in self.taps[p].iter().enumerate() {
+                let (dy, dx) = (PHASE_TAPS[p / 2][t / 2].1, PHASE_TAPS[p % 2][t % 2].1);
+                let offset = ((1 + dy) as usize) * row + (1 + dx) as usize;
+                gemm_rows(
+                    self.out_channels,
+                    n,
+                    x.channels,
+                    weights,
+                    &padded[offset..],
+                    plane_len,
+                    &mut grid,
+                    t > 0,
+                    false,
+                );
+            }
+            grid
         };
         #[cfg(feature = "parallel")]
         let phases: Vec<Vec<f32>> = {
@@ -430,15 +474,14 @@ impl ConvTranspose2d {
         };
         #[cfg(not(feature = "parallel"))]
         let phases: Vec<Vec<f32>> = (0..4).map(phase).collect();
-        for (p, phase_out) in phases.iter().enumerate() {
+        let mut out = Tensor::zeros(self.out_channels, 2 * h, 2 * w);
+        for (p, grid) in phases.iter().enumerate() {
             let (py, px) = (p / 2, p % 2);
-            for oc in 0..self.out_channels {
-                for iy in 0..h {
-                    let src = &phase_out[(oc * h + iy) * w..][..w];
-                    let row = &mut out.data[(oc * 2 * h + 2 * iy + py) * 2 * w..][..2 * w];
-                    for (ix, &v) in src.iter().enumerate() {
-                        row[2 * ix + px] = v;
-                    }
+            for (oc_iy, src) in grid.chunks_exact(row).enumerate() {
+                let (oc, iy) = (oc_iy / h, oc_iy % h);
+                let dst = &mut out.data[(oc * 2 * h + 2 * iy + py) * 2 * w..][..2 * w];
+                for (d, v) in dst[px..].iter_mut().step_by(2).zip(&src[..w]) {
+                    *d = *v;
                 }
             }
         }
@@ -670,11 +713,12 @@ mod tests {
     #[test]
     fn per_phase_transposed_convolution_matches_the_scatter_definition() {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
-        let (ic, oc, h, w) = (3, 5, 3, 4);
-        let x = Tensor::from_data(ic, h, w, random(&mut rng, ic * h * w));
-        let weight = random(&mut rng, ic * oc * 16);
-        let fast = ConvTranspose2d::new(ic, oc, &weight).forward(&x);
-        assert_close(&fast.data, &conv_transpose_direct(&x, &weight, oc).data);
+        for (ic, oc, h, w) in [(3, 5, 3, 4), (4, 2, 1, 2), (2, 3, 2, 1)] {
+            let x = Tensor::from_data(ic, h, w, random(&mut rng, ic * h * w));
+            let weight = random(&mut rng, ic * oc * 16);
+            let fast = ConvTranspose2d::new(ic, oc, &weight).forward(&x);
+            assert_close(&fast.data, &conv_transpose_direct(&x, &weight, oc).data);
+        }
     }
 
     #[test]
