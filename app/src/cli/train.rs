@@ -66,7 +66,7 @@ pub struct TrainArgs {
     /// libtorch threads.
     #[arg(long)]
     pub threads: Option<usize>,
-    /// Mirror a random half of every batch left ↔ right (camera, route and target together).
+    /// Mirror each sample left ↔ right with probability ½ (camera, route and target together).
     #[arg(long)]
     pub mirror: bool,
 }

@@ -51,7 +51,7 @@ pub struct TrainConfig {
     pub max_batches_per_epoch: Option<usize>,
     /// libtorch threads.
     pub threads: usize,
-    /// Mirror a random half of each batch left ↔ right (camera, route image and target
+    /// Mirror each sample left ↔ right with probability ½ (camera, route image and target
     /// together): every junction is also seen with its turns swapped, so the turn can only come
     /// from the route, not from remembering the place. GANs only (e2e would need ω negated).
     #[serde(default)]
@@ -378,8 +378,8 @@ pub fn batch_planes(data: &TrainingSet, batch: &[&Sample], sequential: bool, pla
     Tensor::from_slice(&values).view([batch.len() as i64, t, channels, h, w])
 }
 
-/// `input` and `target` (`[b, t, c, H, W]`) with the same random half of the samples (each with
-/// probability ½, from libtorch's generator, seeded per batch) mirrored left ↔ right.
+/// `input` and `target` (`[b, t, c, H, W]`) with the same samples, each with probability ½
+/// (libtorch's generator, seeded per batch), mirrored left ↔ right.
 pub fn mirror_half(input: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
     let flip = Tensor::rand([input.size()[0], 1, 1, 1, 1], (Kind::Float, Device::Cpu)).lt(0.5);
     let mirrored = |x: &Tensor| x.flip([4]).where_self(&flip, x);
