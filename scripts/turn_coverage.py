@@ -46,6 +46,10 @@ def same_place(pair, apex, approach, radius_m):
     return np.linalg.norm(pair["apex"] - apex) < radius_m and abs(turned) < APPROACH_RAD
 
 
+def find_pair(pairs, apex, approach, radius_m):
+    return next((p for p in pairs if same_place(p, apex, approach, radius_m)), None)
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--train", nargs="+", required=True, help="training drive folders")
@@ -60,7 +64,7 @@ def main():
     for drive in args.train:
         for apex, sign, approach in turn_events(drive, args.over_m, args.turn_rad):
             events += 1
-            pair = next((p for p in pairs if same_place(p, apex, approach, args.radius_m)), None)
+            pair = find_pair(pairs, apex, approach, args.radius_m)
             if pair is None:
                 pairs.append({"apex": apex, "approach": approach, "turns": [sign]})
             else:
@@ -72,7 +76,7 @@ def main():
     for drive in args.test:
         seen = collections.Counter()
         for apex, sign, approach in turn_events(drive, args.over_m, args.turn_rad):
-            pair = next((p for p in pairs if same_place(p, apex, approach, args.radius_m)), None)
+            pair = find_pair(pairs, apex, approach, args.radius_m)
             if pair is None:
                 seen["never turned at in training"] += 1
             elif all(t == sign for t in pair["turns"]):

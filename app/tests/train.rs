@@ -154,7 +154,7 @@ fn training_refuses_bad_runs_with_the_reason() {
 fn mirroring_flips_input_and_target_of_the_same_samples_and_only_along_the_width() {
     use deepgoal_core::net::torch::train::mirror_half;
     tch::manual_seed(3);
-    // Sample b's values encode (b, t, c, y, x); its target the same (b, x).
+    // Every value distinct (arange), so any other reordering than a flip along x would show.
     let (b, t, c, h, w) = (16i64, 2, 6, 3, 5);
     let input = tch::Tensor::arange(b * t * c * h * w, (tch::Kind::Float, tch::Device::Cpu)).view([b, t, c, h, w]);
     let target = tch::Tensor::arange(b * t * h * w, (tch::Kind::Float, tch::Device::Cpu)).view([b, t, 1, h, w]);
