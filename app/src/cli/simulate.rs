@@ -17,8 +17,9 @@ pub struct SimulateArgs {
     /// Road map: an OSM extract (.osm, .osm.pbf) or `builtin:grid`.
     #[arg(long, default_value = "builtin:grid")]
     pub map: String,
-    /// Number of drives (scenario `random`).
-    #[arg(long, default_value_t = 1)]
+    /// Number of drives: scenario `random` (1 when 0) and the training drives of `balanced`
+    /// (21 when 0); the other scenarios have fixed drives.
+    #[arg(long, default_value_t = 0)]
     pub drives: usize,
     /// Seed of everything random.
     #[arg(long, default_value_t = 1)]
@@ -32,7 +33,9 @@ pub struct SimulateArgs {
     /// Lighting preset for every drive (default: cycle through all).
     #[arg(long)]
     pub preset: Option<Preset>,
-    /// random | demo | paper | varied (the paper's test drive, 21 training drives on routes of their own)
+    /// random | demo | paper | varied (the paper's test drive, 21 training drives on routes of
+    /// their own) | balanced (the paper's test drive, training drives that leave each junction
+    /// approach by every exit in turn)
     #[arg(long, default_value = "random")]
     pub scenario: Scenario,
     /// Simulator configuration (TOML, fields of SimConfig; missing fields take defaults).

@@ -91,6 +91,54 @@ impl RoadMap {
         Ok(Route { points_m: nodes.iter().map(|&i| self.nodes[i]).collect(), nodes, length_m: cost_m[to] })
     }
 
+    /// Shortest distances from node `from` to every node along directed edges (Dijkstra),
+    /// never leaving `from` towards `not_first` (the node just come from: no U-turn at the
+    /// start), and the edge each node is reached by (`usize::MAX` for `from` and for nodes
+    /// that cannot be reached, whose distance is infinite).
+    pub fn shortest_tree(&self, from: usize, not_first: Option<usize>) -> (Vec<f64>, Vec<usize>) {
+        let n = self.nodes.len();
+        let mut cost_m = vec![f64::INFINITY; n];
+        let mut via_edge = vec![usize::MAX; n];
+        if from >= n {
+            return (cost_m, via_edge);
+        }
+        let mut closed = vec![false; n];
+        let mut frontier = BinaryHeap::from([Frontier { estimate_m: 0.0, node: from }]);
+        cost_m[from] = 0.0;
+        while let Some(Frontier { node, .. }) = frontier.pop() {
+            if std::mem::replace(&mut closed[node], true) {
+                continue;
+            }
+            for &e in self.out_edges.get(node).into_iter().flatten() {
+                let Some(edge) = self.edges.get(e) else { continue };
+                let cost = cost_m[node] + edge.length_m;
+                let banned = node == from && Some(edge.to) == not_first;
+                if edge.to < n && !banned && cost < cost_m[edge.to] {
+                    cost_m[edge.to] = cost;
+                    via_edge[edge.to] = e;
+                    frontier.push(Frontier { estimate_m: cost, node: edge.to });
+                }
+            }
+        }
+        (cost_m, via_edge)
+    }
+
+    /// The nodes from `from`, the root of a [`RoadMap::shortest_tree`], to `to`, following
+    /// its `via_edge`; `None` when `to` was not reached.
+    pub fn tree_path(&self, via_edge: &[usize], from: usize, to: usize) -> Option<Vec<usize>> {
+        let mut nodes = vec![to];
+        let mut at = to;
+        while let Some(edge) = self.edges.get(*via_edge.get(at)?) {
+            at = edge.from;
+            nodes.push(at);
+            if nodes.len() > self.nodes.len() {
+                return None;
+            }
+        }
+        nodes.reverse();
+        (nodes[0] == from).then_some(nodes)
+    }
+
     /// Shortest route between the nodes nearest to two positions.
     pub fn route(&self, from: Point2<f64>, to: Point2<f64>) -> Result<Route, MapError> {
         self.route_via(&[from, to])
@@ -296,6 +344,39 @@ mod tests {
                 assert!((summed - route.length_m).abs() < 1e-6);
             }
         }
+    }
+
+    #[test]
+    fn the_shortest_tree_matches_dijkstra_and_its_paths_follow_edges() {
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let map = grid_layout(&GridSpec::default());
+        for _ in 0..10 {
+            let from = rng.random_range(0..map.nodes.len());
+            let (dist, via) = map.shortest_tree(from, None);
+            for (to, &d) in dist.iter().enumerate() {
+                let reference = dijkstra_length_m(&map, from, to).unwrap();
+                assert!((d - reference).abs() < 1e-6, "{from} → {to}: {d} against {reference} m");
+                let nodes = map.tree_path(&via, from, to).unwrap();
+                assert_eq!((nodes.first(), nodes.last()), (Some(&from), Some(&to)));
+                let route = Route { points_m: nodes.iter().map(|&n| map.nodes[n]).collect(), nodes, length_m: 0.0 };
+                assert_follows_edges(&map, &route);
+            }
+        }
+    }
+
+    #[test]
+    fn the_shortest_tree_can_forbid_turning_back_first() {
+        // Square A B C D with A→B one-way: from B, not towards C, nothing is reachable.
+        let map = square_with_oneway_side();
+        let (free, _) = map.shortest_tree(1, None);
+        assert!((free[0] - 300.0).abs() < 1e-9);
+        let (dist, via) = map.shortest_tree(1, Some(2));
+        assert!(dist[0].is_infinite() && dist[3].is_infinite() && dist[2].is_infinite());
+        assert_eq!(map.tree_path(&via, 1, 0), None);
+        assert_eq!(map.tree_path(&via, 1, 1), Some(vec![1]));
+        // From C, not back towards B: round by D and A.
+        let (dist, _) = map.shortest_tree(2, Some(1));
+        assert!((dist[1] - 300.0).abs() < 1e-9, "{}", dist[1]);
     }
 
     #[test]

@@ -4,6 +4,9 @@
 //! test drive and gives each of the 21 training drives its own ~1.2 km turn-rich route, so
 //! the same junctions are passed in different directions: the route image is then the only
 //! thing that tells which way (with one loop, a network can learn the loop instead).
+//! `Balanced` goes further: its training drives keep to the middle of the map and leave each
+//! junction approach by every exit in turn, so that no approach is only ever left one way
+//! (with `Varied`, most still are, and a network can fit the labels by remembering places).
 
 use super::SimError;
 use super::illumination::Preset;
@@ -13,7 +16,7 @@ use nalgebra::Point2;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
-use std::collections::HashSet;
+use std::collections::{HashMap, HashSet};
 use std::str::FromStr;
 
 /// Turns sharper than this at a junction count as left or right turns, radians.
@@ -32,6 +35,11 @@ pub enum Scenario {
     /// `Paper`'s test drive (the same drive for the same seed) and 21 training drives on
     /// routes of their own, ~1.2 km each, turning at junctions both ways.
     Varied,
+    /// `Paper`'s test drive and `drives` (21 when 0) training drives of ~1.2 km that keep to
+    /// the middle of the map and, at each junction, take the exit least taken so far from the
+    /// road they came in on, over all drives: the same approach is seen leaving in every
+    /// direction, so only the route image tells which.
+    Balanced,
 }
 
 impl FromStr for Scenario {
@@ -43,7 +51,8 @@ impl FromStr for Scenario {
             "demo" => Ok(Scenario::Demo),
             "paper" => Ok(Scenario::Paper),
             "varied" => Ok(Scenario::Varied),
-            _ => Err(format!("unknown scenario {s:?}; expected random, demo, paper or varied")),
+            "balanced" => Ok(Scenario::Balanced),
+            _ => Err(format!("unknown scenario {s:?}; expected random, demo, paper, varied or balanced")),
         }
     }
 }
@@ -182,7 +191,204 @@ fn loop_route(map: &RoadMap, rng: &mut ChaCha8Rng, length_m: f64) -> Result<(Rou
         .ok_or_else(|| SimError::Scenario(format!("no loop of about {length_m:.0} m on this map")))
 }
 
-/// Plans the drives of a scenario. `drives` is used by `Random`; every drive's seed derives
+/// Exits taken so far from each junction approach: (junction, node before it) → exit node →
+/// count. The balanced walk's memory across drives.
+pub type ExitCounts = HashMap<(usize, usize), HashMap<usize, usize>>;
+
+/// A walk may not come back to a node it passed within this many metres: the route image
+/// shows 10 m of route behind the vehicle and 80 m ahead, and a shorter loop would show the
+/// same junction left two ways at once.
+const REVISIT_M: f64 = 150.0;
+
+/// Exits turning back sharper than this are not taken (hairpins, U-turns on dual carriageways).
+const HAIRPIN_RAD: f64 = 2.4;
+
+/// Exits already taken from an approach weigh like this many metres of detour: a walk goes
+/// farther for an exit taken less often.
+const TAKEN_WEIGHT_M: f64 = 500.0;
+
+/// Heading change from segment a→b to segment b→c, radians (left positive).
+fn bend(map: &RoadMap, a: usize, b: usize, c: usize) -> f64 {
+    let (u, v) = (map.nodes[b] - map.nodes[a], map.nodes[c] - map.nodes[b]);
+    super::driver::wrap_angle(v.y.atan2(v.x) - u.y.atan2(u.x))
+}
+
+/// Every (node before, junction, exit) a drive can make: junctions from
+/// [`RoadMap::junctions`] with at least two exits that are neither a U-turn nor a hairpin.
+fn manoeuvres(map: &RoadMap, junctions: &HashSet<usize>) -> Vec<(usize, usize, usize)> {
+    let mut into: Vec<Vec<usize>> = vec![Vec::new(); map.nodes.len()];
+    for e in &map.edges {
+        if e.from != e.to && e.to < into.len() {
+            into[e.to].push(e.from);
+        }
+    }
+    let mut list = Vec::new();
+    let mut sorted: Vec<usize> = junctions.iter().copied().collect();
+    sorted.sort_unstable();
+    for j in sorted {
+        into[j].sort_unstable();
+        into[j].dedup();
+        for &a in &into[j] {
+            let mut exits: Vec<usize> = map.out_edges[j]
+                .iter()
+                .map(|&e| map.edges[e].to)
+                .filter(|&x| x != a && x != j && bend(map, a, j, x).abs() < HAIRPIN_RAD)
+                .collect();
+            exits.sort_unstable();
+            exits.dedup();
+            if exits.len() > 1 {
+                list.extend(exits.into_iter().map(|x| (a, j, x)));
+            }
+        }
+    }
+    // Drop manoeuvres that lead where no other can be reached without a U-turn (roads cut
+    // off by the map's edge), until every one left leads on to another.
+    let reach: Vec<Vec<f64>> = list.iter().map(|&(_, j, x)| map.shortest_tree(x, Some(j)).0).collect();
+    let mut keep = vec![true; list.len()];
+    loop {
+        let next: Vec<bool> = (0..list.len())
+            .map(|i| {
+                let (_, j, x) = list[i];
+                let onward = |&(a, jk, _): &(usize, usize, usize)| reach[i][a].is_finite() && (a != x || jk != j);
+                keep[i] && list.iter().zip(&keep).any(|(m, &k)| k && onward(m))
+            })
+            .collect();
+        if next == keep {
+            break;
+        }
+        keep = next;
+    }
+    list.into_iter().zip(keep).filter_map(|(m, k)| k.then_some(m)).collect()
+}
+
+/// Whether appending `path` (its first node is the walk's last) keeps the walk free of
+/// U-turns, hairpins and revisits within [`REVISIT_M`].
+fn extends_cleanly(map: &RoadMap, nodes: &[usize], passed: &HashMap<usize, f64>, walked: f64, path: &[usize]) -> bool {
+    let before = nodes.len().saturating_sub(1);
+    let joined: Vec<usize> = nodes[before.saturating_sub(1)..].iter().chain(&path[1..]).copied().collect();
+    let mut at = walked;
+    let smooth = joined.windows(3).all(|w| w[0] != w[2] && bend(map, w[0], w[1], w[2]).abs() < HAIRPIN_RAD);
+    smooth
+        && path.windows(2).all(|w| {
+            at += (map.nodes[w[1]] - map.nodes[w[0]]).norm();
+            passed.get(&w[1]).is_none_or(|&seen| at - seen > REVISIT_M)
+        })
+}
+
+/// A drive of about `length_m` that goes, again and again, to the manoeuvre (approach and
+/// exit at a junction) taken least so far, counting detour metres against `counts`
+/// ([`TAKEN_WEIGHT_M`] per time taken), and counts every junction it passes on the way.
+/// `counts` changes only when the drive is long enough to keep. A drive that gets stuck
+/// (every way on would turn back or pass a place it passed within [`REVISIT_M`]) is dropped
+/// with the index of the manoeuvre that led there, if any.
+fn balanced_walk(
+    map: &RoadMap,
+    junctions: &HashSet<usize>,
+    manoeuvres: &[(usize, usize, usize)],
+    counts: &mut ExitCounts,
+    rng: &mut ChaCha8Rng,
+    length_m: f64,
+) -> Result<Route, Option<usize>> {
+    let &(a0, j0, _) = manoeuvres.get(rng.random_range(0..manoeuvres.len().max(1))).ok_or(None)?;
+    let mut last = None;
+    let mut nodes = vec![a0, j0];
+    let mut walked = (map.nodes[j0] - map.nodes[a0]).norm();
+    let mut passed: HashMap<usize, f64> = HashMap::from([(a0, 0.0), (j0, walked)]);
+    let mut local = counts.clone();
+    while walked < length_m {
+        let (here, prev) = (nodes[nodes.len() - 1], nodes[nodes.len() - 2]);
+        let (dist, via) = map.shortest_tree(here, Some(prev));
+        let taken = |&(a, j, x): &(usize, usize, usize)| {
+            local.get(&(j, a)).and_then(|m| m.get(&x)).copied().unwrap_or(0) as f64
+        };
+        let mut ranked: Vec<(f64, usize)> = manoeuvres
+            .iter()
+            .enumerate()
+            .filter(|(_, m)| dist[m.0].is_finite())
+            .map(|(i, m)| (dist[m.0] + TAKEN_WEIGHT_M * taken(m) + rng.random_range(0.0..50.0), i))
+            .collect();
+        ranked.sort_by(|p, q| p.0.total_cmp(&q.0));
+        let (i, path) = ranked
+            .iter()
+            .find_map(|&(_, i)| {
+                let (a, j, x) = manoeuvres[i];
+                let mut path = map.tree_path(&via, here, a)?;
+                path.extend([j, x]);
+                extends_cleanly(map, &nodes, &passed, walked, &path).then_some((i, path))
+            })
+            .ok_or(last)?;
+        let ahead: f64 = path.windows(2).map(|w| (map.nodes[w[1]] - map.nodes[w[0]]).norm()).sum();
+        if walked >= 0.8 * length_m && walked + ahead > 1.2 * length_m {
+            break;
+        }
+        last = Some(i);
+        for &next in &path[1..] {
+            let (prev, here) = (nodes[nodes.len() - 2], nodes[nodes.len() - 1]);
+            if junctions.contains(&here) {
+                *local.entry((here, prev)).or_default().entry(next).or_default() += 1;
+            }
+            walked += (map.nodes[next] - map.nodes[here]).norm();
+            passed.insert(next, walked);
+            nodes.push(next);
+        }
+    }
+    *counts = local;
+    Ok(route_from_nodes(map, nodes))
+}
+
+/// How often the routes leave each junction approach, and by which exits (junctions from
+/// [`RoadMap::junctions`]; only approaches with more than one exit in the map count).
+pub fn exit_counts(map: &RoadMap, junctions: &HashSet<usize>, routes: &[&Route]) -> ExitCounts {
+    let mut counts = ExitCounts::new();
+    for route in routes {
+        for w in route.nodes.windows(3) {
+            let (prev, here, next) = (w[0], w[1], w[2]);
+            let exits = map.out_edges[here].iter().filter(|&&e| map.edges[e].to != prev).count();
+            if junctions.contains(&here) && exits > 1 {
+                *counts.entry((here, prev)).or_default().entry(next).or_default() += 1;
+            }
+        }
+    }
+    counts
+}
+
+/// Training drives of the `Balanced` scenario: `drives` drives of about `length_m` sharing
+/// one [`ExitCounts`].
+fn balanced_routes(map: &RoadMap, rng: &mut ChaCha8Rng, drives: usize, length_m: f64) -> Result<Vec<Route>, SimError> {
+    let junctions: HashSet<usize> = map.junctions().into_iter().collect();
+    // Keep to the disc around the map's middle that holds half its junctions, so that the
+    // drives pass each approach there several times (on the Helsinki extract, 21 drives leave
+    // 76 of its 132 approaches by two or more exits; over the whole map, 62 of 223).
+    let (lo, hi) = map.bounds();
+    let centre = Point2::from((lo.coords + hi.coords) / 2.0);
+    let mut distances: Vec<f64> = junctions.iter().map(|&j| (map.nodes[j] - centre).norm()).collect();
+    distances.sort_by(f64::total_cmp);
+    let radius_m = distances.get(distances.len() / 2).copied().unwrap_or(f64::INFINITY);
+    let mut manoeuvres: Vec<_> = manoeuvres(map, &junctions)
+        .into_iter()
+        .filter(|&(_, j, _)| (map.nodes[j] - centre).norm() <= radius_m)
+        .collect();
+    let mut counts = ExitCounts::new();
+    let mut routes = Vec::with_capacity(drives);
+    let mut failures = 0;
+    while routes.len() < drives {
+        match balanced_walk(map, &junctions, &manoeuvres, &mut counts, rng, length_m) {
+            Ok(route) => routes.push(route),
+            Err(trap) if failures < 20 * drives.max(10) => {
+                failures += 1;
+                if let Some(i) = trap {
+                    manoeuvres.remove(i);
+                }
+            }
+            Err(_) => {
+                return Err(SimError::Scenario(format!("no balanced drive of {length_m:.0} m on this map")));
+            }
+        }
+    }
+    Ok(routes)
+}
+
+/// Plans the drives of a scenario. `drives` is used by `Random` and `Balanced`; every drive's seed derives
 /// from `seed`.
 pub fn plan_drives(
     map: &RoadMap,
@@ -214,10 +420,19 @@ pub fn plan_drives(
             s.preset = preset.unwrap_or(Preset::Noon);
             Ok(vec![s])
         }
-        Scenario::Paper | Scenario::Varied => {
+        Scenario::Paper | Scenario::Varied | Scenario::Balanced => {
             let (train, [_, b, c]) = loop_route(map, &mut rng, 1200.0)?;
             let mut out: Vec<DriveSpec> = if scenario == Scenario::Paper {
                 (0..21).map(|i| spec(format!("train_{i:02}"), train.clone(), i, max_frames)).collect()
+            } else if scenario == Scenario::Balanced {
+                let mut own = ChaCha8Rng::seed_from_u64(seed ^ 0x6261_6c61_6e63);
+                let count = if drives == 0 { 21 } else { drives };
+                balanced_routes(map, &mut own, count, 1200.0)?
+                    .into_iter()
+                    .enumerate()
+                    // Seed and preset index 21 is the test drive's.
+                    .map(|(i, route)| spec(format!("train_{i:02}"), route, if i < 21 { i } else { i + 1 }, max_frames))
+                    .collect()
             } else {
                 // Their own generator: the test route below is drawn exactly as for `Paper`.
                 let mut own = ChaCha8Rng::seed_from_u64(seed ^ 0x7661_7269_6564);
@@ -285,6 +500,57 @@ mod tests {
         for (a, b) in paper[..21].iter().zip(&varied[..21]) {
             assert_eq!((a.seed, a.preset), (b.seed, b.preset), "conditions as in the paper scenario");
         }
+    }
+
+    /// Approaches left by two or more exits, over the training drives.
+    fn approaches_left_several_ways(map: &RoadMap, drives: &[DriveSpec]) -> usize {
+        let junctions: HashSet<usize> = map.junctions().into_iter().collect();
+        let routes: Vec<&Route> = drives.iter().map(|d| &d.route).collect();
+        exit_counts(map, &junctions, &routes).values().filter(|exits| exits.len() >= 2).count()
+    }
+
+    #[test]
+    fn the_balanced_scenario_leaves_approaches_by_more_exits_without_turning_back() {
+        let map = grid_layout(&GridSpec { blocks_x: 6, blocks_y: 5, ..GridSpec::default() });
+        let (paper, varied, balanced) = match (
+            plan_drives(&map, Scenario::Paper, 0, 11, Some(5), None),
+            plan_drives(&map, Scenario::Varied, 0, 11, Some(5), None),
+            plan_drives(&map, Scenario::Balanced, 0, 11, Some(5), None),
+        ) {
+            (Ok(p), Ok(v), Ok(b)) => (p, v, b),
+            (p, v, b) => panic!("{:?} / {:?} / {:?}", p.err(), v.err(), b.err()),
+        };
+        assert_eq!(balanced.len(), 22, "21 training drives when --drives is 0, and the test drive");
+        assert_eq!(balanced[21], paper[21], "the paper's test drive");
+        let several = approaches_left_several_ways(&map, &balanced[..21]);
+        let before = approaches_left_several_ways(&map, &varied[..21]);
+        assert!(several > before, "{several} approaches left several ways, {before} with the varied scenario");
+        for drive in &balanced[..21] {
+            let route = &drive.route;
+            assert!((960.0..=1500.0).contains(&route.length_m), "{}: {:.0} m", drive.name, route.length_m);
+            for w in route.nodes.windows(3) {
+                assert_ne!(w[0], w[2], "{}: a U-turn at node {}", drive.name, w[1]);
+            }
+            for w in route.nodes.windows(2) {
+                assert!(map.out_edges[w[0]].iter().any(|&e| map.edges[e].to == w[1]), "{}: no edge", drive.name);
+            }
+            // No place passed twice within REVISIT_M of driving.
+            let mut at = 0.0;
+            let mut passed: HashMap<usize, f64> = HashMap::new();
+            for (i, &n) in route.nodes.iter().enumerate() {
+                if i > 0 {
+                    at += (route.points_m[i] - route.points_m[i - 1]).norm();
+                }
+                if let Some(seen) = passed.insert(n, at) {
+                    assert!(at - seen > REVISIT_M, "{}: node {n} again after {:.0} m", drive.name, at - seen);
+                }
+            }
+        }
+        let more = plan_drives(&map, Scenario::Balanced, 25, 11, Some(5), None).unwrap();
+        assert_eq!(more.len(), 26);
+        let seeds: HashSet<u64> = more.iter().map(|d| d.seed).collect();
+        assert_eq!(seeds.len(), 26, "the test drive's seed is not reused by a training drive");
+        assert_eq!(more[..21], balanced[..21], "the first drives do not depend on how many follow");
     }
 
     #[test]
