@@ -39,7 +39,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
 
-use super::eval_branches::{branch_trials, find_junctions};
+use super::eval_branches::{branch_trials, demonstration_trials, find_junctions};
 
 /// Arguments of `deepgoal eval`.
 #[derive(Debug, Args)]
@@ -757,6 +757,18 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         writeln!(md, "|---|---:|---:|---:|---:|")?;
         let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..Default::default() };
         let found: Vec<_> = tests.iter().map(|t| find_junctions(&t.drive, &t.alignment, map, &fake, 2)).collect();
+        // The demonstration's own labels for the branch each drive took: what a network that
+        // learned its labels exactly would score.
+        let demonstrated: Vec<_> = found.iter().flat_map(|junctions| demonstration_trials(junctions)).collect();
+        let (share, chance) = summary(&demonstrated);
+        writeln!(
+            md,
+            "| the demonstration's labels (ceiling) | {:.1} | {:.1} | {} | {} |",
+            100.0 * share,
+            100.0 * chance,
+            demonstrated.len(),
+            demonstrated.len()
+        )?;
         for generator in &generators {
             let mut trials = Vec::new();
             for (test, junctions) in tests.iter().zip(&found) {

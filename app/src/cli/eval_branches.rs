@@ -11,13 +11,15 @@ use deepgoal_core::drive::Drive;
 use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, lane_path, right_of, summary};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
-use deepgoal_core::label::LabelConfig;
+use deepgoal_core::label::{IntentionStrip, LabelConfig};
 use deepgoal_core::net::input::{generator_input, intention_mask};
 use deepgoal_core::net::{Generator, Weights};
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
 use deepgoal_core::route::fake::Branch;
 use deepgoal_core::route::fake::{FakeRoute, FakeRouteConfig, JunctionSet, junction_choice};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route, route_window};
+use deepgoal_core::route::local::{
+    LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
+};
 use image::{GrayImage, Rgb, RgbImage};
 use nalgebra::Point2;
 use rand::SeedableRng;
@@ -72,7 +74,15 @@ pub struct Junction {
     pub centre_lines: Vec<Vec<Point2<f64>>>,
     /// Each branch's intention region in the camera image.
     pub regions: Vec<GrayImage>,
+    /// The branch the drive itself took (its centre line passes nearest the aligned route
+    /// [`TAKEN_PAST_M`] past the junction), when one is within [`NODE_TOLERANCE_M`] of it.
+    pub taken: Option<usize>,
+    /// The demonstration's own intention region at this frame (what training labels show).
+    pub demonstrated: GrayImage,
 }
+
+/// How far past the junction the aligned route tells which branch the drive took, metres.
+const TAKEN_PAST_M: f64 = 10.0;
 
 /// Farthest the aligned route may pass from the junction node for a frame to be judged, metres.
 const NODE_TOLERANCE_M: f64 = 3.0;
@@ -173,7 +183,27 @@ pub fn find_junctions(
             // A branch the camera cannot tell apart from the others cannot be judged.
             let blank = GrayImage::new(1, 1);
             let judged = exclusive_cover(regions.first().unwrap_or(&blank), &regions).iter().all(Option::is_some);
-            judged.then_some(Junction { frame: t, routes, centre_lines, regions })
+            if !judged {
+                return None;
+            }
+            let past = *route_window(
+                &alignment.route_m,
+                alignment.frame_route_index[t],
+                0.0,
+                choice.distance_m + TAKEN_PAST_M,
+            )
+            .last()?;
+            let taken = centre_lines
+                .iter()
+                .map(|c| c.iter().map(|p| (p - past).norm()).fold(f64::INFINITY, f64::min))
+                .enumerate()
+                .min_by(|a, b| a.1.total_cmp(&b.1))
+                .filter(|(_, d)| *d <= NODE_TOLERANCE_M)
+                .map(|(b, _)| b);
+            let track: Vec<Pose2> = drive.poses()[t..].iter().map(|p| p.pose.to_pose2()).collect();
+            let strip = IntentionStrip::from_track(&track, label.horizon_m, width_m, label.sample_step_m).ok()?;
+            let demonstrated = deepgoal_core::label::intention_mask(drive.camera(), &strip);
+            Some(Junction { frame: t, routes, centre_lines, regions, taken, demonstrated })
         })
         .collect()
 }
@@ -240,6 +270,42 @@ pub fn branch_trials(
         .collect())
 }
 
+/// The demonstrated labels scored as a prediction for the branch the drive took, one trial
+/// per junction frame where that branch is known. Where labels and branch regions disagree,
+/// a network that learned the labels exactly would not follow the branch by this measure
+/// either.
+pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
+    found
+        .iter()
+        .filter_map(|j| {
+            Some(BranchTrial {
+                frame: j.frame,
+                branches: j.routes.iter().map(|r| r.branch).collect(),
+                shown: j.routes[j.taken?].branch,
+                scores: exclusive_cover(&j.demonstrated, &j.regions),
+            })
+        })
+        .collect()
+}
+
+/// The trials as CSV rows under the name `source`.
+fn csv_rows(source: &str, trials: &[BranchTrial]) -> String {
+    let mut rows = String::new();
+    for t in trials {
+        let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
+        let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
+        rows.push_str(&format!(
+            "{source},{},{},{},{},{}\n",
+            t.frame,
+            names.join(";"),
+            t.shown.name(),
+            scores.join(";"),
+            t.followed()
+        ));
+    }
+    rows
+}
+
 /// Runs `deepgoal eval-branches`.
 pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let drive = Drive::open(&args.drive)?;
@@ -251,8 +317,33 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
 
     let found = find_junctions(&drive, &alignment, &map, &fake, args.every);
     println!("{}: {} junction frames with 2+ branches on the road", args.drive.display(), found.len());
+    let demonstrated = demonstration_trials(&found);
+    println!(
+        "the demonstration's own labels: branch-following {:.1} % at the {} junction frames where the drive's branch is known (what a network that learned the labels exactly would score)",
+        100.0 * summary(&demonstrated).0,
+        demonstrated.len()
+    );
+    if let Some(dir) = &args.panels {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        for j in found.iter().filter(|j| j.taken.is_some()) {
+            let camera = drive.frame_image(j.frame)?;
+            let route = frame_route_image(
+                &roads,
+                &alignment,
+                &drive,
+                j.frame,
+                &RouteOffset::default(),
+                &LocalRouteConfig::default(),
+            )?;
+            let path = dir.join(format!("{:06}_demonstrated.png", j.frame));
+            trial_panel(&camera, j, &j.demonstrated, &route)
+                .save(&path)
+                .with_context(|| format!("writing {}", path.display()))?;
+        }
+    }
 
     let mut csv = String::from("weights,frame,branches,shown,scores,followed\n");
+    csv.push_str(&csv_rows("demonstration", &demonstrated));
     for path in &args.weights {
         let generator = Generator::from_weights(&Weights::read(path)?)?;
         let kind = generator.kind();
@@ -268,19 +359,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             found.len(),
             100.0 * chance
         );
-        for t in &trials {
-            let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
-            let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
-            csv.push_str(&format!(
-                "{},{},{},{},{},{}\n",
-                path.display(),
-                t.frame,
-                names.join(";"),
-                t.shown.name(),
-                scores.join(";"),
-                t.followed()
-            ));
-        }
+        csv.push_str(&csv_rows(&path.display().to_string(), &trials));
     }
     if let Some(out) = &args.out {
         write_atomic(out, csv.as_bytes()).with_context(|| format!("writing {}", out.display()))?;

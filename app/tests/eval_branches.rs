@@ -1,0 +1,80 @@
+//! `deepgoal eval-branches` on the embedded demo drive with the shipped weights: the network's
+//! trials and the demonstration's own labels, one row per trial in the CSV; the branch the
+//! drive took (found from the aligned route) agrees with where the drive's heading goes.
+
+mod common;
+
+use common::ok;
+
+/// Heading change of the demo drive from frame `t` over the next `metres` of travel, radians;
+/// `None` when the drive ends first.
+fn heading_change(poses: &[(f64, f64, f64)], t: usize, metres: f64) -> Option<f64> {
+    let mut travelled = 0.0;
+    let mut k = t;
+    while k + 1 < poses.len() && travelled < metres {
+        travelled += (poses[k + 1].0 - poses[k].0).hypot(poses[k + 1].1 - poses[k].1);
+        k += 1;
+    }
+    let d = poses[k].2 - poses[t].2;
+    (travelled >= metres).then(|| d.sin().atan2(d.cos()))
+}
+
+#[test]
+fn the_demonstrations_branch_is_the_one_the_drive_took() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("trials.csv");
+    let text = ok(&[
+        "eval-branches",
+        "--drive",
+        "../assets/demo",
+        "--map",
+        "../assets/maps/helsinki.osm.pbf",
+        "--roads",
+        "--every",
+        "8",
+        "--weights",
+        "../assets/weights/basic.safetensors",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    assert!(text.contains("the demonstration's own labels: branch-following"), "{text}");
+    let poses: Vec<(f64, f64, f64)> = std::fs::read_to_string("../assets/demo/poses.csv")
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[1], v[2], v[4])
+        })
+        .collect();
+    let rows: Vec<Vec<String>> = std::fs::read_to_string(&csv)
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    let demonstrated: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "demonstration").collect();
+    let network = rows.len() - demonstrated.len();
+    assert!(demonstrated.len() >= 3, "{} demonstration rows", demonstrated.len());
+    assert!(network >= 2 * demonstrated.len(), "a trial per branch per junction frame: {network}");
+    let mut checked = 0;
+    for row in &demonstrated {
+        let (frame, branches, shown) = (row[1].parse::<usize>().unwrap(), &row[2], &row[3]);
+        assert!(branches.split(';').any(|b| b == shown), "{row:?}");
+        assert_eq!(row[4].split(';').count(), branches.split(';').count(), "a score per branch: {row:?}");
+        // Over the 40 m after the frame the drive passes the junction (8–20 m ahead).
+        let Some(turn) = heading_change(&poses, frame, 40.0) else { continue };
+        let expected = if turn > 0.6 {
+            "left"
+        } else if turn < -0.6 {
+            "right"
+        } else if turn.abs() < 0.3 {
+            "straight"
+        } else {
+            continue;
+        };
+        assert_eq!(shown, expected, "frame {frame}: the heading turns {turn:.2} rad");
+        checked += 1;
+    }
+    assert!(checked >= 3, "only {checked} junction frames with a clear turn or none");
+}
