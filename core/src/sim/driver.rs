@@ -236,8 +236,7 @@ fn path_curvature(path: &[Point2<f64>]) -> Vec<f64> {
             }
             let a = path[i] - path[i - 2];
             let b = path[i + 2] - path[i];
-            let turn = wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x));
-            turn.abs() / ((a.norm() + b.norm()) / 2.0).max(1e-6)
+            heading_change(a, b).abs() / ((a.norm() + b.norm()) / 2.0).max(1e-6)
         })
         .collect()
 }
@@ -310,6 +309,11 @@ pub fn wrap_angle(a: f64) -> f64 {
     let t = std::f64::consts::TAU;
     let r = a.rem_euclid(t);
     if r > std::f64::consts::PI { r - t } else { r }
+}
+
+/// Heading change from direction `a` to direction `b`, radians in (−π, π] (left positive).
+pub fn heading_change(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x))
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 //! (with `Varied`, most still are, and a network can fit the labels by remembering places).
 
 use super::SimError;
+use super::driver::heading_change;
 use super::illumination::Preset;
 use crate::map::RoadMap;
 use crate::map::routing::Route;
@@ -109,9 +110,7 @@ fn turn_angle(map: &RoadMap, nodes: &[usize], i: usize) -> f64 {
             }
         }
     };
-    let a = here - reach(-1);
-    let b = reach(1) - here;
-    super::driver::wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x))
+    heading_change(here - reach(-1), reach(1) - here)
 }
 
 fn route_from_nodes(map: &RoadMap, nodes: Vec<usize>) -> Route {
@@ -209,8 +208,7 @@ const TAKEN_WEIGHT_M: f64 = 500.0;
 
 /// Heading change from segment a→b to segment b→c, radians (left positive).
 fn bend(map: &RoadMap, a: usize, b: usize, c: usize) -> f64 {
-    let (u, v) = (map.nodes[b] - map.nodes[a], map.nodes[c] - map.nodes[b]);
-    super::driver::wrap_angle(v.y.atan2(v.x) - u.y.atan2(u.x))
+    heading_change(map.nodes[b] - map.nodes[a], map.nodes[c] - map.nodes[b])
 }
 
 /// Every (node before, junction, exit) a drive can make: junctions from
