@@ -181,10 +181,7 @@ impl Generator {
         let depth = self.config.depth;
         let mut x = bottleneck.clone();
         for (j, deconv) in self.decoder.iter().enumerate() {
-            if j > 0 {
-                x = x.concat(&encoded.blocks[depth - 1 - j]);
-            }
-            x = deconv.forward(&x);
+            x = if j == 0 { deconv.forward(&x) } else { deconv.forward_concat(&[&x, &encoded.blocks[depth - 1 - j]]) };
             x.instance_norm();
             x.relu();
             if j < self.config.decoder_dropout_blocks
@@ -193,7 +190,7 @@ impl Generator {
                 x.dropout(self.config.dropout, rng);
             }
         }
-        let mut out = self.output.forward(&x.concat(&encoded.blocks[0]));
+        let mut out = self.output.forward_concat(&[&x, &encoded.blocks[0]]);
         out.tanh();
         out.data.iter_mut().for_each(|v| *v = 0.5 * (*v + 1.0));
         out

@@ -3,7 +3,9 @@
 //!
 //! Transposed convolutions run as four per-phase 2×2 convolutions and the generator's last
 //! layer (upsample → pad → conv to one channel) as one gemm on the low-resolution input plus a
-//! 16-tap gather; both give the same numbers as the direct forms (tests below).
+//! 16-tap gather; both give the same numbers as the direct forms (tests below). The decoder and
+//! output layers read the U-Net's `[x, skip]` in place instead of a concatenated copy; tanh and
+//! instance norm are vectorisable (a rational tanh, f32 lane sums).
 
 use rand::Rng;
 
@@ -62,9 +64,9 @@ impl Tensor {
         self.data.iter_mut().for_each(|v| *v = v.max(0.0));
     }
 
-    /// `tanh` in place.
+    /// `tanh` in place ([`fast_tanh`]).
     pub fn tanh(&mut self) {
-        self.data.iter_mut().for_each(|v| *v = v.tanh());
+        self.data.iter_mut().for_each(|v| *v = fast_tanh(*v));
     }
 
     /// Instance normalisation without affine parameters (PyTorch `InstanceNorm2d`, eps 1e-5):
@@ -76,10 +78,9 @@ impl Tensor {
             return;
         }
         let normalise = |plane: &mut [f32]| {
-            let mean = plane.iter().map(|&v| f64::from(v)).sum::<f64>() / n as f64;
-            let var = plane.iter().map(|&v| (f64::from(v) - mean).powi(2)).sum::<f64>() / n as f64;
+            let mean = (lane_sum(plane, |v| v) / n as f64) as f32;
+            let var = lane_sum(plane, |v| (v - mean) * (v - mean)) / n as f64;
             let scale = (1.0 / (var + 1e-5).sqrt()) as f32;
-            let mean = mean as f32;
             plane.iter_mut().for_each(|v| *v = (*v - mean) * scale);
         };
         #[cfg(feature = "parallel")]
@@ -99,6 +100,43 @@ impl Tensor {
     }
 }
 
+/// `Σ f(v)` over `values` in 16 f32 lanes (vectorised), the lanes and the tail added in f64:
+/// each lane sums a 16th of the values, so a plane of 8,192 stays within ~1e-6 relative.
+fn lane_sum(values: &[f32], f: impl Fn(f32) -> f32) -> f64 {
+    const LANES: usize = 16;
+    let mut lanes = [0.0f32; LANES];
+    let chunks = values.chunks_exact(LANES);
+    let tail = chunks.remainder();
+    for chunk in chunks {
+        for (acc, &v) in lanes.iter_mut().zip(chunk) {
+            *acc += f(v);
+        }
+    }
+    lanes.iter().map(|&v| f64::from(v)).sum::<f64>() + tail.iter().map(|&v| f64::from(f(v))).sum::<f64>()
+}
+
+/// `tanh` by the rational approximation of Eigen's `generic_fast_tanh_float` (a degree-13 odd
+/// polynomial over a degree-6 even one, clamped to ±7.905 where f32 tanh is ±1): branch-free,
+/// so loops over it vectorise, within 1e-6 of the exact value (test below). The generator's
+/// output layer spends ~0.3 ms per frame in the exact `f32::tanh` at the demo config.
+pub fn fast_tanh(x: f32) -> f32 {
+    const ALPHA: [f32; 7] =
+        [4.893_524_6e-3, 6.372_619_3e-4, 1.485_722_4e-5, 5.122_297e-8, -8.604_672e-11, 2.000_188e-13, -2.760_768_5e-16];
+    const BETA: [f32; 4] = [4.893_525e-3, 2.268_434_6e-3, 1.185_347e-4, 1.198_258_4e-6];
+    let x = x.clamp(-7.905_311, 7.905_311);
+    let x2 = x * x;
+    let p = ALPHA.iter().rev().fold(0.0, |acc, &a| acc * x2 + a) * x;
+    let q = BETA.iter().rev().fold(0.0, |acc, &b| acc * x2 + b);
+    p / q
+}
+
+/// Channels, rows and columns of the channel-wise concatenation of `parts` (all one size).
+fn concat_size(parts: &[&Tensor]) -> (usize, usize, usize) {
+    let first = parts.first().expect("at least one input");
+    assert!(parts.iter().all(|p| (p.height, p.width) == (first.height, first.width)), "concat sizes");
+    (parts.iter().map(|p| p.channels).sum(), first.height, first.width)
+}
+
 /// `out (m×n) = a (m×k) · b (k×n)`, all row-major.
 pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
     gemm_into(m, n, k, a, b, out, true);
@@ -106,25 +144,31 @@ pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32
 
 /// [`matmul`], on threads when `threads` and the product is large enough.
 fn gemm_into(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32], threads: bool) {
-    assert!(b.len() == k * n, "matmul sizes");
-    gemm_rows(m, n, k, a, b, n, out, false, threads);
+    assert!(a.len() == m * k && b.len() == k * n, "matmul sizes");
+    gemm_rows(m, n, k, Strided { data: a, row_stride: k }, Strided { data: b, row_stride: n }, out, false, threads);
 }
 
-/// `out (m×n) (+)= a (m×k) · B`, where row `r` of the k×n matrix `B` is `b[r·b_row_stride..][..n]`
-/// (rows may overlap: shifted views of one padded image), added to `out` when `accumulate`.
+/// A row-major matrix whose row `r` starts at `data[r·row_stride]`; rows may overlap (shifted
+/// views of one padded image) or skip columns (a block of a wider matrix).
+#[derive(Debug, Clone, Copy)]
+struct Strided<'a> {
+    data: &'a [f32],
+    row_stride: usize,
+}
+
+/// `out (m×n) (+)= A (m×k) · B (k×n)`, added to `out` when `accumulate`.
 #[allow(clippy::too_many_arguments)]
 fn gemm_rows(
     m: usize,
     n: usize,
     k: usize,
-    a: &[f32],
-    b: &[f32],
-    b_row_stride: usize,
+    a: Strided<'_>,
+    b: Strided<'_>,
     out: &mut [f32],
     accumulate: bool,
     threads: bool,
 ) {
-    assert!(a.len() == m * k && out.len() == m * n, "matmul sizes");
+    assert!(out.len() == m * n, "matmul sizes");
     if m == 0 || n == 0 {
         return;
     }
@@ -134,10 +178,11 @@ fn gemm_rows(
         }
         return;
     }
-    assert!(b.len() >= (k - 1) * b_row_stride + n, "matmul right-hand side too short");
-    // SAFETY: `a` holds the m×k row-major matrix and `out` the m×n one (asserted), every element
-    // `b[r·b_row_stride + j]` with r < k, j < n lies inside `b` (asserted), and `out` does not
-    // alias the inputs (&mut).
+    assert!(a.data.len() >= (m - 1) * a.row_stride + k, "matmul left-hand side too short");
+    assert!(b.data.len() >= (k - 1) * b.row_stride + n, "matmul right-hand side too short");
+    // SAFETY: every element `a[i·a_row_stride + r]` with i < m, r < k lies inside `a`, every
+    // `b[r·b_row_stride + j]` with r < k, j < n inside `b` (asserted), `out` holds the m×n
+    // row-major matrix (asserted) and does not alias the inputs (&mut).
     unsafe {
         gemm::gemm(
             m,
@@ -147,12 +192,12 @@ fn gemm_rows(
             1,
             n as isize,
             accumulate,
-            a.as_ptr(),
+            a.data.as_ptr(),
             1,
-            k as isize,
-            b.as_ptr(),
+            a.row_stride as isize,
+            b.data.as_ptr(),
             1,
-            b_row_stride as isize,
+            b.row_stride as isize,
             1.0,
             1.0,
             false,
@@ -435,13 +480,20 @@ impl ConvTranspose2d {
 
     /// The transposed convolution of `x`: `2h × 2w`.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        assert_eq!(x.channels, self.in_channels, "conv-transpose input channels");
-        let (h, w) = (x.height, x.width);
+        self.forward_concat(&[x])
+    }
+
+    /// The transposed convolution of the channel-wise concatenation of `parts` (the U-Net's
+    /// `[x, skip]`), read in place: each part is copied once, into the padded planes.
+    pub fn forward_concat(&self, parts: &[&Tensor]) -> Tensor {
+        let (channels, h, w) = concat_size(parts);
+        assert_eq!(channels, self.in_channels, "conv-transpose input channels");
         let row = w + 2;
         // Two spare values per plane: the dropped columns' last taps read past the padded image.
         let plane_len = (h + 2) * row + 2;
-        let mut padded = vec![0.0f32; x.channels * plane_len];
-        for (dst, src) in padded.chunks_exact_mut(plane_len).zip(x.data.chunks_exact(h * w)) {
+        let mut padded = vec![0.0f32; channels * plane_len];
+        let sources = parts.iter().flat_map(|part| part.data.chunks_exact(h * w));
+        for (dst, src) in padded.chunks_exact_mut(plane_len).zip(sources) {
             for (dst, src) in dst[row + 1..].chunks_mut(row).zip(src.chunks_exact(w)) {
                 dst[..w].copy_from_slice(src);
             }
@@ -456,10 +508,9 @@ impl ConvTranspose2d {
                 gemm_rows(
                     self.out_channels,
                     n,
-                    x.channels,
-                    weights,
-                    &padded[offset..],
-                    plane_len,
+                    channels,
+                    Strided { data: weights, row_stride: channels },
+                    Strided { data: &padded[offset..], row_stride: plane_len },
                     &mut grid,
                     t > 0,
                     false,
@@ -545,11 +596,23 @@ impl UpsampleConvOut {
 
     /// One channel at twice the input size.
     pub fn forward(&self, x: &Tensor) -> Tensor {
-        assert_eq!(x.channels, self.in_channels, "output conv input channels");
-        let (h, w) = (x.height, x.width);
+        self.forward_concat(&[x])
+    }
+
+    /// [`Self::forward`] of the channel-wise concatenation of `parts`, read in place: one gemm
+    /// per part on its block of the taps' columns, summed.
+    pub fn forward_concat(&self, parts: &[&Tensor]) -> Tensor {
+        let (channels, h, w) = concat_size(parts);
+        assert_eq!(channels, self.in_channels, "output conv input channels");
         let combined = Self::combined_taps();
         let mut sums = vec![0.0f32; combined.len() * h * w];
-        matmul(combined.len(), h * w, self.in_channels, &self.taps, &x.data, &mut sums);
+        let mut first_channel = 0;
+        for (i, part) in parts.iter().enumerate() {
+            let taps = Strided { data: &self.taps[first_channel..], row_stride: channels };
+            let rows = Strided { data: &part.data, row_stride: h * w };
+            gemm_rows(combined.len(), h * w, part.channels, taps, rows, &mut sums, i > 0, true);
+            first_channel += part.channels;
+        }
         // Each phase on its own low-resolution plane: `phase[a][b] += sums[a + dy][b + dx]`.
         let mut phases = vec![self.bias; 4 * h * w];
         for (&(py, px, dy, dx), plane) in combined.iter().zip(sums.chunks_exact(h * w)) {
@@ -747,6 +810,31 @@ mod tests {
         let fast = UpsampleConvOut::new(ic, &weight, 0.25).forward(&x);
         assert_eq!((fast.height, fast.width), (direct.height, direct.width));
         assert_close(&fast.data, &direct.data);
+    }
+
+    #[test]
+    fn layers_read_a_concatenation_in_place_as_its_copy() {
+        let mut rng = ChaCha8Rng::seed_from_u64(6);
+        let (h, w) = (3, 4);
+        let x = Tensor::from_data(2, h, w, random(&mut rng, 2 * h * w));
+        let skip = Tensor::from_data(3, h, w, random(&mut rng, 3 * h * w));
+        let joined = x.concat(&skip);
+        let deconv = ConvTranspose2d::new(5, 4, &random(&mut rng, 5 * 4 * 16));
+        assert_eq!(deconv.forward_concat(&[&x, &skip]), deconv.forward(&joined));
+        let out = UpsampleConvOut::new(5, &random(&mut rng, 5 * 16), -0.5);
+        assert_close(&out.forward_concat(&[&x, &skip]).data, &out.forward(&joined).data);
+        // The parts in the other order are another input: the test would catch a swapped block.
+        assert_ne!(out.forward_concat(&[&skip, &x]), out.forward(&joined));
+    }
+
+    #[test]
+    fn fast_tanh_is_within_a_millionth_of_tanh() {
+        let worst = (-200_000..=200_000)
+            .map(|i| i as f32 * 1e-4)
+            .chain([-1e4, -30.0, 30.0, 1e4, f32::MIN_POSITIVE, 0.0])
+            .map(|x| (f64::from(fast_tanh(x)) - f64::from(x).tanh()).abs())
+            .fold(0.0, f64::max);
+        assert!(worst < 1e-6, "max error {worst}");
     }
 
     #[test]
