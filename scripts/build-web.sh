@@ -41,7 +41,10 @@ echo "== wasm-opt -O3"
 mv "${staging}/pkg/deepgoal_bg.opt.wasm" "${staging}/pkg/deepgoal_bg.wasm"
 
 echo "== assets (the native deepgoal binary: zip-drive, convert-weights)"
-cargo build -p deepgoal-app
+# The binary as `cargo test --workspace` (the README's test command) builds it: the tests'
+# dev-dependencies (egui_kittest) turn on other features of egui, eframe and wgpu, so a plain
+# `cargo build -p deepgoal-app` compiles the GUI stack a second time (~10 min on a cold CI run).
+cargo test --workspace --no-run
 deepgoal="${CARGO_TARGET_DIR}/debug/deepgoal"
 "${deepgoal}" zip-drive --drive assets/demo --frames "${frames}" --out "${staging}/assets/demo.zip"
 for kind in lstm e2e; do
