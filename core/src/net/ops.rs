@@ -117,8 +117,8 @@ fn lane_sum(values: &[f32], f: impl Fn(f32) -> f32) -> f64 {
 
 /// `tanh` by the rational approximation of Eigen's `generic_fast_tanh_float` (a degree-13 odd
 /// polynomial over a degree-6 even one, clamped to ±7.905 where f32 tanh is ±1): branch-free,
-/// so loops over it vectorise, within 1e-6 of the exact value (test below). The generator's
-/// output layer spends ~0.3 ms per frame in the exact `f32::tanh` at the demo config.
+/// so loops over it vectorise, within 1e-6 of the exact value (test below). The exact
+/// `f32::tanh` took ~0.3 ms of the generator's output layer per frame at the demo config.
 pub fn fast_tanh(x: f32) -> f32 {
     const ALPHA: [f32; 7] =
         [4.893_524_6e-3, 6.372_619_3e-4, 1.485_722_4e-5, 5.122_297e-8, -8.604_672e-11, 2.000_188e-13, -2.760_768_5e-16];
@@ -137,15 +137,10 @@ fn concat_size(parts: &[&Tensor]) -> (usize, usize, usize) {
     (parts.iter().map(|p| p.channels).sum(), first.height, first.width)
 }
 
-/// `out (m×n) = a (m×k) · b (k×n)`, all row-major.
+/// `out (m×n) = a (m×k) · b (k×n)`, all row-major, on threads when the product is large enough.
 pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
-    gemm_into(m, n, k, a, b, out, true);
-}
-
-/// [`matmul`], on threads when `threads` and the product is large enough.
-fn gemm_into(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32], threads: bool) {
     assert!(a.len() == m * k && b.len() == k * n, "matmul sizes");
-    gemm_rows(m, n, k, Strided { data: a, row_stride: k }, Strided { data: b, row_stride: n }, out, false, threads);
+    gemm_rows(m, n, k, Strided { data: a, row_stride: k }, Strided { data: b, row_stride: n }, out, false, true);
 }
 
 /// A row-major matrix whose row `r` starts at `data[r·row_stride]`; rows may overlap (shifted
