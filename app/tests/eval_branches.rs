@@ -1,23 +1,11 @@
 //! `deepgoal eval-branches` on the embedded demo drive with the shipped weights: the network's
 //! trials and the demonstration's own labels, one row per trial in the CSV; the branch the
-//! drive took (found from the aligned route) agrees with where the drive's heading goes.
+//! drive took (found from the aligned route) agrees with where the drive's heading goes, and
+//! the drive's own labels follow it.
 
 mod common;
 
-use common::ok;
-
-/// Heading change of the demo drive from frame `t` over the next `metres` of travel, radians;
-/// `None` when the drive ends first.
-fn heading_change(poses: &[(f64, f64, f64)], t: usize, metres: f64) -> Option<f64> {
-    let mut travelled = 0.0;
-    let mut k = t;
-    while k + 1 < poses.len() && travelled < metres {
-        travelled += (poses[k + 1].0 - poses[k].0).hypot(poses[k + 1].1 - poses[k].1);
-        k += 1;
-    }
-    let d = poses[k].2 - poses[t].2;
-    (travelled >= metres).then(|| d.sin().atan2(d.cos()))
-}
+use common::{demo_poses, heading_change, ok};
 
 #[test]
 fn the_demonstrations_branch_is_the_one_the_drive_took() {
@@ -38,15 +26,7 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
         csv.to_str().unwrap(),
     ]);
     assert!(text.contains("the demonstration's own labels: branch-following"), "{text}");
-    let poses: Vec<(f64, f64, f64)> = std::fs::read_to_string("../assets/demo/poses.csv")
-        .unwrap()
-        .lines()
-        .skip(1)
-        .map(|l| {
-            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
-            (v[1], v[2], v[4])
-        })
-        .collect();
+    let poses = demo_poses();
     let rows: Vec<Vec<String>> = std::fs::read_to_string(&csv)
         .unwrap()
         .lines()
@@ -57,6 +37,10 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
     let network = rows.len() - demonstrated.len();
     assert!(demonstrated.len() >= 3, "{} demonstration rows", demonstrated.len());
     assert!(network >= 2 * demonstrated.len(), "a trial per branch per junction frame: {network}");
+    // The branch regions are driven by the demonstrations' own driver: the drive's labels follow
+    // the branch it took (a pursuit at the vehicle's lane offset scored 34.5 % here).
+    let followed = demonstrated.iter().filter(|r| r[5] == "true").count();
+    assert!(followed * 10 >= demonstrated.len() * 9, "{followed} of {} demonstration rows follow", demonstrated.len());
     let mut checked = 0;
     for row in &demonstrated {
         let (frame, branches, shown) = (row[1].parse::<usize>().unwrap(), &row[2], &row[3]);

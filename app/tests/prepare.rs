@@ -2,8 +2,63 @@
 
 mod common;
 
-use common::{deepgoal, ok, simulate_two_drives};
+use common::{deepgoal, fails, heading_change, ok, simulate_two_drives};
+use deepgoal_core::dataset::{Split, layout};
+use deepgoal_core::net::NetConfig;
+use deepgoal_core::net::data::TrainingSet;
+use deepgoal_core::route::fake::Branch;
 use std::path::Path;
+
+#[test]
+fn branch_samples_show_the_routes_the_drive_did_not_take_with_their_own_labels() {
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("ds");
+    let args = ["prepare", "--drives", "../assets/demo", "--input-size", "64,128", "--out", out.to_str().unwrap()];
+    let err = fails(&[&args[..], &["--branches"]].concat());
+    assert!(err.contains("--branches") && err.contains("--map"), "{err}");
+    assert!(!out.exists(), "nothing written");
+    let log = ok(&[&args[..], &["--map", "../assets/maps/helsinki.osm.pbf", "--branches"]].concat());
+    assert!(log.contains("branch samples"), "{log}");
+
+    let poses: Vec<(f64, f64, f64)> = common::demo_poses();
+    let config = NetConfig { input_height: 64, input_width: 128, ..NetConfig::demo() };
+    let data = TrainingSet::load(&out, &config, Split::Train, None, true).unwrap();
+    let branch: Vec<_> = data.samples.iter().filter(|s| s.branch.is_some()).collect();
+    assert!(branch.len() >= 10, "{} branch samples", branch.len());
+    let mut clear_turns = 0;
+    for s in &branch {
+        let b = s.branch.unwrap();
+        // Where the demonstration clearly turns one way, the branch samples go the others.
+        if let Some(turn) = heading_change(&poses, s.frame, 40.0) {
+            let taken = if turn > 0.6 {
+                Some(Branch::Left)
+            } else if turn < -0.6 {
+                Some(Branch::Right)
+            } else {
+                None
+            };
+            if let Some(taken) = taken {
+                assert_ne!(b, taken, "frame {}: the drive itself turned {b}", s.frame);
+                clear_turns += 1;
+            }
+        }
+        for &f in &s.frames {
+            let (route, label) = layout::sample_frame(s, f);
+            assert!(out.join(&route).exists() && out.join(&label).exists(), "{route}, {label}");
+        }
+        let frame = data.frame(s, s.frame);
+        assert!(frame.command.is_none(), "no demonstrated command on a route not driven");
+        // The same camera frame as the drive's own sample of that frame, another route and label.
+        if let Some(own) = data.samples.iter().find(|o| o.branch.is_none() && o.frame == s.frame) {
+            let own = data.frame(own, s.frame);
+            assert_eq!(frame.camera, own.camera);
+            assert_ne!(frame.route, own.route, "frame {}: the {b} route image", s.frame);
+            let differ = frame.target.iter().zip(&own.target).filter(|(a, b)| a != b).count();
+            assert!(differ > frame.target.len() / 100, "frame {}: the {b} label differs in {differ} pixels", s.frame);
+        }
+    }
+    assert!(clear_turns >= 3, "{clear_turns} branch samples at clear turns");
+}
 
 #[test]
 fn prepare_writes_a_deterministic_dataset_from_simulated_drives() {

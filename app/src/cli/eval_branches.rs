@@ -8,7 +8,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
-use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, lane_path, right_of, summary};
+use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, recorded_state, summary};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
 use deepgoal_core::label::{IntentionStrip, LabelConfig};
@@ -20,6 +20,7 @@ use deepgoal_core::route::fake::{FakeRoute, FakeRouteConfig, JunctionSet, juncti
 use deepgoal_core::route::local::{
     LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
 };
+use deepgoal_core::sim::driver::{DriverConfig, LanePath, lane_path_through, replay};
 use image::{GrayImage, Rgb, RgbImage};
 use nalgebra::Point2;
 use rand::SeedableRng;
@@ -72,13 +73,16 @@ pub struct Junction {
     pub routes: Vec<FakeRoute>,
     /// Each branch's centre line from the vehicle (map frame).
     pub centre_lines: Vec<Vec<Point2<f64>>>,
+    /// Each branch's lane path (the driver's, from the map's lanes).
+    pub lanes: Vec<LanePath>,
     /// Each branch's intention region in the camera image.
     pub regions: Vec<GrayImage>,
     /// The branch the drive itself took (its centre line passes nearest the aligned route
     /// [`TAKEN_PAST_M`] past the junction), when one is within [`NODE_TOLERANCE_M`] of it.
     pub taken: Option<usize>,
-    /// The demonstration's own intention region at this frame (what training labels show).
-    pub demonstrated: GrayImage,
+    /// The demonstration's own intention region at this frame (what training labels show);
+    /// `None` where the drive ends within the labels' horizon.
+    pub demonstrated: Option<GrayImage>,
 }
 
 /// How far past the junction the aligned route tells which branch the drive took, metres.
@@ -144,6 +148,107 @@ fn trial_panel(camera: &RgbImage, junction: &Junction, prediction: &GrayImage, r
     out
 }
 
+/// What finding junction frames along one drive needs: the drive's poses and frame period,
+/// the map, its junctions, and the driver that drives the branches.
+pub struct JunctionFinder<'a> {
+    drive: &'a Drive,
+    alignment: &'a DriveAlignment,
+    map: &'a deepgoal_core::map::RoadMap,
+    junctions: JunctionSet,
+    fake: FakeRouteConfig,
+    /// Planar poses of the drive.
+    pub poses: Vec<Pose2>,
+    /// Their times, seconds.
+    pub times_s: Vec<f64>,
+    /// Seconds between frames: the replays are sampled like the drive.
+    pub frame_period_s: f64,
+    /// The branches' driver: the simulator's.
+    pub driver: DriverConfig,
+    label: LabelConfig,
+}
+
+impl<'a> JunctionFinder<'a> {
+    /// Prepares to look for junctions along `drive`.
+    pub fn new(
+        drive: &'a Drive,
+        alignment: &'a DriveAlignment,
+        map: &'a deepgoal_core::map::RoadMap,
+        fake: &FakeRouteConfig,
+    ) -> Self {
+        let poses: Vec<Pose2> = drive.poses().iter().map(|p| p.pose.to_pose2()).collect();
+        let times_s: Vec<f64> = drive.poses().iter().map(|p| p.t_s).collect();
+        let frame_period_s = match times_s[..] {
+            [a, b, ..] if b > a => b - a,
+            _ => 0.1,
+        };
+        Self {
+            drive,
+            alignment,
+            map,
+            junctions: JunctionSet::new(map),
+            fake: fake.clone(),
+            poses,
+            times_s,
+            frame_period_s,
+            driver: DriverConfig::default(),
+            label: LabelConfig::default(),
+        }
+    }
+
+    /// The track the driver would drive from frame `t`'s recorded state along `lane`.
+    pub fn replay_from(&self, t: usize, lane: &LanePath) -> Vec<Pose2> {
+        let start = recorded_state(&self.poses, &self.times_s, t, lane);
+        replay(lane, start, &self.driver, self.frame_period_s, self.label.horizon_m + 5.0)
+    }
+
+    /// Frame `t` when a junction 8–20 m ahead has two or more branches on the road that the
+    /// camera can tell apart, with each branch's intention region.
+    pub fn junction_at(&self, t: usize) -> Option<Junction> {
+        let (label, width_m) = (&self.label, self.drive.meta().vehicle.width_m);
+        let alignment = self.alignment;
+        let choice = junction_choice(self.map, &self.junctions, &self.poses[t], &self.fake)?;
+        let routes: Vec<FakeRoute> = choice.routes.into_iter().filter(|r| r.on_road).collect();
+        if routes.len() < 2 {
+            return None;
+        }
+        let node = self.map.nodes[choice.node];
+        let centre_lines: Vec<Vec<Point2<f64>>> =
+            routes.iter().map(|r| centre_line(alignment, t, node, choice.distance_m, r)).collect::<Option<_>>()?;
+        let lanes: Vec<LanePath> =
+            routes.iter().map(|r| LanePath::new(lane_path_through(self.map, &r.nodes))).collect();
+        let regions: Vec<GrayImage> = lanes
+            .iter()
+            .map(|lane| {
+                let track = self.replay_from(t, lane);
+                branch_region(self.drive.camera(), &track, label.horizon_m, width_m, label.sample_step_m)
+            })
+            .collect::<Result<_, _>>()
+            .ok()?;
+        // A branch the camera cannot tell apart from the others cannot be judged.
+        let blank = GrayImage::new(1, 1);
+        let judged = exclusive_cover(regions.first().unwrap_or(&blank), &regions).iter().all(Option::is_some);
+        if !judged {
+            return None;
+        }
+        let past =
+            *route_window(&alignment.route_m, alignment.frame_route_index[t], 0.0, choice.distance_m + TAKEN_PAST_M)
+                .last()?;
+        let taken = centre_lines
+            .iter()
+            .map(|c| c.iter().map(|p| (p - past).norm()).fold(f64::INFINITY, f64::min))
+            .enumerate()
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+            .filter(|(_, d)| *d <= NODE_TOLERANCE_M)
+            .map(|(b, _)| b);
+        // Near the drive's end the demonstration is shorter than the labels' horizon.
+        let demonstrated = IntentionStrip::from_track(&self.poses[t..], label.horizon_m, width_m, label.sample_step_m)
+            .ok()
+            .filter(IntentionStrip::reaches_horizon)
+            .map(|strip| deepgoal_core::label::intention_mask(self.drive.camera(), &strip));
+        Some(Junction { frame: t, routes, centre_lines, lanes, regions, taken, demonstrated })
+    }
+}
+
 /// The junction frames of `drive` (every `every`-th frame) with two or more branches on the
 /// road that the camera can tell apart, with each branch's intention region.
 pub fn find_junctions(
@@ -153,59 +258,28 @@ pub fn find_junctions(
     fake: &FakeRouteConfig,
     every: usize,
 ) -> Vec<Junction> {
-    let junctions = JunctionSet::new(map);
-    let label = LabelConfig::default();
-    let width_m = drive.meta().vehicle.width_m;
-    let pose = |t: usize| -> Pose2 { drive.poses()[t].pose.to_pose2() };
+    let finder = JunctionFinder::new(drive, alignment, map, fake);
     (0..drive.len())
         .step_by(every.max(1))
         .collect::<Vec<_>>()
         .par_iter()
-        .filter_map(|&t| {
-            let choice = junction_choice(map, &junctions, &pose(t), fake)?;
-            let routes: Vec<FakeRoute> = choice.routes.into_iter().filter(|r| r.on_road).collect();
-            if routes.len() < 2 {
-                return None;
-            }
-            let node = map.nodes[choice.node];
-            let centre_lines: Vec<Vec<Point2<f64>>> =
-                routes.iter().map(|r| centre_line(alignment, t, node, choice.distance_m, r)).collect::<Option<_>>()?;
-            let first = &centre_lines[0];
-            let right_m = right_of(&pose(t), first[0], *first.get(1)?);
-            let regions: Vec<GrayImage> = centre_lines
-                .iter()
-                .map(|c| {
-                    let lane = lane_path(c, right_m);
-                    branch_region(drive.camera(), &pose(t), &lane, label.horizon_m, width_m, label.sample_step_m)
-                })
-                .collect::<Result<_, _>>()
-                .ok()?;
-            // A branch the camera cannot tell apart from the others cannot be judged.
-            let blank = GrayImage::new(1, 1);
-            let judged = exclusive_cover(regions.first().unwrap_or(&blank), &regions).iter().all(Option::is_some);
-            if !judged {
-                return None;
-            }
-            let past = *route_window(
-                &alignment.route_m,
-                alignment.frame_route_index[t],
-                0.0,
-                choice.distance_m + TAKEN_PAST_M,
-            )
-            .last()?;
-            let taken = centre_lines
-                .iter()
-                .map(|c| c.iter().map(|p| (p - past).norm()).fold(f64::INFINITY, f64::min))
-                .enumerate()
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .filter(|(_, d)| *d <= NODE_TOLERANCE_M)
-                .map(|(b, _)| b);
-            let track: Vec<Pose2> = drive.poses()[t..].iter().map(|p| p.pose.to_pose2()).collect();
-            let strip = IntentionStrip::from_track(&track, label.horizon_m, width_m, label.sample_step_m).ok()?;
-            let demonstrated = deepgoal_core::label::intention_mask(drive.camera(), &strip);
-            Some(Junction { frame: t, routes, centre_lines, regions, taken, demonstrated })
-        })
+        .filter_map(|&t| finder.junction_at(t))
         .collect()
+}
+
+/// The route a branch sample shows at every frame of its window: the aligned route's last
+/// metres behind the junction frame `at`, then the branch's centre line (as training's route
+/// images, which run from behind the vehicle to ahead of it).
+pub fn branch_route_points(
+    alignment: &DriveAlignment,
+    at: usize,
+    centre_line: &[Point2<f64>],
+    config: &LocalRouteConfig,
+) -> Vec<Point2<f64>> {
+    let mut points =
+        route_window(&alignment.route_m, alignment.frame_route_index[at], config.route_behind_m, 0.0).to_vec();
+    points.extend(centre_line.iter().skip(1).copied());
+    points
 }
 
 /// Every branch of every junction shown to `generator` in turn: one trial each. With `panels`,
@@ -229,17 +303,10 @@ pub fn branch_trials(
             // The window's camera frames, decoded once for every branch.
             let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
             let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
-            let behind = route_window(
-                &alignment.route_m,
-                alignment.frame_route_index[j.frame],
-                route_config.route_behind_m,
-                0.0,
-            );
             let mut out = Vec::new();
             for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
                 // As in training: the aligned route's last metres behind, then the branch.
-                let mut points = behind.to_vec();
-                points.extend(centre.iter().skip(1).copied());
+                let points = branch_route_points(alignment, j.frame, centre, &route_config);
                 let route_images = window
                     .clone()
                     .map(|f| render_local_route(roads, &points, &pose(f), &RouteOffset::default(), &route_config))
@@ -282,7 +349,7 @@ pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
                 frame: j.frame,
                 branches: j.routes.iter().map(|r| r.branch).collect(),
                 shown: j.routes[j.taken?].branch,
-                scores: exclusive_cover(&j.demonstrated, &j.regions),
+                scores: exclusive_cover(j.demonstrated.as_ref()?, &j.regions),
             })
         })
         .collect()
@@ -325,7 +392,9 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     );
     if let Some(dir) = &args.panels {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for j in found.iter().filter(|j| j.taken.is_some()) {
+        for (j, demonstrated) in
+            found.iter().filter(|j| j.taken.is_some()).filter_map(|j| Some((j, j.demonstrated.as_ref()?)))
+        {
             let camera = drive.frame_image(j.frame)?;
             let route = frame_route_image(
                 &roads,
@@ -336,7 +405,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
                 &LocalRouteConfig::default(),
             )?;
             let path = dir.join(format!("{:06}_demonstrated.png", j.frame));
-            trial_panel(&camera, j, &j.demonstrated, &route)
+            trial_panel(&camera, j, demonstrated, &route)
                 .save(&path)
                 .with_context(|| format!("writing {}", path.display()))?;
         }

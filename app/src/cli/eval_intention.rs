@@ -45,10 +45,8 @@ pub fn run(args: &EvalIntentionArgs) -> anyhow::Result<()> {
             .par_iter()
             .map(|s| -> anyhow::Result<_> {
                 let frames = if kind.is_sequential() { &s.frames[..] } else { &s.frames[s.frames.len() - 1..] };
-                let inputs: Vec<_> = frames
-                    .iter()
-                    .map(|&f| data.frame(s.drive, f).generator_input(kind, data.height, data.width))
-                    .collect();
+                let inputs: Vec<_> =
+                    frames.iter().map(|&f| data.frame(s, f).generator_input(kind, data.height, data.width)).collect();
                 let mut rng = ChaCha8Rng::seed_from_u64((s.drive as u64) << 32 | s.frame as u64);
                 let probability = generator.predict(&inputs, args.dropout.then_some(&mut rng));
                 let label_path = args.dataset.join(layout::label(s.drive, s.frame));

@@ -9,13 +9,18 @@
 use anyhow::{Context, bail};
 use clap::Args;
 use deepgoal_core::dataset::{
-    DatasetConfig, DatasetDrive, FrameClass, Sample, classify_frames, layout, manifest_csv, sample_drive, split_of,
+    DatasetConfig, DatasetDrive, FrameClass, Sample, Split, classify_frames, layout, manifest_csv, sample_drive,
+    split_of,
 };
 use deepgoal_core::drive::Drive;
 use deepgoal_core::fsio::write_atomic;
-use deepgoal_core::label::{LabelConfig, LabelMap};
+use deepgoal_core::label::{LabelConfig, LabelMap, label_track};
+use deepgoal_core::map::RoadMap;
 use deepgoal_core::route::align::{DriveAlignment, Source, Window, align_drive};
-use deepgoal_core::route::local::{LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, frame_route_image};
+use deepgoal_core::route::fake::{Branch, FakeRouteConfig};
+use deepgoal_core::route::local::{
+    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, frame_route_image, render_local_route,
+};
 use image::ImageFormat;
 use indicatif::{ProgressBar, ProgressStyle};
 use rand::SeedableRng;
@@ -26,6 +31,7 @@ use std::collections::BTreeSet;
 use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
+use super::eval_branches::{Junction, JunctionFinder, branch_route_points};
 use super::simulate::load_map;
 
 /// Arguments of `deepgoal prepare`.
@@ -66,6 +72,13 @@ pub struct PrepareArgs {
     /// Also write N preview panels (camera, route inset, label) into OUT/preview.
     #[arg(long, default_value_t = 0)]
     pub preview: usize,
+    /// Also write, for every training frame with a junction 8–20 m ahead (`eval-branches`'
+    /// junction frames), a sample per branch the drive did not take there: that branch's route
+    /// images and the labels of the track the simulator's driver drives along it from the
+    /// recorded state (needs `--map`). The same camera frames then come with two or three
+    /// routes and intentions, so the network has to read the route.
+    #[arg(long)]
+    pub branches: bool,
 }
 
 fn parse_size(s: &str) -> Result<(u32, u32), String> {
@@ -113,6 +126,8 @@ struct DatasetToml<'a> {
     label: &'a LabelConfig,
     samples_train: usize,
     samples_test: usize,
+    /// Training samples on routes the drives did not take (`--branches`).
+    samples_branch: usize,
     drives: &'a [DatasetDrive],
 }
 
@@ -149,10 +164,11 @@ pub fn run(args: &PrepareArgs) -> anyhow::Result<()> {
     let route_config = LocalRouteConfig { height, width, ..LocalRouteConfig::default() };
     route_config.validate()?;
     let label_config = LabelConfig::default();
-    let roads = match &args.map {
-        Some(spec) => RoadLayer::new(&load_map(spec)?),
-        None => RoadLayer::empty(),
-    };
+    let map = args.map.as_deref().map(load_map).transpose()?;
+    if args.branches && map.is_none() {
+        bail!("--branches finds the junctions on the road map: give --map too");
+    }
+    let roads = map.as_ref().map_or_else(RoadLayer::empty, RoadLayer::new);
     let yaw_sigma_rad = args.yaw_sigma_deg.to_radians();
     let window = if args.window == 0 { Window::Full } else { Window::Band(args.window) };
 
@@ -164,8 +180,17 @@ pub fn run(args: &PrepareArgs) -> anyhow::Result<()> {
     if staging.exists() {
         std::fs::remove_dir_all(&staging).with_context(|| format!("removing {}", staging.display()))?;
     }
-    let result =
-        prepare_into(&staging, args, &folders, &config, &route_config, &label_config, &roads, yaw_sigma_rad, window);
+    let result = prepare_into(
+        &staging,
+        args,
+        &folders,
+        &config,
+        &route_config,
+        &label_config,
+        (map.as_ref(), &roads),
+        yaw_sigma_rad,
+        window,
+    );
     match result {
         Ok(summary) => {
             std::fs::rename(&staging, &args.out)
@@ -188,7 +213,7 @@ fn prepare_into(
     config: &DatasetConfig,
     route_config: &LocalRouteConfig,
     label_config: &LabelConfig,
-    roads: &RoadLayer,
+    (map, roads): (Option<&RoadMap>, &RoadLayer),
     yaw_sigma_rad: f64,
     window: Window,
 ) -> anyhow::Result<String> {
@@ -261,6 +286,22 @@ fn prepare_into(
     for (&(d, _), &c) in needed.iter().zip(&corrected) {
         drives[d].corrected_labels += usize::from(c);
     }
+    if let Some(map) = map.filter(|_| args.branches) {
+        let branch_samples = write_branch_samples(
+            dir,
+            args,
+            &opened,
+            &drives,
+            map,
+            roads,
+            config,
+            route_config,
+            label_config,
+            yaw_sigma_rad,
+        )?;
+        lines.push(format!("{} branch samples (routes the drives did not take at junctions)", branch_samples.len()));
+        samples.extend(branch_samples);
+    }
 
     let mut offsets = String::from("drive,frame,dx_m,dy_m,dyaw_rad\n");
     for &(d, f) in &needed {
@@ -280,8 +321,9 @@ fn prepare_into(
         dataset: config,
         route: route_config,
         label: label_config,
-        samples_train: count(deepgoal_core::dataset::Split::Train),
-        samples_test: count(deepgoal_core::dataset::Split::Test),
+        samples_train: count(Split::Train),
+        samples_test: count(Split::Test),
+        samples_branch: samples.iter().filter(|s| s.branch.is_some()).count(),
         drives: &drives,
     })
     .context("encoding dataset.toml")?;
@@ -293,11 +335,97 @@ fn prepare_into(
     lines.push(format!(
         "{} samples ({} train, {} test), {} frames rendered",
         samples.len(),
-        count(deepgoal_core::dataset::Split::Train),
-        count(deepgoal_core::dataset::Split::Test),
+        count(Split::Train),
+        count(Split::Test),
         needed.len()
     ));
     Ok(lines.join("\n"))
+}
+
+/// The branch samples of the training drives (`--branches`), their route images and labels
+/// written under `dir`.
+#[allow(clippy::too_many_arguments, reason = "one call site in prepare_into, which holds these")]
+fn write_branch_samples(
+    dir: &Path,
+    args: &PrepareArgs,
+    opened: &[(Drive, DriveAlignment)],
+    drives: &[DatasetDrive],
+    map: &RoadMap,
+    roads: &RoadLayer,
+    config: &DatasetConfig,
+    route_config: &LocalRouteConfig,
+    label_config: &LabelConfig,
+    yaw_sigma_rad: f64,
+) -> anyhow::Result<Vec<Sample>> {
+    let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..FakeRouteConfig::default() };
+    let span = (config.k - 1) * config.stride;
+    let mut out = Vec::new();
+    for (d, (drive, alignment)) in opened.iter().enumerate() {
+        if drives[d].split != Split::Train {
+            continue;
+        }
+        let finder = JunctionFinder::new(drive, alignment, map, &fake);
+        let found: Vec<(Junction, usize)> = (span..drive.len())
+            .into_par_iter()
+            .filter_map(|t| {
+                let junction = finder.junction_at(t)?;
+                let taken = junction.taken?;
+                Some((junction, taken))
+            })
+            .collect();
+        let bar = ProgressBar::new(found.len() as u64);
+        bar.set_style(
+            ProgressStyle::with_template(&format!(
+                "   branches {} [{{bar:40}}] {{pos}}/{{len}} junction frames {{elapsed}}",
+                drives[d].name
+            ))
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        let samples: Vec<Vec<Sample>> = found
+            .par_iter()
+            .map(|(j, taken)| -> anyhow::Result<Vec<Sample>> {
+                let frames: Vec<usize> = (0..config.k).map(|m| j.frame - span + m * config.stride).collect();
+                let mut samples = Vec::new();
+                for b in (0..j.routes.len()).filter(|b| b != taken) {
+                    let branch = j.routes[b].branch;
+                    let points = branch_route_points(alignment, j.frame, &j.centre_lines[b], route_config);
+                    for &f in &frames {
+                        let offset = frame_offset(args.offset_level, yaw_sigma_rad, config.seed, d, f);
+                        let pose = drive.poses()[f].pose.to_pose2();
+                        let route_image = render_local_route(roads, &points, &pose, &offset, route_config)?;
+                        let label = label_track(drive, f, &finder.replay_from(f, &j.lanes[b]), label_config)?.map;
+                        let route_png = png_bytes(|c| route_image.write_to(c, ImageFormat::Png))?;
+                        let label_png = png_bytes(|c| label.ids().write_to(c, ImageFormat::Png))?;
+                        for (rel, bytes) in [
+                            (layout::branch_route_image(d, j.frame, branch, f), route_png),
+                            (layout::branch_label(d, j.frame, branch, f), label_png),
+                        ] {
+                            let path = dir.join(&rel);
+                            if let Some(parent) = path.parent() {
+                                std::fs::create_dir_all(parent)
+                                    .with_context(|| format!("creating {}", parent.display()))?;
+                            }
+                            std::fs::write(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
+                        }
+                    }
+                    let class = if branch == Branch::Straight { FrameClass::Straight } else { FrameClass::Turning };
+                    samples.push(Sample {
+                        split: Split::Train,
+                        drive: d,
+                        frame: j.frame,
+                        frames: frames.clone(),
+                        class,
+                        branch: Some(branch),
+                    });
+                }
+                bar.inc(1);
+                Ok(samples)
+            })
+            .collect::<anyhow::Result<_>>()?;
+        bar.finish();
+        out.extend(samples.into_iter().flatten());
+    }
+    Ok(out)
 }
 
 /// Panels of `n` samples, alternating turning and straight, spread over the dataset: the
@@ -320,12 +448,14 @@ fn write_previews(dir: &Path, opened: &[(Drive, DriveAlignment)], samples: &[Sam
     for (k, s) in chosen.into_iter().enumerate() {
         let drive = &opened[s.drive].0;
         let camera = drive.frame_image(s.frame)?;
-        let label_path = dir.join(layout::label(s.drive, s.frame));
+        let (route_path, label_path) = layout::sample_frame(s, s.frame);
+        let label_path = dir.join(label_path);
         let label = image::open(&label_path).with_context(|| format!("reading {}", label_path.display()))?.to_luma8();
-        let route_path = dir.join(layout::route_image(s.drive, s.frame));
+        let route_path = dir.join(route_path);
         let route = image::open(&route_path).with_context(|| format!("reading {}", route_path.display()))?.to_rgb8();
         let panel = crate::overlay::compose(&camera, Some(&label), None, Some(&route));
-        let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}.png", s.class, drive.meta().name, s.frame));
+        let route = s.branch.map_or(String::new(), |b| format!("_{b}"));
+        let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}{route}.png", s.class, drive.meta().name, s.frame));
         let bytes = png_bytes(|c| panel.write_to(c, ImageFormat::Png))?;
         write_atomic(&path, &bytes).with_context(|| format!("writing {}", path.display()))?;
     }

@@ -41,3 +41,29 @@ pub fn simulate_two_drives(dir: &Path) {
         out.to_str().unwrap(),
     ]);
 }
+
+/// The demo drive's planar poses (x, y, yaw).
+pub fn demo_poses() -> Vec<(f64, f64, f64)> {
+    std::fs::read_to_string("../assets/demo/poses.csv")
+        .unwrap()
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|x| x.parse().unwrap()).collect();
+            (v[1], v[2], v[4])
+        })
+        .collect()
+}
+
+/// Heading change of planar `poses` from frame `t` over the next `metres` of travel, radians;
+/// `None` when they end first.
+pub fn heading_change(poses: &[(f64, f64, f64)], t: usize, metres: f64) -> Option<f64> {
+    let mut travelled = 0.0;
+    let mut k = t;
+    while k + 1 < poses.len() && travelled < metres {
+        travelled += (poses[k + 1].0 - poses[k].0).hypot(poses[k + 1].1 - poses[k].1);
+        k += 1;
+    }
+    let d = poses[k].2 - poses[t].2;
+    (travelled >= metres).then(|| d.sin().atan2(d.cos()))
+}

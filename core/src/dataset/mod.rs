@@ -7,6 +7,7 @@
 //! `prepare` in the CLI renders the route images and labels the manifest points to.
 
 use crate::drive::TimedPose;
+use crate::route::fake::Branch;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
@@ -212,6 +213,10 @@ pub struct Sample {
     pub frames: Vec<usize>,
     /// Straight or turning at t.
     pub class: FrameClass,
+    /// `None`: the drive's own route and labels. `Some(b)`: a branch the drive did not take at
+    /// the junction ahead of `frame`, its route images and labels (what the driver would have
+    /// driven that way) made by `prepare --branches`.
+    pub branch: Option<Branch>,
 }
 
 /// The samples of one drive: every frame with k − 1 predecessors `stride` apart, all turning
@@ -228,7 +233,7 @@ pub fn sample_drive(classes: &[FrameClass], drive: usize, split: Split, config: 
             continue;
         }
         let frames = (0..config.k).map(|m| t - span + m * config.stride).collect();
-        out.push(Sample { split, drive, frame: t, frames, class });
+        out.push(Sample { split, drive, frame: t, frames, class, branch: None });
     }
     out
 }
@@ -241,7 +246,13 @@ pub fn split_of(name: &str, test_drives: &[String]) -> Split {
 }
 
 /// The manifest's header line.
-pub const MANIFEST_HEADER: &str = "split,drive,frame,frames,class";
+pub const MANIFEST_HEADER: &str = "split,drive,frame,frames,class,route";
+
+/// The header of manifests written before branch samples (every row the drive's own route).
+pub const MANIFEST_HEADER_V1: &str = "split,drive,frame,frames,class";
+
+/// The manifest's `route` value of a sample on the drive's own route.
+const DEMONSTRATED: &str = "demonstrated";
 
 /// Writes the samples as CSV text (one row per sample; `frames` separated by `;`).
 pub fn manifest_csv(samples: &[Sample]) -> String {
@@ -249,9 +260,21 @@ pub fn manifest_csv(samples: &[Sample]) -> String {
     out.push('\n');
     for s in samples {
         let frames: Vec<String> = s.frames.iter().map(usize::to_string).collect();
-        out.push_str(&format!("{},{},{},{},{}\n", s.split.name(), s.drive, s.frame, frames.join(";"), s.class));
+        let route = s.branch.map_or(DEMONSTRATED, Branch::name);
+        out.push_str(&format!("{},{},{},{},{},{route}\n", s.split.name(), s.drive, s.frame, frames.join(";"), s.class));
     }
     out
+}
+
+fn parse_route(s: &str) -> Result<Option<Branch>, String> {
+    match s {
+        DEMONSTRATED => Ok(None),
+        _ => Branch::ALL
+            .into_iter()
+            .find(|b| b.name() == s)
+            .map(Some)
+            .ok_or_else(|| format!("unknown route {s:?}; expected demonstrated, left, straight or right")),
+    }
 }
 
 /// Reads a manifest written by [`manifest_csv`]; `path` names the file in errors.
@@ -259,11 +282,12 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Vec<Sample>, DatasetErr
     let bad =
         |line: usize, message: String| DatasetError::Manifest { path: path.to_path_buf(), line: Some(line), message };
     let mut lines = text.lines().enumerate();
-    match lines.next() {
-        Some((_, h)) if h.trim_end() == MANIFEST_HEADER => {}
+    let columns = match lines.next() {
+        Some((_, h)) if h.trim_end() == MANIFEST_HEADER => 6,
+        Some((_, h)) if h.trim_end() == MANIFEST_HEADER_V1 => 5,
         Some((_, h)) => return Err(bad(1, format!("header is {h:?}, expected {MANIFEST_HEADER:?}"))),
         None => return Err(bad(1, "the manifest is empty".into())),
-    }
+    };
     let mut out = Vec::new();
     for (i, line) in lines {
         let n = i + 1;
@@ -271,9 +295,11 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Vec<Sample>, DatasetErr
             continue;
         }
         let cols: Vec<&str> = line.trim_end().split(',').collect();
-        let [split, drive, frame, frames, class] = cols.as_slice() else {
-            return Err(bad(n, format!("expected 5 columns, found {}", cols.len())));
-        };
+        if cols.len() != columns {
+            return Err(bad(n, format!("expected {columns} columns, found {}", cols.len())));
+        }
+        let [split, drive, frame, frames, class] = [cols[0], cols[1], cols[2], cols[3], cols[4]];
+        let route = cols.get(5).copied().unwrap_or(DEMONSTRATED);
         let split = split.parse().map_err(|e| bad(n, e))?;
         let drive = drive.parse().map_err(|_| bad(n, format!("drive {drive:?} is not an index")))?;
         let frame: usize = frame.parse().map_err(|_| bad(n, format!("frame {frame:?} is not an index")))?;
@@ -288,7 +314,8 @@ pub fn parse_manifest(text: &str, path: &Path) -> Result<Vec<Sample>, DatasetErr
             return Err(bad(n, format!("the sequence {frames:?} is not increasing")));
         }
         let class = class.parse().map_err(|e| bad(n, e))?;
-        out.push(Sample { split, drive, frame, frames, class });
+        let branch = parse_route(route).map_err(|e| bad(n, e))?;
+        out.push(Sample { split, drive, frame, frames, class, branch });
     }
     Ok(out)
 }
@@ -308,6 +335,33 @@ pub mod layout {
     /// Label (class ids) of frame `frame` of drive `drive`, relative to the dataset folder.
     pub fn label(drive: usize, frame: usize) -> String {
         format!("drive_{drive:03}/labels/{frame:06}.png")
+    }
+
+    /// The folder of a branch sample's images: the junction ahead of frame `at` of drive
+    /// `drive`, left the way `branch`.
+    fn branch_dir(drive: usize, at: usize, branch: crate::route::fake::Branch) -> String {
+        format!("drive_{drive:03}/branches/{at:06}_{branch}")
+    }
+
+    /// Route image of window frame `frame` of the branch sample ending at frame `at`.
+    pub fn branch_route_image(drive: usize, at: usize, branch: crate::route::fake::Branch, frame: usize) -> String {
+        format!("{}/route_{frame:06}.png", branch_dir(drive, at, branch))
+    }
+
+    /// Label of window frame `frame` of the branch sample ending at frame `at`.
+    pub fn branch_label(drive: usize, at: usize, branch: crate::route::fake::Branch, frame: usize) -> String {
+        format!("{}/label_{frame:06}.png", branch_dir(drive, at, branch))
+    }
+
+    /// Route image and label of frame `frame` of `sample`'s window.
+    pub fn sample_frame(sample: &super::Sample, frame: usize) -> (String, String) {
+        match sample.branch {
+            None => (route_image(sample.drive, frame), label(sample.drive, frame)),
+            Some(b) => (
+                branch_route_image(sample.drive, sample.frame, b, frame),
+                branch_label(sample.drive, sample.frame, b, frame),
+            ),
+        }
     }
 }
 
@@ -402,24 +456,48 @@ mod tests {
     #[test]
     fn manifests_round_trip_and_bad_rows_name_their_line() {
         let samples = vec![
-            Sample { split: Split::Train, drive: 0, frame: 7, frames: vec![4, 5, 6, 7], class: FrameClass::Turning },
+            Sample {
+                split: Split::Train,
+                drive: 0,
+                frame: 7,
+                frames: vec![4, 5, 6, 7],
+                class: FrameClass::Turning,
+                branch: None,
+            },
+            Sample {
+                split: Split::Train,
+                drive: 0,
+                frame: 7,
+                frames: vec![4, 5, 6, 7],
+                class: FrameClass::Turning,
+                branch: Some(Branch::Left),
+            },
             Sample {
                 split: Split::Test,
                 drive: 2,
                 frame: 30,
                 frames: vec![24, 26, 28, 30],
                 class: FrameClass::Straight,
+                branch: None,
             },
         ];
         let text = manifest_csv(&samples);
         assert_eq!(parse_manifest(&text, Path::new("m.csv")).unwrap(), samples);
         let broken = text.replace("24;26;28;30", "24;26;x;30");
         let err = parse_manifest(&broken, Path::new("m.csv")).unwrap_err().to_string();
-        assert!(err.starts_with("m.csv line 3:") && err.contains("\"x\""), "{err}");
+        assert!(err.starts_with("m.csv line 4:") && err.contains("\"x\""), "{err}");
         let err = parse_manifest("a,b\n", Path::new("m.csv")).unwrap_err().to_string();
         assert!(err.contains("header"), "{err}");
         let err = parse_manifest(&text.replace("4;5;6;7", "4;5;6;8"), Path::new("m.csv")).unwrap_err().to_string();
         assert!(err.contains("does not end with frame 7"), "{err}");
+        let err = parse_manifest(&text.replace(",left", ",back"), Path::new("m.csv")).unwrap_err().to_string();
+        assert!(err.starts_with("m.csv line 3:") && err.contains("\"back\""), "{err}");
+        let err = parse_manifest(&text.replace(",left", ""), Path::new("m.csv")).unwrap_err().to_string();
+        assert!(err.contains("expected 6 columns, found 5"), "{err}");
+        // A manifest from before branch samples: every row the drive's own route.
+        let v1 = format!("{MANIFEST_HEADER_V1}\ntrain,0,7,4;5;6;7,turning\n");
+        assert_eq!(parse_manifest(&v1, Path::new("m.csv")).unwrap(), samples[..1]);
+        assert!(parse_manifest(&format!("{v1}train,0,7,4;5;6;7,turning,left\n"), Path::new("m.csv")).is_err());
     }
 
     #[test]

@@ -3,87 +3,45 @@
 //! (its intention region minus the other branches') the prediction covers; the frame is correct
 //! for k when k scores highest. Chance is the mean of 1 / branches. IoU alone cannot show route
 //! conditioning (a model without the route still scores high IoU straight ahead).
+//!
+//! A branch's intention region is what a demonstration of it would label: the track the
+//! simulator's driver ([`crate::sim::driver::replay`]) drives along the branch's lane path from
+//! the vehicle's recorded state, swept to the vehicle's width. Any other turn model (a pursuit
+//! with another lookahead, the lane at the vehicle's current offset) disagrees with the
+//! demonstrations at some junctions, so even the drive's own labels would not follow the
+//! branch it took there.
 
 use image::GrayImage;
-use nalgebra::{Point2, Vector2};
 
 use crate::geometry::{Camera, Pose2};
 use crate::label::{IntentionStrip, LabelError, intention_mask};
 use crate::route::fake::Branch;
+use crate::sim::driver::{DriverState, LanePath, wrap_angle};
 
-/// Signed distance of `pose` to the right of the line through `a` towards `b`, metres.
-pub fn right_of(pose: &Pose2, a: Point2<f64>, b: Point2<f64>) -> f64 {
-    let along = (b - a).normalize();
-    let here = pose.position() - a;
-    -(along.x * here.y - along.y * here.x)
+/// The driver's state at frame `t` of a recorded track (poses with their times, seconds):
+/// speed and steered curvature over the step before it (at the first frame, the step after
+/// it), joining `path` at its nearest sample.
+pub fn recorded_state(poses: &[Pose2], times_s: &[f64], t: usize, path: &LanePath) -> DriverState {
+    let pose = poses[t];
+    let (a, b) = if t > 0 { (t - 1, t) } else { (t, (t + 1).min(poses.len() - 1)) };
+    let moved = (poses[b].position() - poses[a].position()).norm();
+    let dt = times_s[b] - times_s[a];
+    let speed_mps = if dt > 0.0 { moved / dt } else { 0.0 };
+    // Below a few centimetres the yaw change says nothing about the steering.
+    let steer_per_m = if moved > 0.05 { wrap_angle(poses[b].yaw_rad - poses[a].yaw_rad) / moved } else { 0.0 };
+    DriverState { pose, speed_mps, steer_per_m, progress: path.nearest(pose.position()) }
 }
 
-/// A centre line moved `right_m` to its right all along (a lane on the right stays on the right
-/// after a turn): fake routes follow road centre lines, the demonstrations labels come from
-/// drive in a lane.
-pub fn lane_path(centre_line: &[Point2<f64>], right_m: f64) -> Vec<Point2<f64>> {
-    let last = centre_line.len().saturating_sub(1);
-    (0..centre_line.len())
-        .map(|i| {
-            let d = centre_line[(i + 1).min(last)] - centre_line[i.saturating_sub(1)];
-            let n = d.norm();
-            if n < 1e-9 { centre_line[i] } else { centre_line[i] + Vector2::new(d.y, -d.x) / n * right_m }
-        })
-        .collect()
-}
-
-/// Pure-pursuit lookahead of the demonstrations' driver at turning speed (~4 m/s), metres.
-pub const PURSUIT_LOOKAHEAD_M: f64 = 5.0;
-/// The tightest curvature the driver steers, 1/m.
-pub const PURSUIT_MAX_CURVATURE_PER_M: f64 = 0.2;
-
-/// Drives a kinematic vehicle from `pose` along `path_m` by pure pursuit (lookahead, curvature
-/// limit as the simulator's driver) for `length_m`, one pose every `step_m`: a branch's path as
-/// a human would drive it, cutting corners the way the demonstrations do.
-pub fn pursue(pose: &Pose2, path_m: &[Point2<f64>], length_m: f64, step_m: f64) -> Vec<Pose2> {
-    let mut track = vec![*pose];
-    let mut here = *pose;
-    let mut progress = 0;
-    let steps = (length_m / step_m).ceil() as usize;
-    for _ in 0..steps {
-        // Nearest path point at or after the last, then the first one a lookahead away.
-        while progress + 1 < path_m.len()
-            && (path_m[progress + 1] - here.position()).norm() <= (path_m[progress] - here.position()).norm()
-        {
-            progress += 1;
-        }
-        let Some(target) = path_m[progress..].iter().find(|p| (*p - here.position()).norm() >= PURSUIT_LOOKAHEAD_M)
-        else {
-            break;
-        };
-        let d = target - here.position();
-        let (c, s) = (here.yaw_rad.cos(), here.yaw_rad.sin());
-        let (x, y) = (d.x * c + d.y * s, -d.x * s + d.y * c);
-        let curvature = (2.0 * y / (x * x + y * y)).clamp(-PURSUIT_MAX_CURVATURE_PER_M, PURSUIT_MAX_CURVATURE_PER_M);
-        let yaw_mid = here.yaw_rad + 0.5 * curvature * step_m;
-        here = Pose2::new(
-            here.x_m + step_m * yaw_mid.cos(),
-            here.y_m + step_m * yaw_mid.sin(),
-            here.yaw_rad + curvature * step_m,
-        );
-        track.push(here);
-    }
-    track
-}
-
-/// The intention region of a path seen from `pose`: the strip a vehicle of `width_m` sweeps
-/// driving it by [`pursue`] for `horizon_m` (the labels' geometry).
+/// The intention region of a driven `track` (the vehicle's pose first): the strip a vehicle of
+/// `width_m` sweeps along it for `horizon_m` (the labels' geometry).
 pub fn branch_region(
     camera: &Camera,
-    pose: &Pose2,
-    path_m: &[Point2<f64>],
+    track: &[Pose2],
     horizon_m: f64,
     width_m: f64,
     step_m: f64,
 ) -> Result<GrayImage, LabelError> {
-    let track = pursue(pose, path_m, horizon_m + PURSUIT_LOOKAHEAD_M, step_m);
-    // The strip is drawn relative to the first pose, the vehicle's.
-    let strip = IntentionStrip::from_track(&track, horizon_m, width_m, step_m)?;
+    let strip = IntentionStrip::from_track(track, horizon_m, width_m, step_m)?;
     Ok(intention_mask(camera, &strip))
 }
 
@@ -168,30 +126,43 @@ mod tests {
     }
 
     #[test]
-    fn the_lane_path_keeps_the_vehicles_offset_right_of_the_centre_line_through_a_turn() {
-        // Centre line east along y = 0, then north at x = 10; the vehicle 2 m right of it (y = −2).
-        let mut line: Vec<Point2<f64>> = (0..=10).map(|x| Point2::new(f64::from(x), 0.0)).collect();
-        line.extend((1..=10).map(|y| Point2::new(10.0, f64::from(y))));
-        let pose = Pose2::new(0.0, -2.0, 0.0);
-        let right_m = right_of(&pose, line[0], line[1]);
-        assert!((right_m - 2.0).abs() < 1e-9);
-        let lane = lane_path(&line, right_m);
-        assert!((lane[0] - Point2::new(0.0, -2.0)).norm() < 1e-9, "{:?}", lane[0]);
-        let last = lane.last().unwrap();
-        assert!((last - Point2::new(12.0, 10.0)).norm() < 1e-9, "right of a road heading north is east: {last:?}");
-    }
-
-    #[test]
-    fn pursuit_follows_a_straight_path_and_cuts_a_right_angle_inside_it() {
-        let mut line: Vec<Point2<f64>> = (0..=20).map(|x| Point2::new(f64::from(x), 0.0)).collect();
-        let straight = pursue(&Pose2::new(0.0, 0.0, 0.0), &line, 10.0, 0.25);
-        assert!(straight.iter().all(|p| p.y_m.abs() < 1e-9) && (straight.last().unwrap().x_m - 10.0).abs() < 1e-6);
-        line.extend((1..=20).map(|y| Point2::new(20.0, f64::from(y))));
-        let turn = pursue(&Pose2::new(0.0, 0.0, 0.0), &line, 40.0, 0.25);
-        let end = turn.last().unwrap();
-        assert!((end.yaw_rad - std::f64::consts::FRAC_PI_2).abs() < 0.1, "ends heading north: {end:?}");
-        assert!(turn.iter().all(|p| p.x_m < 21.0), "settles back onto the new road");
-        assert!(turn.iter().any(|p| p.x_m < 19.0 && p.y_m > 1.0), "cuts the corner");
+    fn a_replay_from_a_recorded_state_follows_the_recorded_drive() {
+        use crate::map::layout::{GridSpec, grid_layout};
+        use crate::sim::driver::{DriverConfig, GpsConfig, drive_route, lane_path, replay};
+        use crate::sim::world::{World, WorldConfig};
+        let map = grid_layout(&GridSpec::default());
+        let quiet = WorldConfig {
+            moving_cars_per_km: 0.0,
+            pedestrians_per_km: 0.0,
+            cyclists_per_km: 0.0,
+            parked_cars_per_km: 0.0,
+            ..WorldConfig::default()
+        };
+        let world = World::build(&map, &quiet, 1);
+        let (min, max) = map.bounds();
+        let route = map.route(min, max).unwrap();
+        let steady = DriverConfig { wander_sigma_m: 0.0, speed_variation: 0.0, ..DriverConfig::default() };
+        let drive = drive_route(&world, &map, &route, &steady, &GpsConfig::default(), 0.1, None, 4);
+        let path = LanePath::new(lane_path(&map, &route));
+        // Every 20th frame, mid-turn ones included: 30 m replayed from what the poses say.
+        let mut worst = 0.0f64;
+        for t in (1..drive.poses.len().saturating_sub(400)).step_by(20) {
+            let start = recorded_state(&drive.poses, &drive.times_s, t, &path);
+            assert!((start.speed_mps - drive.speeds_mps[t]).abs() < 0.2, "frame {t}: {start:?}");
+            let track = replay(&path, start, &steady, 0.1, 30.0);
+            for (k, p) in track.iter().enumerate() {
+                worst = worst.max((p.position() - drive.poses[t + k].position()).norm());
+            }
+        }
+        assert!(worst < 0.3, "a replay strays {worst} m from the drive");
+        // A state that is not the driver's (standing, steering hard left) drives elsewhere.
+        let t = 200;
+        let wrong =
+            DriverState { speed_mps: 0.0, steer_per_m: 0.2, ..recorded_state(&drive.poses, &drive.times_s, t, &path) };
+        let track = replay(&path, wrong, &steady, 0.1, 30.0);
+        let off =
+            track.iter().zip(&drive.poses[t..]).map(|(p, q)| (p.position() - q.position()).norm()).fold(0.0, f64::max);
+        assert!(off > 1.0, "a wrong state replays the drive too ({off} m)");
     }
 
     #[test]

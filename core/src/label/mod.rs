@@ -133,13 +133,20 @@ pub struct FrameLabel {
 /// Draws frame `t`'s label from the drive's future poses (planar part, relative to pose `t`)
 /// and its laser scan at `t`.
 pub fn label_frame(drive: &Drive, t: usize, config: &LabelConfig) -> Result<FrameLabel, LabelError> {
-    config.validate()?;
     let Some(future) = drive.poses().get(t..).filter(|f| !f.is_empty()) else {
         return Err(LabelError::NoSuchFrame { path: drive.file_path(""), frame: t, len: drive.len() });
     };
     let track: Vec<Pose2> = future.iter().map(|p| p.pose.to_pose2()).collect();
+    label_track(drive, t, &track, config)
+}
+
+/// The label of frame `t` of `drive` for the vehicle driving `track` (map-frame poses from
+/// frame `t`'s on) instead of the demonstrated one: the intention strip along `track`, the
+/// obstacles from frame `t`'s laser.
+pub fn label_track(drive: &Drive, t: usize, track: &[Pose2], config: &LabelConfig) -> Result<FrameLabel, LabelError> {
+    config.validate()?;
     let width_m = config.vehicle_width_m.unwrap_or(drive.meta().vehicle.width_m);
-    let strip = IntentionStrip::from_track(&track, config.horizon_m, width_m, config.sample_step_m)?;
+    let strip = IntentionStrip::from_track(track, config.horizon_m, width_m, config.sample_step_m)?;
     // Returns from the recording vehicle itself (mirrors, roof rack, a box around the sensor)
     // are not obstacles: drop points inside its footprint, origin at the rear axle.
     let vehicle = &drive.meta().vehicle;

@@ -14,6 +14,7 @@ use crate::dataset::{DatasetDrive, Sample, Split, layout, parse_manifest};
 use crate::drive::Drive;
 use crate::label::LabelMap;
 use crate::motion::{human_curvature, speed_mps};
+use crate::route::fake::Branch;
 
 /// Travel over which the e2e target's curvature is measured, metres (motion's default).
 pub const COMMAND_LOOKAHEAD_M: f64 = 5.0;
@@ -60,7 +61,15 @@ pub struct TrainingSet {
     pub width: usize,
     /// The manifest rows of the split (possibly a deterministic subset).
     pub samples: Vec<Sample>,
-    frames: HashMap<(usize, usize), FrameData>,
+    frames: HashMap<FrameKey, FrameData>,
+}
+
+/// A frame as one sample sees it: drive, frame, and for a branch sample its last frame and
+/// branch (its route images and labels are its own).
+type FrameKey = (usize, usize, Option<(usize, Branch)>);
+
+fn frame_key(sample: &Sample, f: usize) -> FrameKey {
+    (sample.drive, f, sample.branch.map(|b| (sample.frame, b)))
 }
 
 fn dataset_error(path: &Path, message: impl std::fmt::Display) -> NetError {
@@ -75,15 +84,18 @@ fn read_rgb(path: &Path) -> Result<RgbImage, NetError> {
     Ok(image::open(path).map_err(|e| dataset_error(path, e))?.to_rgb8())
 }
 
-fn read_frame(dir: &Path, drive: &Drive, d: usize, f: usize, config: &NetConfig) -> Result<FrameData, NetError> {
+fn read_frame(dir: &Path, drive: &Drive, sample: &Sample, f: usize, config: &NetConfig) -> Result<FrameData, NetError> {
     let camera = drive.frame_image(f).map_err(|e| dataset_error(&drive.file_path(""), e))?;
-    let route = read_rgb(&dir.join(layout::route_image(d, f)))?;
-    let label_path = dir.join(layout::label(d, f));
+    let (route_path, label_path) = layout::sample_frame(sample, f);
+    let route = read_rgb(&dir.join(route_path))?;
+    let label_path = dir.join(label_path);
     let ids = image::open(&label_path).map_err(|e| dataset_error(&label_path, e))?.to_luma8();
     let label = LabelMap::from_ids(ids).map_err(|e| dataset_error(&label_path, e))?;
     let poses = drive.poses();
+    // A branch not taken has no demonstrated command.
     let command = speed_mps(poses, f)
         .zip(human_curvature(poses, f, COMMAND_LOOKAHEAD_M))
+        .filter(|_| sample.branch.is_none())
         .map(|(v, k)| [v as f32, (k * v) as f32]);
     Ok(FrameData {
         camera: to_bytes(&image_planes(&camera, config).data),
@@ -129,22 +141,25 @@ impl TrainingSet {
                 ),
             ));
         }
-        let mut needed: Vec<(usize, usize)> = if whole_windows {
-            samples.iter().flat_map(|s| s.frames.iter().map(|&f| (s.drive, f))).collect()
+        // Each frame once, with the first sample that reads it (the key says all that matters).
+        let mut needed: Vec<(FrameKey, &Sample)> = if whole_windows {
+            samples.iter().flat_map(|s| s.frames.iter().map(move |&f| (frame_key(s, f), s))).collect()
         } else {
-            samples.iter().map(|s| (s.drive, s.frame)).collect()
+            samples.iter().map(|s| (frame_key(s, s.frame), s)).collect()
         };
-        needed.sort_unstable();
-        needed.dedup();
+        needed.sort_unstable_by_key(|(key, _)| *key);
+        needed.dedup_by_key(|(key, _)| *key);
         let mut drives = HashMap::new();
-        for &(d, _) in &needed {
+        for &((d, _, _), _) in &needed {
             if let std::collections::hash_map::Entry::Vacant(e) = drives.entry(d) {
                 let listed = Path::new(&index.drives[d].path);
                 let path = if listed.exists() { listed.to_path_buf() } else { dir.join(listed) };
                 e.insert(Drive::open(&path).map_err(|e| dataset_error(&index_path, e))?);
             }
         }
-        let load = |&(d, f): &(usize, usize)| read_frame(dir, &drives[&d], d, f, config).map(|data| ((d, f), data));
+        let load = |&(key, sample): &(FrameKey, &Sample)| {
+            read_frame(dir, &drives[&key.0], sample, key.1, config).map(|data| (key, data))
+        };
         #[cfg(feature = "parallel")]
         let frames: Result<HashMap<_, _>, NetError> = {
             use rayon::prelude::*;
@@ -161,9 +176,9 @@ impl TrainingSet {
         })
     }
 
-    /// Frame `f` of drive `d` (every frame a sample reads is loaded).
-    pub fn frame(&self, d: usize, f: usize) -> &FrameData {
-        &self.frames[&(d, f)]
+    /// Frame `f` of `sample`'s window (every frame a sample reads is loaded).
+    pub fn frame(&self, sample: &Sample, f: usize) -> &FrameData {
+        &self.frames[&frame_key(sample, f)]
     }
 
     /// Frames held in memory.

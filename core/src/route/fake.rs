@@ -17,7 +17,7 @@ const STRAIGHT_RAD: f64 = std::f64::consts::PI / 6.0;
 const U_TURN_RAD: f64 = 5.0 * std::f64::consts::PI / 6.0;
 
 /// Which way a route leaves a junction.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Branch {
     /// Within 30° of straight ahead.
@@ -90,6 +90,9 @@ pub struct FakeRoute {
     pub points_m: Vec<Point2<f64>>,
     /// Whether a road exists that way (false: a straight line where there is no road).
     pub on_road: bool,
+    /// The map nodes it follows, from the start of the vehicle's edge through the junction;
+    /// off the road, those up to the junction.
+    pub nodes: Vec<usize>,
 }
 
 /// The junction ahead and the alternatives through it.
@@ -159,6 +162,7 @@ pub fn junction_choice(
     // Walk forward, always taking the straightest continuation, to the first junction.
     let first = &map.edges[edge];
     let mut path = vec![here, map.nodes[first.to]];
+    let mut nodes = vec![first.from, first.to];
     let mut distance = first.length_m - along;
     let (mut prev, mut node) = (first.from, first.to);
     let mut visited = HashSet::from([first.from]);
@@ -172,6 +176,7 @@ pub fn junction_choice(
         let (next, _) = straightest(map, prev, node)?;
         distance += (map.nodes[next] - map.nodes[node]).norm();
         path.push(map.nodes[next]);
+        nodes.push(next);
         (prev, node) = (node, next);
     }
     if distance > config.max_ahead_m {
@@ -197,9 +202,10 @@ pub fn junction_choice(
             .filter(|&(_, a)| a.abs() < U_TURN_RAD && Branch::of_turn(a) == branch)
             .min_by(|x, y| (x.1 - target).abs().total_cmp(&(y.1 - target).abs()));
         let mut points = path.clone();
+        let mut route_nodes = nodes.clone();
         let on_road = match exit {
             Some((n, _)) => {
-                follow(map, node, n, config.branch_length_m, &mut points);
+                follow(map, node, n, config.branch_length_m, &mut points, &mut route_nodes);
                 true
             }
             None => {
@@ -210,22 +216,31 @@ pub fn junction_choice(
                 false
             }
         };
-        routes.push(FakeRoute { branch, points_m: resample(&points, config.spacing_m), on_road });
+        routes.push(FakeRoute { branch, points_m: resample(&points, config.spacing_m), on_road, nodes: route_nodes });
     }
     Some(JunctionChoice { node, distance_m: distance, routes })
 }
 
-/// Appends to `points` the road from `from` via `next` onwards for `length_m`, always taking
-/// the straightest continuation.
-fn follow(map: &RoadMap, from: usize, next: usize, length_m: f64, points: &mut Vec<Point2<f64>>) {
+/// Appends to `points` (and their nodes to `nodes`) the road from `from` via `next` onwards for
+/// `length_m`, always taking the straightest continuation.
+fn follow(
+    map: &RoadMap,
+    from: usize,
+    next: usize,
+    length_m: f64,
+    points: &mut Vec<Point2<f64>>,
+    nodes: &mut Vec<usize>,
+) {
     let (mut prev, mut node) = (from, next);
     let mut travelled = (map.nodes[next] - map.nodes[from]).norm();
     points.push(map.nodes[next]);
+    nodes.push(next);
     let mut visited = HashSet::from([from]);
     while travelled < length_m && visited.insert(node) {
         let Some((n, _)) = straightest(map, prev, node) else { break };
         travelled += (map.nodes[n] - map.nodes[node]).norm();
         points.push(map.nodes[n]);
+        nodes.push(n);
         (prev, node) = (node, n);
     }
 }

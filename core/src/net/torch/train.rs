@@ -227,7 +227,7 @@ impl Trainer {
     pub fn usable<'a>(&self, data: &'a TrainingSet) -> Vec<&'a Sample> {
         data.samples
             .iter()
-            .filter(|s| self.config.model != ModelKind::E2e || data.frame(s.drive, s.frame).command.is_some())
+            .filter(|s| self.config.model != ModelKind::E2e || data.frame(s, s.frame).command.is_some())
             .collect()
     }
 
@@ -280,7 +280,7 @@ impl Trainer {
                 let targets: Vec<f32> = batch
                     .iter()
                     .flat_map(|s| {
-                        let [v, omega] = data.frame(s.drive, s.frame).command.expect("usable samples have a command");
+                        let [v, omega] = data.frame(s, s.frame).command.expect("usable samples have a command");
                         [v / SPEED_SCALE_MPS, omega / YAW_RATE_SCALE_RAD_S]
                     })
                     .collect();
@@ -366,7 +366,7 @@ pub fn batch_planes(data: &TrainingSet, batch: &[&Sample], sequential: bool, pla
         let frames = if sequential { &s.frames[..] } else { &s.frames[s.frames.len() - 1..] };
         t = frames.len() as i64;
         for &f in frames {
-            let frame = data.frame(s.drive, f);
+            let frame = data.frame(s, f);
             let bytes = match plane {
                 Plane::Camera => &frame.camera,
                 Plane::Route => &frame.route,
