@@ -48,6 +48,7 @@ pub fn manifest_version(v: u8) -> String {
             frame: i + 3,
             frames: vec![i, i + 1, i + 2, i + 3],
             class: if (i + usize::from(v)) % 3 == 0 { FrameClass::Turning } else { FrameClass::Straight },
+            branch: None,
         })
         .collect();
     manifest_csv(&samples)
