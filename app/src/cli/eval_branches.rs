@@ -157,13 +157,13 @@ pub struct JunctionFinder<'a> {
     junctions: JunctionSet,
     fake: FakeRouteConfig,
     /// Planar poses of the drive.
-    pub poses: Vec<Pose2>,
+    poses: Vec<Pose2>,
     /// Their times, seconds.
-    pub times_s: Vec<f64>,
+    times_s: Vec<f64>,
     /// Seconds between frames: the replays are sampled like the drive.
-    pub frame_period_s: f64,
+    frame_period_s: f64,
     /// The branches' driver: the simulator's.
-    pub driver: DriverConfig,
+    driver: DriverConfig,
     label: LabelConfig,
 }
 
