@@ -188,3 +188,25 @@ fn prepare_uses_a_corrected_label_instead_of_generating_one() {
     let toml = std::fs::read_to_string(after.join("dataset.toml")).unwrap();
     assert!(toml.contains("corrected_labels = 1"), "{toml}");
 }
+
+#[test]
+fn a_dataset_prepared_from_relative_paths_loads_from_any_folder() {
+    let tmp = tempfile::tempdir().unwrap();
+    simulate_two_drives(tmp.path());
+    // As a user types it: drives and output relative to the folder prepare runs in.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_deepgoal"))
+        .current_dir(tmp.path())
+        .args(["prepare", "--drives", "drives", "--input-size", "64,128", "--out", "ds"])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let toml = std::fs::read_to_string(tmp.path().join("ds/dataset.toml")).unwrap();
+    let paths: Vec<&str> =
+        toml.lines().filter_map(|l| l.strip_prefix("path = \"")).map(|p| p.trim_end_matches('"')).collect();
+    assert_eq!(paths.len(), 2, "{toml}");
+    assert!(paths.iter().all(|p| Path::new(p).is_absolute() && Path::new(p).join("drive.toml").exists()), "{paths:?}");
+    // The test runs in the crate's folder, not in tmp: the drives are still found.
+    let config = NetConfig { input_height: 64, input_width: 128, ..NetConfig::demo() };
+    let data = TrainingSet::load(&tmp.path().join("ds"), &config, Split::Train, Some(4), false).unwrap();
+    assert_eq!(data.samples.len(), 4);
+}

@@ -241,7 +241,11 @@ fn prepare_into(
         ));
         drives.push(DatasetDrive {
             name: drive.meta().name.clone(),
-            path: folder.display().to_string(),
+            // Absolute, so the dataset loads from any folder, not only the one prepare ran in.
+            path: std::path::absolute(&folder)
+                .with_context(|| format!("{}: no absolute path", folder.display()))?
+                .display()
+                .to_string(),
             split,
             frames: drive.len(),
             dtw_distance_m: alignment.distance(),
