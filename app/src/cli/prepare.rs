@@ -242,7 +242,7 @@ fn prepare_into(
         drives.push(DatasetDrive {
             name: drive.meta().name.clone(),
             // Absolute, so the dataset loads from any folder, not only the one prepare ran in.
-            path: std::path::absolute(&folder)
+            path: std::path::absolute(folder)
                 .with_context(|| format!("{}: no absolute path", folder.display()))?
                 .display()
                 .to_string(),
