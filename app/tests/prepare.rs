@@ -3,7 +3,7 @@
 mod common;
 
 use common::{deepgoal, fails, heading_change, ok, simulate_two_drives};
-use deepgoal_core::dataset::{Split, layout};
+use deepgoal_core::dataset::{DatasetDrive, Split, layout};
 use deepgoal_core::net::NetConfig;
 use deepgoal_core::net::data::TrainingSet;
 use deepgoal_core::route::fake::Branch;
@@ -200,11 +200,17 @@ fn a_dataset_prepared_from_relative_paths_loads_from_any_folder() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let toml = std::fs::read_to_string(tmp.path().join("ds/dataset.toml")).unwrap();
-    let paths: Vec<&str> =
-        toml.lines().filter_map(|l| l.strip_prefix("path = \"")).map(|p| p.trim_end_matches('"')).collect();
-    assert_eq!(paths.len(), 2, "{toml}");
-    assert!(paths.iter().all(|p| Path::new(p).is_absolute() && Path::new(p).join("drive.toml").exists()), "{paths:?}");
+    #[derive(serde::Deserialize)]
+    struct Index {
+        drives: Vec<DatasetDrive>,
+    }
+    let text = std::fs::read_to_string(tmp.path().join("ds/dataset.toml")).unwrap();
+    let index: Index = toml::from_str(&text).unwrap();
+    assert_eq!(index.drives.len(), 2, "{text}");
+    for d in &index.drives {
+        let path = Path::new(&d.path);
+        assert!(path.is_absolute() && path.join("drive.toml").exists(), "{}", d.path);
+    }
     // The test runs in the crate's folder, not in tmp: the drives are still found.
     let config = NetConfig { input_height: 64, input_width: 128, ..NetConfig::demo() };
     let data = TrainingSet::load(&tmp.path().join("ds"), &config, Split::Train, Some(4), false).unwrap();
