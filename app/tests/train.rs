@@ -86,6 +86,16 @@ fn every_model_trains_resumes_repeats_and_predicts() {
     let steps = std::fs::read_to_string(fx.root.join("a/steps.csv")).unwrap();
     assert_eq!(steps.lines().count(), 1 + 4, "two batches per epoch, two epochs");
 
+    // A run on part of the dataset resumes on the same part: --limit lives in the checkpoint.
+    let samples =
+        |log: &str| log.split(" training samples").next().and_then(|s| s.rsplit(' ').next()).map(String::from);
+    let first_log = fx.train("basic", "part", &["--epochs", "1", "--limit", "10"]);
+    let log = ok(&["train", "--resume", "--epochs", "2", "--dataset", &fx.path("ds"), "--out", &fx.path("part")]);
+    assert_eq!(samples(&log), samples(&first_log), "{first_log}\n{log}");
+    assert!(samples(&log).and_then(|n| n.parse::<usize>().ok()).is_some_and(|n| n <= 10), "{log}");
+    fx.train("basic", "part_straight", &["--epochs", "2", "--limit", "10"]);
+    assert!(same_tensors(&weights(&fx.path("part")), &weights(&fx.path("part_straight"))), "resume keeps --limit");
+
     // cgan_lstm from the basic checkpoint: the encoder stays frozen, the rest moves.
     let init = fx.path("a/checkpoint.safetensors");
     fx.train("lstm", "lstm", &["--epochs", "1", "--init", &init]);
@@ -148,6 +158,9 @@ fn training_refuses_bad_runs_with_the_reason() {
     assert!(err.contains("dataset.toml"), "{err}");
     let err = fails(&["train", "--model", "e2e", "--mirror", "--dataset", &fx.path("ds"), "--out", &fx.path("m")]);
     assert!(err.contains("mirror"), "{err}");
+    // A resumed run keeps its settings: one given beside --resume is refused, not ignored.
+    let err = fails(&["train", "--resume", "--lr", "0.1", "--dataset", &fx.path("ds"), "--out", &fx.path("a")]);
+    assert!(err.contains("--resume") && err.contains("--lr"), "{err}");
 }
 
 #[test]

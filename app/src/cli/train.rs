@@ -36,8 +36,12 @@ pub struct TrainArgs {
     /// The run folder.
     #[arg(long)]
     pub out: PathBuf,
-    /// Continue the run in OUT from its checkpoint (its settings win).
-    #[arg(long)]
+    /// Continue the run in OUT from its checkpoint, with its settings (only --epochs and
+    /// --threads may be given beside it).
+    #[arg(
+        long,
+        conflicts_with_all = ["model", "init", "batch_size", "lr", "gan_loss", "seed", "max_batches", "limit", "mirror"]
+    )]
     pub resume: bool,
     /// Weights or checkpoint to start from (required for lstm: a basic run).
     #[arg(long)]
@@ -93,6 +97,7 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
     c.threads = args.threads.unwrap_or(c.threads);
     c.max_batches_per_epoch = args.max_batches.or(c.max_batches_per_epoch);
     c.mirror = args.mirror;
+    c.limit = args.limit;
     c.gan_loss = match args.gan_loss.as_deref() {
         None | Some("least-squares") => GanLoss::LeastSquares,
         Some("vanilla") => GanLoss::Vanilla,
@@ -111,6 +116,9 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         let mut trainer = Trainer::resume(&checkpoint)?;
         if let Some(epochs) = args.epochs {
             trainer.set_epochs(epochs);
+        }
+        if let Some(threads) = args.threads {
+            trainer.set_threads(threads);
         }
         let steps = read_steps(&args.out.join("steps.csv"), trainer.batches_done)?;
         println!(
@@ -135,7 +143,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
 
     let started = Instant::now();
     let windows = config.model.is_sequential();
-    let train = TrainingSet::load(&args.dataset, &net, Split::Train, args.limit, windows)?;
+    let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.limit, windows)?;
     let test = TrainingSet::load(&args.dataset, &net, Split::Test, Some(SAMPLE_FRAMES), windows)?;
     println!(
         "{}: {} training samples ({} frames), {} sample frames, loaded in {:.1} s",

@@ -56,6 +56,11 @@ pub struct TrainConfig {
     /// from the route, not from remembering the place. GANs only (e2e would need ω negated).
     #[serde(default)]
     pub mirror: bool,
+    /// Train on at most this many of the dataset's training samples, evenly spread over its
+    /// manifest (the lstm's windows of all of them may not fit in memory). Kept in the
+    /// checkpoint so that a resumed run sees the same samples.
+    #[serde(default)]
+    pub limit: Option<usize>,
 }
 
 impl TrainConfig {
@@ -78,6 +83,7 @@ impl TrainConfig {
             max_batches_per_epoch: None,
             threads: 2,
             mirror: false,
+            limit: None,
         }
     }
 
@@ -211,6 +217,13 @@ impl Trainer {
     /// Raises (or lowers) the number of epochs of a resumed run.
     pub fn set_epochs(&mut self, epochs: usize) {
         self.config.epochs = epochs.max(1);
+    }
+
+    /// Runs a resumed run on another number of libtorch threads (a machine setting: the
+    /// results do not depend on it).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.config.threads = threads.max(1);
+        tch::set_num_threads(self.config.threads as i32);
     }
 
     /// The run's settings.
