@@ -219,8 +219,8 @@ impl Trainer {
         self.config.epochs = epochs.max(1);
     }
 
-    /// Runs a resumed run on another number of libtorch threads (a machine setting: the
-    /// results do not depend on it).
+    /// Runs a resumed run on another number of libtorch threads (a setting of the machine,
+    /// not of the run; libtorch's CPU reductions may round differently with another count).
     pub fn set_threads(&mut self, threads: usize) {
         self.config.threads = threads.max(1);
         tch::set_num_threads(self.config.threads as i32);
