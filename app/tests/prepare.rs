@@ -3,7 +3,7 @@
 mod common;
 
 use common::{deepgoal, fails, heading_change, ok, simulate_two_drives};
-use deepgoal_core::dataset::{DatasetDrive, Split, layout};
+use deepgoal_core::dataset::{DatasetIndex, Split, layout};
 use deepgoal_core::net::NetConfig;
 use deepgoal_core::net::data::TrainingSet;
 use deepgoal_core::route::fake::Branch;
@@ -200,12 +200,8 @@ fn a_dataset_prepared_from_relative_paths_loads_from_any_folder() {
         .output()
         .unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    #[derive(serde::Deserialize)]
-    struct Index {
-        drives: Vec<DatasetDrive>,
-    }
     let text = std::fs::read_to_string(tmp.path().join("ds/dataset.toml")).unwrap();
-    let index: Index = toml::from_str(&text).unwrap();
+    let index: DatasetIndex = toml::from_str(&text).unwrap();
     assert_eq!(index.drives.len(), 2, "{text}");
     for d in &index.drives {
         let path = Path::new(&d.path);

@@ -365,6 +365,13 @@ pub mod layout {
     }
 }
 
+/// What a reader takes from `dataset.toml`: its drives (the rest is for people).
+#[derive(Debug, Clone, Deserialize)]
+pub struct DatasetIndex {
+    /// The drives, in the order the manifest's `drive` column counts them.
+    pub drives: Vec<DatasetDrive>,
+}
+
 /// One drive of a dataset, as listed in `dataset.toml`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

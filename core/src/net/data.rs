@@ -6,11 +6,10 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
-use serde::Deserialize;
 
 use super::input::{image_planes, intention_target};
 use super::{NetConfig, NetError};
-use crate::dataset::{DatasetDrive, Sample, Split, layout, parse_manifest};
+use crate::dataset::{DatasetIndex, Sample, Split, layout, parse_manifest};
 use crate::drive::Drive;
 use crate::label::LabelMap;
 use crate::motion::{human_curvature, speed_mps};
@@ -42,12 +41,6 @@ impl FrameData {
         }
         super::ops::Tensor::from_data(kind.input_channels(), height, width, data)
     }
-}
-
-/// What the loader reads from `dataset.toml` (the rest is for people).
-#[derive(Debug, Deserialize)]
-struct DatasetIndex {
-    drives: Vec<DatasetDrive>,
 }
 
 /// The samples of one split and every frame they read.
