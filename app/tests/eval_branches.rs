@@ -35,6 +35,17 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
         .collect();
     let demonstrated: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "demonstration").collect();
     let network = rows.len() - demonstrated.len();
+    assert!(rows.iter().all(|r| r.len() == 7 && r[6].parse::<usize>().is_ok()), "a junction node per row");
+    // The tally printed under the network's line is the CSV's, per branch shown.
+    let mut tally = Vec::new();
+    for branch in ["left", "straight", "right"] {
+        let shown: Vec<_> = rows.iter().filter(|r| r[0] != "demonstration" && r[3] == branch).collect();
+        if !shown.is_empty() {
+            tally.push(format!("{branch} {}/{}", shown.iter().filter(|r| r[5] == "true").count(), shown.len()));
+        }
+    }
+    let printed = text.lines().skip_while(|l| !l.contains("(basic, dropout off)")).nth(1);
+    assert_eq!(printed.map(str::trim), Some(format!("followed by branch shown: {}", tally.join(", ")).as_str()));
     assert!(demonstrated.len() >= 3, "{} demonstration rows", demonstrated.len());
     assert!(network >= 2 * demonstrated.len(), "a trial per branch per junction frame: {network}");
     // The branch regions are driven by the demonstrations' own driver: the drive's labels follow

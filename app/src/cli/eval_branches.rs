@@ -8,7 +8,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
-use deepgoal_core::eval::branches::{BranchTrial, branch_region, exclusive_cover, recorded_state, summary};
+use deepgoal_core::eval::branches::{
+    BranchTrial, branch_region, by_junction, by_shown, exclusive_cover, recorded_state, summary,
+};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
 use deepgoal_core::label::{IntentionStrip, LabelConfig};
@@ -69,6 +71,8 @@ pub struct EvalBranchesArgs {
 pub struct Junction {
     /// The frame.
     pub frame: usize,
+    /// Map node of the junction.
+    pub node: usize,
     /// The branches on the road.
     pub routes: Vec<FakeRoute>,
     /// Each branch's centre line from the vehicle (map frame).
@@ -245,7 +249,7 @@ impl<'a> JunctionFinder<'a> {
             .ok()
             .filter(IntentionStrip::reaches_horizon)
             .map(|strip| deepgoal_core::label::intention_mask(self.drive.camera(), &strip));
-        Some(Junction { frame: t, routes, centre_lines, lanes, regions, taken, demonstrated })
+        Some(Junction { frame: t, node: choice.node, routes, centre_lines, lanes, regions, taken, demonstrated })
     }
 }
 
@@ -327,7 +331,13 @@ pub fn branch_trials(
                     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
                     panel.save(&path).with_context(|| format!("writing {}", path.display()))?;
                 }
-                out.push(BranchTrial { frame: j.frame, branches: branches.clone(), shown: route.branch, scores });
+                out.push(BranchTrial {
+                    frame: j.frame,
+                    junction: j.node,
+                    branches: branches.clone(),
+                    shown: route.branch,
+                    scores,
+                });
             }
             Ok(out)
         })
@@ -347,12 +357,34 @@ pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
         .filter_map(|j| {
             Some(BranchTrial {
                 frame: j.frame,
+                junction: j.node,
                 branches: j.routes.iter().map(|r| r.branch).collect(),
                 shown: j.routes[j.taken?].branch,
                 scores: exclusive_cover(j.demonstrated.as_ref()?, &j.regions),
             })
         })
         .collect()
+}
+
+/// Junction approaches named in [`breakdown`], the most missed first.
+const WORST_APPROACHES: usize = 3;
+
+/// Two indented lines under a summary: followed / trials by the branch shown, and the junction
+/// approaches with the most misses (where to look with `--panels`).
+fn breakdown(trials: &[BranchTrial]) -> String {
+    let shown: Vec<String> =
+        by_shown(trials).iter().map(|(b, t)| format!("{} {}/{}", b.name(), t.followed, t.trials)).collect();
+    let worst: Vec<String> = by_junction(trials)
+        .iter()
+        .filter(|j| j.tally.missed() > 0)
+        .take(WORST_APPROACHES)
+        .map(|j| {
+            let (a, b) = j.frames;
+            format!("frames {a}–{b} (node {}) {} of {} missed", j.junction, j.tally.missed(), j.tally.trials)
+        })
+        .collect();
+    let worst = if worst.is_empty() { "none".to_owned() } else { worst.join(", ") };
+    format!("  followed by branch shown: {}\n  most missed junction approaches: {worst}", shown.join(", "))
 }
 
 /// The trials as CSV rows under the name `source`.
@@ -362,12 +394,13 @@ fn csv_rows(source: &str, trials: &[BranchTrial]) -> String {
         let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
         let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
         rows.push_str(&format!(
-            "{source},{},{},{},{},{}\n",
+            "{source},{},{},{},{},{},{}\n",
             t.frame,
             names.join(";"),
             t.shown.name(),
             scores.join(";"),
-            t.followed()
+            t.followed(),
+            t.junction
         ));
     }
     rows
@@ -390,6 +423,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         100.0 * summary(&demonstrated).0,
         demonstrated.len()
     );
+    println!("{}", breakdown(&demonstrated));
     if let Some(dir) = &args.panels {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         for (j, demonstrated) in
@@ -411,7 +445,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         }
     }
 
-    let mut csv = String::from("weights,frame,branches,shown,scores,followed\n");
+    let mut csv = String::from("weights,frame,branches,shown,scores,followed,junction\n");
     csv.push_str(&csv_rows("demonstration", &demonstrated));
     for path in &args.weights {
         let generator = Generator::from_weights(&Weights::read(path)?)?;
@@ -428,6 +462,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             found.len(),
             100.0 * chance
         );
+        println!("{}", breakdown(&trials));
         csv.push_str(&csv_rows(&path.display().to_string(), &trials));
     }
     if let Some(out) = &args.out {

@@ -69,6 +69,8 @@ pub fn exclusive_cover(prediction: &GrayImage, regions: &[GrayImage]) -> Vec<Opt
 pub struct BranchTrial {
     /// Frame of the drive.
     pub frame: usize,
+    /// Map node of the junction.
+    pub junction: usize,
     /// Branches on offer at this junction (on the road).
     pub branches: Vec<Branch>,
     /// The branch whose route the network saw.
@@ -97,6 +99,74 @@ pub fn summary(trials: &[BranchTrial]) -> (f64, f64) {
     (followed, chance)
 }
 
+/// Followed and total trials over a group of trials.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Tally {
+    /// Trials whose shown branch scored highest.
+    pub followed: usize,
+    /// Trials.
+    pub trials: usize,
+}
+
+impl Tally {
+    fn add(&mut self, trial: &BranchTrial) {
+        self.followed += usize::from(trial.followed());
+        self.trials += 1;
+    }
+
+    /// Trials not followed.
+    pub fn missed(&self) -> usize {
+        self.trials - self.followed
+    }
+}
+
+/// The tally per shown branch, in [`Branch::ALL`] order, branches never shown left out.
+pub fn by_shown(trials: &[BranchTrial]) -> Vec<(Branch, Tally)> {
+    Branch::ALL
+        .iter()
+        .map(|&b| {
+            let mut tally = Tally::default();
+            trials.iter().filter(|t| t.shown == b).for_each(|t| tally.add(t));
+            (b, tally)
+        })
+        .filter(|(_, tally)| tally.trials > 0)
+        .collect()
+}
+
+/// One junction's trials: where along the drive it was judged and how it went.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct JunctionTally {
+    /// Map node of the junction.
+    pub junction: usize,
+    /// First and last frame judged at it.
+    pub frames: (usize, usize),
+    /// Its trials.
+    pub tally: Tally,
+}
+
+/// The tally per junction approach: consecutive trials at the same node (a drive that comes
+/// back to a junction later is a new approach), the most missed first, then by frame.
+pub fn by_junction(trials: &[BranchTrial]) -> Vec<JunctionTally> {
+    let mut sorted: Vec<&BranchTrial> = trials.iter().collect();
+    sorted.sort_by_key(|t| t.frame);
+    let mut out: Vec<JunctionTally> = Vec::new();
+    for t in sorted {
+        match out.last_mut() {
+            Some(last) if last.junction == t.junction => {
+                last.frames.1 = t.frame;
+                last.tally.add(t);
+            }
+            _ => {
+                let mut tally = Tally::default();
+                tally.add(t);
+                out.push(JunctionTally { junction: t.junction, frames: (t.frame, t.frame), tally });
+            }
+        }
+    }
+    out.sort_by_key(|j| (std::cmp::Reverse(j.tally.missed()), j.frames.0));
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -115,6 +185,7 @@ mod tests {
         assert_eq!(scores, [Some(0.25), Some(1.0)]);
         let trial = |shown| BranchTrial {
             frame: 0,
+            junction: 0,
             branches: vec![Branch::Left, Branch::Right],
             shown,
             scores: scores.clone(),
@@ -169,6 +240,7 @@ mod tests {
     fn a_tie_or_a_branch_without_exclusive_pixels_is_not_followed() {
         let tie = BranchTrial {
             frame: 0,
+            junction: 0,
             branches: vec![Branch::Left, Branch::Straight],
             shown: Branch::Left,
             scores: vec![Some(0.5), Some(0.5)],
@@ -176,5 +248,33 @@ mod tests {
         assert!(!tie.followed());
         let empty = BranchTrial { scores: vec![None, Some(0.1)], ..tie };
         assert!(!empty.followed());
+    }
+
+    #[test]
+    fn tallies_group_by_shown_branch_and_by_junction_approach() {
+        let trial = |frame, junction, shown, scores: [f64; 2]| BranchTrial {
+            frame,
+            junction,
+            branches: vec![Branch::Straight, Branch::Right],
+            shown,
+            scores: scores.map(Some).to_vec(),
+        };
+        // Node 7 at frames 10–15 (one miss), node 9 at 20 (two misses), node 7 again at 30.
+        let trials = [
+            trial(15, 7, Branch::Right, [0.1, 0.9]),
+            trial(10, 7, Branch::Straight, [0.2, 0.8]),
+            trial(10, 7, Branch::Right, [0.1, 0.9]),
+            trial(20, 9, Branch::Straight, [0.0, 0.5]),
+            trial(20, 9, Branch::Right, [0.6, 0.5]),
+            trial(30, 7, Branch::Straight, [0.9, 0.1]),
+        ];
+        let shown = by_shown(&trials);
+        assert_eq!(
+            shown,
+            [(Branch::Straight, Tally { followed: 1, trials: 3 }), (Branch::Right, Tally { followed: 2, trials: 3 })]
+        );
+        let junctions = by_junction(&trials);
+        let got: Vec<_> = junctions.iter().map(|j| (j.junction, j.frames, j.tally.missed(), j.tally.trials)).collect();
+        assert_eq!(got, [(9, (20, 20), 2, 2), (7, (10, 15), 1, 3), (7, (30, 30), 0, 1)]);
     }
 }
