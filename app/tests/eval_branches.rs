@@ -35,7 +35,10 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
         .collect();
     let demonstrated: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "demonstration").collect();
     let network = rows.len() - demonstrated.len();
-    assert!(rows.iter().all(|r| r.len() == 7 && r[6].parse::<usize>().is_ok()), "a junction node per row");
+    assert!(
+        rows.iter().all(|r| r.len() == 8 && r[6].parse::<usize>().is_ok() && r[7] == "../assets/demo"),
+        "a junction node and the drive per row"
+    );
     // The tally printed under the network's line is the CSV's, per branch shown.
     let mut tally = Vec::new();
     for branch in ["left", "straight", "right"] {
@@ -72,4 +75,43 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
         checked += 1;
     }
     assert!(checked >= 3, "only {checked} junction frames with a clear turn or none");
+}
+
+/// Several drives: each scored on its own, then all their trials together. The same drive twice
+/// doubles every count and keeps every share.
+#[test]
+fn several_drives_are_scored_together() {
+    let args = |drives: &[&str]| -> Vec<String> {
+        let mut args: Vec<String> = vec!["eval-branches".into(), "--drive".into()];
+        args.extend(drives.iter().map(|d| d.to_string()));
+        for a in ["--map", "../assets/maps/helsinki.osm.pbf", "--roads", "--every", "16", "--weights"] {
+            args.push(a.into());
+        }
+        args.push("../assets/weights/basic.safetensors".into());
+        args
+    };
+    let run = |drives: &[&str]| ok(&args(drives).iter().map(String::as_str).collect::<Vec<_>>());
+    let once = run(&["../assets/demo"]);
+    let twice = run(&["../assets/demo", "../assets/demo"]);
+    let network_line = |text: &str, nth: usize| -> String {
+        text.lines().filter(|l| l.contains("(basic, dropout off)")).nth(nth).unwrap_or_default().to_string()
+    };
+    let single = network_line(&once, 0);
+    // "…: branch-following S % over T trials at F junction frames (chance C %)"
+    let numbers = |line: &str| -> Vec<f64> {
+        line.split(|c: char| !(c.is_ascii_digit() || c == '.'))
+            .filter_map(|w| w.trim_matches('.').parse::<f64>().ok())
+            .collect()
+    };
+    let (a, b) = (numbers(&single), numbers(&network_line(&twice, 2)));
+    assert!(twice.contains("all 2 drives:"), "{twice}");
+    assert_eq!(network_line(&twice, 0), single, "each drive on its own as before");
+    let n = a.len();
+    assert!(n >= 4, "{single}");
+    // The weights' path holds no digits, so the last four are share, trials, frames, chance.
+    assert_eq!(
+        (b[n - 4], b[n - 3], b[n - 2], b[n - 1]),
+        (a[n - 4], 2.0 * a[n - 3], 2.0 * a[n - 2], a[n - 1]),
+        "{twice}"
+    );
 }

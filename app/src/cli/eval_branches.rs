@@ -34,9 +34,9 @@ use super::simulate::load_map;
 /// Arguments of `deepgoal eval-branches`.
 #[derive(Debug, Args)]
 pub struct EvalBranchesArgs {
-    /// The drive (a held-out test drive).
-    #[arg(long)]
-    pub drive: PathBuf,
+    /// The drives (held-out test drives): each is scored on its own, then all together.
+    #[arg(long, num_args = 1.., required = true)]
+    pub drive: Vec<PathBuf>,
     /// The road map the drive was made on (an .osm/.osm.pbf file or builtin:grid).
     #[arg(long)]
     pub map: String,
@@ -369,11 +369,16 @@ pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
 /// Junction approaches named in [`breakdown`], the most missed first.
 const WORST_APPROACHES: usize = 3;
 
-/// Two indented lines under a summary: followed / trials by the branch shown, and the junction
-/// approaches with the most misses (where to look with `--panels`).
-fn breakdown(trials: &[BranchTrial]) -> String {
+/// The indented line under a summary: followed / trials by the branch shown.
+fn shown_tally(trials: &[BranchTrial]) -> String {
     let shown: Vec<String> =
         by_shown(trials).iter().map(|(b, t)| format!("{} {}/{}", b.name(), t.followed, t.trials)).collect();
+    format!("  followed by branch shown: {}", shown.join(", "))
+}
+
+/// Two indented lines under one drive's summary: [`shown_tally`], and the junction approaches
+/// with the most misses (where to look with `--panels`).
+fn breakdown(trials: &[BranchTrial]) -> String {
     let worst: Vec<String> = by_junction(trials)
         .iter()
         .filter(|j| j.tally.missed() > 0)
@@ -384,17 +389,17 @@ fn breakdown(trials: &[BranchTrial]) -> String {
         })
         .collect();
     let worst = if worst.is_empty() { "none".to_owned() } else { worst.join(", ") };
-    format!("  followed by branch shown: {}\n  most missed junction approaches: {worst}", shown.join(", "))
+    format!("{}\n  most missed junction approaches: {worst}", shown_tally(trials))
 }
 
-/// The trials as CSV rows under the name `source`.
-fn csv_rows(source: &str, trials: &[BranchTrial]) -> String {
+/// The trials as CSV rows under the name `source`, of the drive named `drive`.
+fn csv_rows(source: &str, drive: &str, trials: &[BranchTrial]) -> String {
     let mut rows = String::new();
     for t in trials {
         let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
         let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
         rows.push_str(&format!(
-            "{source},{},{},{},{},{},{}\n",
+            "{source},{},{},{},{},{},{},{drive}\n",
             t.frame,
             names.join(";"),
             t.shown.name(),
@@ -406,64 +411,92 @@ fn csv_rows(source: &str, trials: &[BranchTrial]) -> String {
     rows
 }
 
-/// Runs `deepgoal eval-branches`.
+/// The summary line of one source's trials (`what` names it), `frames` junction frames judged.
+fn summary_line(what: &str, trials: &[BranchTrial], frames: usize) -> String {
+    let (share, chance) = summary(trials);
+    format!(
+        "{what}: branch-following {:.1} % over {} trials at {frames} junction frames (chance {:.1} %)",
+        100.0 * share,
+        trials.len(),
+        100.0 * chance
+    )
+}
+
+/// Runs `deepgoal eval-branches`: each drive on its own, then (for several) all together.
 pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
-    let drive = Drive::open(&args.drive)?;
-    let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)
-        .with_context(|| format!("aligning {}", args.drive.display()))?;
     let map = load_map(&args.map)?;
     let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
     let fake = FakeRouteConfig { min_ahead_m: args.min_ahead_m, max_ahead_m: args.max_ahead_m, ..Default::default() };
+    let generators = args
+        .weights
+        .iter()
+        .map(|path| Ok((path.display().to_string(), Generator::from_weights(&Weights::read(path)?)?)))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let dropout = if args.dropout { "on" } else { "off" };
 
-    let found = find_junctions(&drive, &alignment, &map, &fake, args.every);
-    println!("{}: {} junction frames with 2+ branches on the road", args.drive.display(), found.len());
-    let demonstrated = demonstration_trials(&found);
-    println!(
-        "the demonstration's own labels: branch-following {:.1} % at the {} junction frames where the drive's branch is known (what a network that learned the labels exactly would score)",
-        100.0 * summary(&demonstrated).0,
-        demonstrated.len()
-    );
-    println!("{}", breakdown(&demonstrated));
-    if let Some(dir) = &args.panels {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        for (j, demonstrated) in
-            found.iter().filter(|j| j.taken.is_some()).filter_map(|j| Some((j, j.demonstrated.as_ref()?)))
-        {
-            let camera = drive.frame_image(j.frame)?;
-            let route = frame_route_image(
-                &roads,
-                &alignment,
-                &drive,
-                j.frame,
-                &RouteOffset::default(),
-                &LocalRouteConfig::default(),
-            )?;
-            let path = dir.join(format!("{:06}_demonstrated.png", j.frame));
-            trial_panel(&camera, j, demonstrated, &route)
-                .save(&path)
-                .with_context(|| format!("writing {}", path.display()))?;
+    let mut csv = String::from("weights,frame,branches,shown,scores,followed,junction,drive\n");
+    let (mut all_demonstrated, mut all_trials) = (Vec::new(), vec![Vec::new(); generators.len()]);
+    let mut all_frames = 0;
+    for drive_path in &args.drive {
+        let name = drive_path.display().to_string();
+        let drive = Drive::open(drive_path)?;
+        let alignment =
+            align_drive(&drive, Source::Poses, Window::Full, 1.0).with_context(|| format!("aligning {name}"))?;
+        let found = find_junctions(&drive, &alignment, &map, &fake, args.every);
+        all_frames += found.len();
+        println!("{name}: {} junction frames with 2+ branches on the road", found.len());
+        let demonstrated = demonstration_trials(&found);
+        println!(
+            "the demonstration's own labels: branch-following {:.1} % at the {} junction frames where the drive's branch is known (what a network that learned the labels exactly would score)",
+            100.0 * summary(&demonstrated).0,
+            demonstrated.len()
+        );
+        println!("{}", breakdown(&demonstrated));
+        // Several drives: a folder of panels each, named after the drive.
+        let panels = match (&args.panels, drive_path.file_name()) {
+            (Some(dir), Some(leaf)) if args.drive.len() > 1 => Some(dir.join(leaf)),
+            (dir, _) => dir.clone(),
+        };
+        if let Some(dir) = &panels {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            for (j, demonstrated) in
+                found.iter().filter(|j| j.taken.is_some()).filter_map(|j| Some((j, j.demonstrated.as_ref()?)))
+            {
+                let camera = drive.frame_image(j.frame)?;
+                let route = frame_route_image(
+                    &roads,
+                    &alignment,
+                    &drive,
+                    j.frame,
+                    &RouteOffset::default(),
+                    &LocalRouteConfig::default(),
+                )?;
+                let path = dir.join(format!("{:06}_demonstrated.png", j.frame));
+                trial_panel(&camera, j, demonstrated, &route)
+                    .save(&path)
+                    .with_context(|| format!("writing {}", path.display()))?;
+            }
+        }
+        csv.push_str(&csv_rows("demonstration", &name, &demonstrated));
+        all_demonstrated.extend(demonstrated);
+
+        for ((source, generator), all) in generators.iter().zip(&mut all_trials) {
+            let trials = branch_trials(generator, &drive, &alignment, &roads, &found, args.dropout, panels.as_deref())?;
+            let what = format!("{source} ({}, dropout {dropout})", generator.kind());
+            println!("{}", summary_line(&what, &trials, found.len()));
+            println!("{}", breakdown(&trials));
+            csv.push_str(&csv_rows(source, &name, &trials));
+            all.extend(trials);
         }
     }
-
-    let mut csv = String::from("weights,frame,branches,shown,scores,followed,junction\n");
-    csv.push_str(&csv_rows("demonstration", &demonstrated));
-    for path in &args.weights {
-        let generator = Generator::from_weights(&Weights::read(path)?)?;
-        let kind = generator.kind();
-        let trials =
-            branch_trials(&generator, &drive, &alignment, &roads, &found, args.dropout, args.panels.as_deref())?;
-        let (share, chance) = summary(&trials);
-        println!(
-            "{} ({kind}, dropout {}): branch-following {:.1} % over {} trials at {} junction frames (chance {:.1} %)",
-            path.display(),
-            if args.dropout { "on" } else { "off" },
-            100.0 * share,
-            trials.len(),
-            found.len(),
-            100.0 * chance
-        );
-        println!("{}", breakdown(&trials));
-        csv.push_str(&csv_rows(&path.display().to_string(), &trials));
+    if args.drive.len() > 1 {
+        // Junction approaches are per drive (frames restart), so only the tally by branch here.
+        println!("all {} drives:", args.drive.len());
+        println!("{}", summary_line("the demonstration's own labels", &all_demonstrated, all_demonstrated.len()));
+        for ((source, generator), trials) in generators.iter().zip(&all_trials) {
+            let what = format!("{source} ({}, dropout {dropout})", generator.kind());
+            println!("{}\n{}", summary_line(&what, trials, all_frames), shown_tally(trials));
+        }
     }
     if let Some(out) = &args.out {
         write_atomic(out, csv.as_bytes()).with_context(|| format!("writing {}", out.display()))?;
