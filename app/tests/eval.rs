@@ -29,6 +29,16 @@ fn the_report_has_every_table_and_figure() {
         let iou: f64 = row.split('|').nth(3).unwrap().trim().parse().unwrap();
         assert!((0.0..=100.0).contains(&iou) && iou > 20.0, "{row}");
     }
+    // The junction table's tally by branch shown adds up to its trials.
+    let row = report
+        .lines()
+        .find(|l| l.starts_with("| cgan_basic |") && l.contains("straight "))
+        .expect("a basic row in the junction table");
+    let cells: Vec<&str> = row.split('|').map(str::trim).collect();
+    let trials: usize = cells[4].parse().unwrap();
+    let tallied: usize =
+        cells[6].split(", ").map(|part| part.rsplit('/').next().unwrap().parse::<usize>().unwrap()).sum();
+    assert_eq!(tallied, trials, "{row}");
     // The accuracy table has a row per resolution, end-to-end included.
     let rows = report.lines().filter(|l| l.starts_with("| 3 |") || l.starts_with("| 23 |")).count();
     assert_eq!(rows, 2, "{report}");

@@ -14,7 +14,7 @@ use anyhow::Context;
 use clap::Args;
 use deepgoal_core::dataset::{DatasetConfig, FrameClass, classify_frames};
 use deepgoal_core::drive::Drive;
-use deepgoal_core::eval::branches::summary;
+use deepgoal_core::eval::branches::{shown_summary, summary};
 use deepgoal_core::eval::intention::{IntentionScores, score};
 use deepgoal_core::eval::motion::{MotionTrial, RESOLUTIONS, accuracy, local_error_rate};
 use deepgoal_core::fsio::write_atomic;
@@ -753,8 +753,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             md,
             "## Multi-modality at junctions\n\nAt every junction 8–20 m ahead with two or more branches on the road, each branch's fake route is shown in turn; the model follows it when that branch's exclusive region is the one its prediction covers most (`../shared/notes/feasibility.md`). pix2pix sees no route: its share is the chance baseline. Dropout on.\n"
         )?;
-        writeln!(md, "| model | branch-following % | chance % | trials | junction frames |")?;
-        writeln!(md, "|---|---:|---:|---:|---:|")?;
+        writeln!(
+            md,
+            "| model | branch-following % | chance % | trials | junction frames | followed by branch shown |"
+        )?;
+        writeln!(md, "|---|---:|---:|---:|---:|---|")?;
         let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..Default::default() };
         let found: Vec<_> = tests.iter().map(|t| find_junctions(&t.drive, &t.alignment, map, &fake, 2)).collect();
         // The demonstration's own labels for the branch each drive took: what a network that
@@ -763,11 +766,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
         let (share, chance) = summary(&demonstrated);
         writeln!(
             md,
-            "| the demonstration's labels (ceiling) | {:.1} | {:.1} | {} | {} |",
+            "| the demonstration's labels (ceiling) | {:.1} | {:.1} | {} | {} | {} |",
             100.0 * share,
             100.0 * chance,
             demonstrated.len(),
-            demonstrated.len()
+            demonstrated.len(),
+            shown_summary(&demonstrated)
         )?;
         for generator in &generators {
             let mut trials = Vec::new();
@@ -778,11 +782,12 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
             let frames: usize = found.iter().map(Vec::len).sum();
             writeln!(
                 md,
-                "| {} | {:.1} | {:.1} | {} | {frames} |",
+                "| {} | {:.1} | {:.1} | {} | {frames} | {} |",
                 paper_name(generator.kind()),
                 100.0 * share,
                 100.0 * chance,
-                trials.len()
+                trials.len(),
+                shown_summary(&trials)
             )?;
         }
         // Fake routes the road does not allow: how much of the prediction stays on the road.

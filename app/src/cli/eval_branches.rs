@@ -9,7 +9,7 @@ use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::eval::branches::{
-    BranchTrial, branch_region, by_junction, by_shown, exclusive_cover, recorded_state, summary,
+    BranchTrial, branch_region, by_junction, exclusive_cover, recorded_state, shown_summary, summary,
 };
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::geometry::Pose2;
@@ -371,9 +371,7 @@ const WORST_APPROACHES: usize = 3;
 
 /// The indented line under a summary: followed / trials by the branch shown.
 fn shown_tally(trials: &[BranchTrial]) -> String {
-    let shown: Vec<String> =
-        by_shown(trials).iter().map(|(b, t)| format!("{} {}/{}", b.name(), t.followed, t.trials)).collect();
-    format!("  followed by branch shown: {}", shown.join(", "))
+    format!("  followed by branch shown: {}", shown_summary(trials))
 }
 
 /// Two indented lines under one drive's summary: [`shown_tally`], and the junction approaches

@@ -133,6 +133,13 @@ pub fn by_shown(trials: &[BranchTrial]) -> Vec<(Branch, Tally)> {
         .collect()
 }
 
+/// [`by_shown`] in words: `left 47/60, straight 96/120, right 61/68` (followed / trials).
+pub fn shown_summary(trials: &[BranchTrial]) -> String {
+    let parts: Vec<String> =
+        by_shown(trials).iter().map(|(b, t)| format!("{} {}/{}", b.name(), t.followed, t.trials)).collect();
+    parts.join(", ")
+}
+
 /// One junction's trials: where along the drive it was judged and how it went.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct JunctionTally {
@@ -268,6 +275,7 @@ mod tests {
             trial(20, 9, Branch::Right, [0.6, 0.5]),
             trial(30, 7, Branch::Straight, [0.9, 0.1]),
         ];
+        assert_eq!(shown_summary(&trials), "straight 1/3, right 2/3");
         let shown = by_shown(&trials);
         assert_eq!(
             shown,
