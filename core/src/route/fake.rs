@@ -15,6 +15,13 @@ use std::fmt;
 const STRAIGHT_RAD: f64 = std::f64::consts::PI / 6.0;
 /// Turns sharper than this are U-turns and not offered, radians (150°).
 const U_TURN_RAD: f64 = 5.0 * std::f64::consts::PI / 6.0;
+/// A branch ends before it comes back this close to where the route has already been, more
+/// than [`RETURN_AFTER`] times this far back along it, metres. On a small ring the straightest
+/// continuation would otherwise close the route into a loop, and a loop drawn on the route
+/// image shows no direction: turning either way round it draws the same picture.
+const RETURN_GAP_M: f64 = 8.0;
+/// See [`RETURN_GAP_M`].
+const RETURN_AFTER: f64 = 3.0;
 
 /// Which way a route leaves a junction.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -232,17 +239,37 @@ fn follow(
     nodes: &mut Vec<usize>,
 ) {
     let (mut prev, mut node) = (from, next);
+    if comes_back(points, map.nodes[next]) {
+        return;
+    }
     let mut travelled = (map.nodes[next] - map.nodes[from]).norm();
     points.push(map.nodes[next]);
     nodes.push(next);
     let mut visited = HashSet::from([from]);
     while travelled < length_m && visited.insert(node) {
         let Some((n, _)) = straightest(map, prev, node) else { break };
+        if comes_back(points, map.nodes[n]) {
+            break;
+        }
         travelled += (map.nodes[n] - map.nodes[node]).norm();
         points.push(map.nodes[n]);
         nodes.push(n);
         (prev, node) = (node, n);
     }
+}
+
+/// Whether a route along `points` would come back near where it has been by going on to
+/// `next` ([`RETURN_GAP_M`]).
+fn comes_back(points: &[Point2<f64>], next: Point2<f64>) -> bool {
+    let Some(last) = points.last() else { return false };
+    let mut behind = (next - last).norm();
+    for w in points.windows(2).rev() {
+        behind += (w[1] - w[0]).norm();
+        if behind > RETURN_AFTER * RETURN_GAP_M && (next - w[0]).norm() < RETURN_GAP_M {
+            return true;
+        }
+    }
+    false
 }
 
 /// The exit of `node` (arriving from `prev`) with the smallest heading change, not a U-turn.
@@ -349,6 +376,49 @@ mod tests {
         // Too far ahead for the window.
         let short = FakeRouteConfig { max_ahead_m: 10.0, ..config };
         assert!(junction_choice(&map, &junctions, &Pose2::new(5.0, -1.5, 0.0), &short).is_none());
+    }
+
+    /// A ring of radius 6 m (37.7 m round, shorter than a branch) with its west point at
+    /// (50, 0), met by a road from the west; the ring is node 1 onwards.
+    fn small_ring() -> RoadMap {
+        let (centre, radius, n) = (Point2::new(56.0, 0.0), 6.0, 16);
+        let mut nodes = vec![Point2::new(0.0, 0.0)];
+        nodes.extend((0..n).map(|k| {
+            let a = std::f64::consts::PI + std::f64::consts::TAU * k as f64 / n as f64;
+            centre + Vector2::new(a.cos(), a.sin()) * radius
+        }));
+        let ring: Vec<usize> = (1..=n).chain([1]).collect();
+        RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way(1, vec![0, 1]), way(2, ring)], Vec::new())
+    }
+
+    #[test]
+    fn a_branch_round_a_small_ring_stops_before_it_closes_into_a_loop() {
+        let map = small_ring();
+        let choice = junction_choice(&map, &JunctionSet::new(&map), &Pose2::new(35.0, 0.0, 0.0), &Default::default())
+            .expect("the ring ahead");
+        assert_eq!(choice.node, 1);
+        let round: Vec<&FakeRoute> = choice.routes.iter().filter(|r| r.on_road).collect();
+        assert_eq!(round.len(), 2, "left and right round the ring");
+        for r in round {
+            // No point comes back near a point well behind it along the route.
+            let p = &r.points_m;
+            for j in 0..p.len() {
+                for i in 0..j {
+                    if (j - i) as f64 > RETURN_AFTER * RETURN_GAP_M + 2.0 {
+                        assert!(
+                            (p[j] - p[i]).norm() > RETURN_GAP_M - 1.0,
+                            "{}: {} comes back to {}",
+                            r.branch,
+                            p[j],
+                            p[i]
+                        );
+                    }
+                }
+            }
+            // It still goes some way round.
+            let end = *p.last().unwrap();
+            assert!((end - Point2::new(56.0, 0.0)).norm() < 6.5 && end.x > 53.0, "{}: ends at {end}", r.branch);
+        }
     }
 
     #[test]
