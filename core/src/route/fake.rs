@@ -229,7 +229,8 @@ pub fn junction_choice(
 }
 
 /// Appends to `points` (and their nodes to `nodes`) the road from `from` via `next` onwards for
-/// `length_m`, always taking the straightest continuation.
+/// `length_m`, always taking the straightest continuation, and stopping short of coming back
+/// where the route has been ([`RETURN_GAP_M`]; the exit `next` itself is always taken).
 fn follow(
     map: &RoadMap,
     from: usize,
@@ -239,9 +240,6 @@ fn follow(
     nodes: &mut Vec<usize>,
 ) {
     let (mut prev, mut node) = (from, next);
-    if comes_back(points, map.nodes[next]) {
-        return;
-    }
     let mut travelled = (map.nodes[next] - map.nodes[from]).norm();
     points.push(map.nodes[next]);
     nodes.push(next);
