@@ -425,12 +425,18 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let map = load_map(&args.map)?;
     let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
     let fake = FakeRouteConfig { min_ahead_m: args.min_ahead_m, max_ahead_m: args.max_ahead_m, ..Default::default() };
+    let dropout = if args.dropout { "on" } else { "off" };
+    // Each weight file: its path (the CSV's source), its summary lines' name, the network.
     let generators = args
         .weights
         .iter()
-        .map(|path| Ok((path.display().to_string(), Generator::from_weights(&Weights::read(path)?)?)))
+        .map(|path| {
+            let generator = Generator::from_weights(&Weights::read(path)?)?;
+            let source = path.display().to_string();
+            let what = format!("{source} ({}, dropout {dropout})", generator.kind());
+            Ok((source, what, generator))
+        })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    let dropout = if args.dropout { "on" } else { "off" };
 
     let mut csv = String::from("weights,frame,branches,shown,scores,followed,junction,drive\n");
     let (mut all_demonstrated, mut all_trials) = (Vec::new(), vec![Vec::new(); generators.len()]);
@@ -478,10 +484,9 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         csv.push_str(&csv_rows("demonstration", &name, &demonstrated));
         all_demonstrated.extend(demonstrated);
 
-        for ((source, generator), all) in generators.iter().zip(&mut all_trials) {
+        for ((source, what, generator), all) in generators.iter().zip(&mut all_trials) {
             let trials = branch_trials(generator, &drive, &alignment, &roads, &found, args.dropout, panels.as_deref())?;
-            let what = format!("{source} ({}, dropout {dropout})", generator.kind());
-            println!("{}", summary_line(&what, &trials, found.len()));
+            println!("{}", summary_line(what, &trials, found.len()));
             println!("{}", breakdown(&trials));
             csv.push_str(&csv_rows(source, &name, &trials));
             all.extend(trials);
@@ -491,9 +496,8 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         // Junction approaches are per drive (frames restart), so only the tally by branch here.
         println!("all {} drives:", args.drive.len());
         println!("{}", summary_line("the demonstration's own labels", &all_demonstrated, all_demonstrated.len()));
-        for ((source, generator), trials) in generators.iter().zip(&all_trials) {
-            let what = format!("{source} ({}, dropout {dropout})", generator.kind());
-            println!("{}\n{}", summary_line(&what, trials, all_frames), shown_tally(trials));
+        for ((_, what, _), trials) in generators.iter().zip(&all_trials) {
+            println!("{}\n{}", summary_line(what, trials, all_frames), shown_tally(trials));
         }
     }
     if let Some(out) = &args.out {
