@@ -120,20 +120,17 @@ fn random_weights_agree_between_libtorch_and_the_portable_engine() {
 
 #[test]
 fn the_shipped_weights_agree_between_libtorch_and_the_portable_engine() {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../assets/weights");
-    let mut checked = 0;
+    // The checkout cargo runs the test in (set at run time), not the one it was compiled in: a
+    // target folder shared between clones would otherwise read another clone's files.
+    let manifest_dir = std::env::var("CARGO_MANIFEST_DIR").unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").into());
+    let dir = Path::new(&manifest_dir).join("../assets/weights");
+    // All four ship with the project: a missing one is a failure, not a skip.
     for kind in ModelKind::ALL {
         let path = dir.join(format!("{kind}.safetensors"));
-        if !path.exists() {
-            eprintln!("no shipped {kind} weights at {}", path.display());
-            continue;
-        }
-        let weights = Weights::read(&path).unwrap();
+        let weights = Weights::read(&path).unwrap_or_else(|e| panic!("shipped {kind} weights {}: {e}", path.display()));
         match kind {
             ModelKind::E2e => check_e2e(&weights.config.clone(), Some(&weights)),
             _ => check_generator(kind, &weights.config.clone(), Some(&weights)),
         }
-        checked += 1;
     }
-    eprintln!("checked {checked} shipped weight files");
 }
