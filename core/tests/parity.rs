@@ -127,7 +127,7 @@ fn the_shipped_weights_agree_between_libtorch_and_the_portable_engine() {
     // All four ship with the project: a missing one is a failure, not a skip.
     for kind in ModelKind::ALL {
         let path = dir.join(format!("{kind}.safetensors"));
-        let weights = Weights::read(&path).unwrap_or_else(|e| panic!("shipped {kind} weights {}: {e}", path.display()));
+        let weights = Weights::read(&path).unwrap_or_else(|e| panic!("shipped {kind} weights: {e}"));
         match kind {
             ModelKind::E2e => check_e2e(&weights.config.clone(), Some(&weights)),
             _ => check_generator(kind, &weights.config.clone(), Some(&weights)),
