@@ -5,7 +5,7 @@ mod common;
 use common::{deepgoal, fails, heading_change, ok, simulate_two_drives};
 use deepgoal_core::dataset::{DatasetIndex, Split, layout};
 use deepgoal_core::net::NetConfig;
-use deepgoal_core::net::data::TrainingSet;
+use deepgoal_core::net::data::{Subset, TrainingSet};
 use deepgoal_core::route::fake::Branch;
 use std::path::Path;
 
@@ -22,7 +22,7 @@ fn branch_samples_show_the_routes_the_drive_did_not_take_with_their_own_labels()
 
     let poses: Vec<(f64, f64, f64)> = common::demo_poses();
     let config = NetConfig { input_height: 64, input_width: 128, ..NetConfig::demo() };
-    let data = TrainingSet::load(&out, &config, Split::Train, None, true).unwrap();
+    let data = TrainingSet::load(&out, &config, Split::Train, Subset::default(), true).unwrap();
     let branch: Vec<_> = data.samples.iter().filter(|s| s.branch.is_some()).collect();
     assert!(branch.len() >= 10, "{} branch samples", branch.len());
     let mut clear_turns = 0;
@@ -209,6 +209,6 @@ fn a_dataset_prepared_from_relative_paths_loads_from_any_folder() {
     }
     // The test runs in the crate's folder, not in tmp: the drives are still found.
     let config = NetConfig { input_height: 64, input_width: 128, ..NetConfig::demo() };
-    let data = TrainingSet::load(&tmp.path().join("ds"), &config, Split::Train, Some(4), false).unwrap();
+    let data = TrainingSet::load(&tmp.path().join("ds"), &config, Split::Train, Subset::limit(Some(4)), false).unwrap();
     assert_eq!(data.samples.len(), 4);
 }

@@ -9,7 +9,7 @@ use clap::Args;
 use deepgoal_core::dataset::{FrameClass, Split, layout};
 use deepgoal_core::eval::intention::{IntentionScores, mean, score};
 use deepgoal_core::label::{Class, LabelMap};
-use deepgoal_core::net::data::TrainingSet;
+use deepgoal_core::net::data::{Subset, TrainingSet};
 use deepgoal_core::net::input::intention_mask;
 use deepgoal_core::net::{Generator, Weights};
 use rand::SeedableRng;
@@ -39,7 +39,8 @@ pub fn run(args: &EvalIntentionArgs) -> anyhow::Result<()> {
     for path in &args.weights {
         let generator = Generator::from_weights(&Weights::read(path)?)?;
         let (kind, config) = (generator.kind(), generator.config().clone());
-        let data = TrainingSet::load(&args.dataset, &config, Split::Test, args.limit, kind.is_sequential())?;
+        let data =
+            TrainingSet::load(&args.dataset, &config, Split::Test, Subset::limit(args.limit), kind.is_sequential())?;
         let scored: Vec<(FrameClass, IntentionScores)> = data
             .samples
             .par_iter()

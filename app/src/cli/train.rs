@@ -14,7 +14,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use deepgoal_core::dataset::Split;
 use deepgoal_core::fsio::write_atomic;
-use deepgoal_core::net::data::TrainingSet;
+use deepgoal_core::net::data::{Subset, TrainingSet};
 use deepgoal_core::net::torch::train::{GanLoss, Plane, StepLosses, TrainConfig, Trainer, batch_planes};
 use deepgoal_core::net::{ModelKind, NetConfig, Weights};
 use image::{ImageFormat, Rgb, RgbImage};
@@ -40,7 +40,7 @@ pub struct TrainArgs {
     /// --threads may be given beside it).
     #[arg(
         long,
-        conflicts_with_all = ["model", "init", "batch_size", "lr", "gan_loss", "seed", "max_batches", "limit", "mirror"]
+        conflicts_with_all = ["model", "init", "batch_size", "lr", "gan_loss", "seed", "max_batches", "limit", "mirror", "junctions"]
     )]
     pub resume: bool,
     /// Weights or checkpoint to start from (required for lstm: a basic run).
@@ -67,6 +67,10 @@ pub struct TrainArgs {
     /// Use at most this many training samples (evenly spread over the manifest).
     #[arg(long)]
     pub limit: Option<usize>,
+    /// Train only on the junction frames that have branch samples (`prepare --branches`):
+    /// each with every branch's route and label, so the route is the only cue (a fine-tune).
+    #[arg(long)]
+    pub junctions: bool,
     /// libtorch threads.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -98,6 +102,7 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
     c.max_batches_per_epoch = args.max_batches.or(c.max_batches_per_epoch);
     c.mirror = args.mirror;
     c.limit = args.limit;
+    c.junctions_only = args.junctions;
     c.gan_loss = match args.gan_loss.as_deref() {
         None | Some("least-squares") => GanLoss::LeastSquares,
         Some("vanilla") => GanLoss::Vanilla,
@@ -143,8 +148,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
 
     let started = Instant::now();
     let windows = config.model.is_sequential();
-    let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.limit, windows)?;
-    let test = TrainingSet::load(&args.dataset, &net, Split::Test, Some(SAMPLE_FRAMES), windows)?;
+    let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.subset(), windows)?;
+    let test = TrainingSet::load(&args.dataset, &net, Split::Test, Subset::limit(Some(SAMPLE_FRAMES)), windows)?;
     println!(
         "{}: {} training samples ({} frames), {} sample frames, loaded in {:.1} s",
         config.model,

@@ -43,6 +43,38 @@ impl FrameData {
     }
 }
 
+/// Which of a split's samples to load.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct Subset {
+    /// At most this many, evenly spread over the manifest (after `junctions_only`).
+    pub limit: Option<usize>,
+    /// Only the junction frames that `prepare --branches` wrote branch samples for: each
+    /// branch sample and the drive's own sample of the same frame. The same camera then comes
+    /// with every branch's route and label, and only the route tells them apart.
+    pub junctions_only: bool,
+}
+
+impl Subset {
+    /// At most `limit` samples of all (none: all of them).
+    pub fn limit(limit: Option<usize>) -> Self {
+        Self { limit, junctions_only: false }
+    }
+
+    /// Applies the subset to a split's samples, in manifest order.
+    pub fn select(&self, mut samples: Vec<Sample>) -> Vec<Sample> {
+        if self.junctions_only {
+            let junctions: std::collections::HashSet<(usize, usize)> =
+                samples.iter().filter(|s| s.branch.is_some()).map(|s| (s.drive, s.frame)).collect();
+            samples.retain(|s| junctions.contains(&(s.drive, s.frame)));
+        }
+        if let Some(limit) = self.limit.filter(|&l| l < samples.len()) {
+            let n = samples.len();
+            samples = (0..limit).map(|i| samples[i * n / limit].clone()).collect();
+        }
+        samples
+    }
+}
+
 /// The samples of one split and every frame they read.
 #[derive(Debug, Clone)]
 pub struct TrainingSet {
@@ -99,14 +131,13 @@ fn read_frame(dir: &Path, drive: &Drive, sample: &Sample, f: usize, config: &Net
 }
 
 impl TrainingSet {
-    /// Loads the samples of `split` (at most `limit`, evenly spread, when given) and the frames
-    /// they read (all k with `whole_windows`, else only each sample's last), resized to
+    /// Loads the samples of `split` that `subset` selects and the frames they read (all k with `whole_windows`, else only each sample's last), resized to
     /// `config`'s input size.
     pub fn load(
         dir: &Path,
         config: &NetConfig,
         split: Split,
-        limit: Option<usize>,
+        subset: Subset,
         whole_windows: bool,
     ) -> Result<Self, NetError> {
         let index_path = dir.join(layout::DATASET_TOML);
@@ -114,15 +145,13 @@ impl TrainingSet {
         let index: DatasetIndex = toml::from_str(&text).map_err(|e| dataset_error(&index_path, e))?;
         let manifest_path = dir.join(layout::MANIFEST_CSV);
         let text = std::fs::read_to_string(&manifest_path).map_err(|e| dataset_error(&manifest_path, e))?;
-        let mut samples: Vec<Sample> = parse_manifest(&text, &manifest_path)
-            .map_err(|e| dataset_error(&manifest_path, e))?
-            .into_iter()
-            .filter(|s| s.split == split)
-            .collect();
-        if let Some(limit) = limit.filter(|&l| l < samples.len()) {
-            let n = samples.len();
-            samples = (0..limit).map(|i| samples[i * n / limit].clone()).collect();
-        }
+        let samples = subset.select(
+            parse_manifest(&text, &manifest_path)
+                .map_err(|e| dataset_error(&manifest_path, e))?
+                .into_iter()
+                .filter(|s| s.split == split)
+                .collect(),
+        );
         if let Some(s) = samples.iter().find(|s| s.drive >= index.drives.len()) {
             return Err(dataset_error(
                 &manifest_path,
@@ -177,5 +206,35 @@ impl TrainingSet {
     /// Frames held in memory.
     pub fn frame_count(&self) -> usize {
         self.frames.len()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::dataset::FrameClass;
+
+    fn sample(drive: usize, frame: usize, branch: Option<Branch>) -> Sample {
+        Sample { split: Split::Train, drive, frame, frames: vec![frame], class: FrameClass::Turning, branch }
+    }
+
+    #[test]
+    fn junctions_only_keeps_each_branch_frame_with_its_own_sample() {
+        let samples = vec![
+            sample(0, 5, None),
+            sample(0, 6, None),
+            sample(0, 6, Some(Branch::Left)),
+            sample(1, 6, None),
+            sample(1, 9, Some(Branch::Right)),
+            sample(1, 9, None),
+        ];
+        let kept = Subset { limit: None, junctions_only: true }.select(samples.clone());
+        let keys: Vec<_> = kept.iter().map(|s| (s.drive, s.frame, s.branch)).collect();
+        assert_eq!(keys, [(0, 6, None), (0, 6, Some(Branch::Left)), (1, 9, Some(Branch::Right)), (1, 9, None)]);
+        // The limit applies after the junction filter, evenly spread.
+        let two = Subset { limit: Some(2), junctions_only: true }.select(samples.clone());
+        assert_eq!(two.iter().map(|s| (s.drive, s.frame)).collect::<Vec<_>>(), [(0, 6), (1, 9)]);
+        assert_eq!(Subset::default().select(samples.clone()).len(), samples.len());
+        assert_eq!(Subset::limit(Some(3)).select(samples).len(), 3);
     }
 }

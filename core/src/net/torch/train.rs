@@ -15,7 +15,7 @@ use super::adam::{Adam, AdamConfig};
 use super::models::{Discriminator, TorchGenerator};
 use super::{TorchNet, export, import, prefix_of};
 use crate::dataset::Sample;
-use crate::net::data::TrainingSet;
+use crate::net::data::{Subset, TrainingSet};
 use crate::net::e2e::{SPEED_SCALE_MPS, YAW_RATE_SCALE_RAD_S};
 use crate::net::{ModelKind, NetConfig, NetError, Weights};
 
@@ -61,6 +61,9 @@ pub struct TrainConfig {
     /// checkpoint so that a resumed run sees the same samples.
     #[serde(default)]
     pub limit: Option<usize>,
+    /// Train only on the junction frames with branch samples (`data::Subset::junctions_only`).
+    #[serde(default)]
+    pub junctions_only: bool,
 }
 
 impl TrainConfig {
@@ -84,7 +87,13 @@ impl TrainConfig {
             threads: 2,
             mirror: false,
             limit: None,
+            junctions_only: false,
         }
+    }
+
+    /// The training samples this config selects from a dataset.
+    pub fn subset(&self) -> Subset {
+        Subset { limit: self.limit, junctions_only: self.junctions_only }
     }
 
     fn validate(&self) -> Result<(), NetError> {
