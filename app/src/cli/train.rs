@@ -149,6 +149,12 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let windows = config.model.is_sequential();
     let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.subset(), windows)?;
+    if config.junctions_only && train.samples.is_empty() {
+        bail!(
+            "{}: --junctions found no junction frame with branch samples (prepare the dataset with --branches)",
+            args.dataset.display()
+        );
+    }
     let test = TrainingSet::load(&args.dataset, &net, Split::Test, Subset::limit(Some(SAMPLE_FRAMES)), windows)?;
     println!(
         "{}: {} training samples ({} frames), {} sample frames, loaded in {:.1} s",
