@@ -2,7 +2,7 @@
 //! camera and route planes and the intention target as bytes, the e2e command from the
 //! demonstration, and the manifest's k-frame samples. Shared by the trainer and evaluation.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
 
 use image::RgbImage;
@@ -63,7 +63,7 @@ impl Subset {
     /// Applies the subset to a split's samples, in manifest order.
     pub fn select(&self, mut samples: Vec<Sample>) -> Vec<Sample> {
         if self.junctions_only {
-            let junctions: std::collections::HashSet<(usize, usize)> =
+            let junctions: HashSet<(usize, usize)> =
                 samples.iter().filter(|s| s.branch.is_some()).map(|s| (s.drive, s.frame)).collect();
             samples.retain(|s| junctions.contains(&(s.drive, s.frame)));
         }
@@ -131,8 +131,8 @@ fn read_frame(dir: &Path, drive: &Drive, sample: &Sample, f: usize, config: &Net
 }
 
 impl TrainingSet {
-    /// Loads the samples of `split` that `subset` selects and the frames they read (all k with `whole_windows`, else only each sample's last), resized to
-    /// `config`'s input size.
+    /// Loads the samples of `split` that `subset` selects and the frames they read (all k with
+    /// `whole_windows`, else only each sample's last), resized to `config`'s input size.
     pub fn load(
         dir: &Path,
         config: &NetConfig,
