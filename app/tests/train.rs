@@ -161,6 +161,7 @@ fn training_refuses_bad_runs_with_the_reason() {
     // The fixture's dataset has no branch samples, so no junction frame to train on.
     let err = fails(&["train", "--model", "basic", "--junctions", "--dataset", &fx.path("ds"), "--out", &fx.path("j")]);
     assert!(err.contains("--junctions") && err.contains("--branches") && err.contains("ds"), "{err}");
+    assert!(!fx.root.join("j").exists(), "a refused run leaves no run folder");
     // A resumed run keeps its settings: one given beside --resume is refused, not ignored.
     let err = fails(&["train", "--resume", "--lr", "0.1", "--dataset", &fx.path("ds"), "--out", &fx.path("a")]);
     assert!(err.contains("--resume") && err.contains("--lr"), "{err}");

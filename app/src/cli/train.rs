@@ -144,7 +144,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     };
     let config = trainer.config().clone();
     let net = trainer.net_config().clone();
-    std::fs::create_dir_all(args.out.join("samples")).with_context(|| format!("creating {}", args.out.display()))?;
 
     let started = Instant::now();
     let windows = config.model.is_sequential();
@@ -156,6 +155,8 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         );
     }
     let test = TrainingSet::load(&args.dataset, &net, Split::Test, Subset::limit(Some(SAMPLE_FRAMES)), windows)?;
+    // The run folder appears only once its data has loaded: a refused run leaves nothing.
+    std::fs::create_dir_all(args.out.join("samples")).with_context(|| format!("creating {}", args.out.display()))?;
     println!(
         "{}: {} training samples ({} frames), {} sample frames, loaded in {:.1} s",
         config.model,
