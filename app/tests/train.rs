@@ -162,6 +162,32 @@ fn training_refuses_bad_runs_with_the_reason() {
     let err = fails(&["train", "--model", "basic", "--junctions", "--dataset", &fx.path("ds"), "--out", &fx.path("j")]);
     assert!(err.contains("--junctions") && err.contains("--branches") && err.contains("ds"), "{err}");
     assert!(!fx.root.join("j").exists(), "a refused run leaves no run folder");
+    // A share of the junction frames too, and a share out of (0, 1] is refused by name.
+    let err = fails(&[
+        "train",
+        "--model",
+        "basic",
+        "--junctions",
+        "0.5",
+        "--dataset",
+        &fx.path("ds"),
+        "--out",
+        &fx.path("j"),
+    ]);
+    assert!(err.contains("--junctions") && err.contains("--branches"), "{err}");
+    let err = fails(&[
+        "train",
+        "--model",
+        "basic",
+        "--junctions",
+        "1.5",
+        "--dataset",
+        &fx.path("ds"),
+        "--out",
+        &fx.path("j"),
+    ]);
+    assert!(err.contains("junction share 1.5"), "{err}");
+    assert!(!fx.root.join("j").exists(), "a refused run leaves no run folder");
     // A resumed run keeps its settings: one given beside --resume is refused, not ignored.
     let err = fails(&["train", "--resume", "--lr", "0.1", "--dataset", &fx.path("ds"), "--out", &fx.path("a")]);
     assert!(err.contains("--resume") && err.contains("--lr"), "{err}");

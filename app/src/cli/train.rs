@@ -67,10 +67,11 @@ pub struct TrainArgs {
     /// Use at most this many training samples (evenly spread over the manifest).
     #[arg(long)]
     pub limit: Option<usize>,
-    /// Train only on the junction frames that have branch samples (`prepare --branches`):
-    /// each with every branch's route and label, so the route is the only cue (a fine-tune).
-    #[arg(long)]
-    pub junctions: bool,
+    /// Train on the junction frames that have branch samples (`prepare --branches`), each with
+    /// every branch's route and label so the route is the only cue: alone (a fine-tune), or
+    /// as SHARE (0 < SHARE ≤ 1) of the samples, the rest from the other frames.
+    #[arg(long, num_args = 0..=1, default_missing_value = "1", value_name = "SHARE")]
+    pub junctions: Option<f64>,
     /// libtorch threads.
     #[arg(long)]
     pub threads: Option<usize>,
@@ -102,7 +103,7 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
     c.max_batches_per_epoch = args.max_batches.or(c.max_batches_per_epoch);
     c.mirror = args.mirror;
     c.limit = args.limit;
-    c.junctions_only = args.junctions;
+    c.junction_share = args.junctions;
     c.gan_loss = match args.gan_loss.as_deref() {
         None | Some("least-squares") => GanLoss::LeastSquares,
         Some("vanilla") => GanLoss::Vanilla,
@@ -148,7 +149,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let windows = config.model.is_sequential();
     let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.subset(), windows)?;
-    if config.junctions_only && train.samples.is_empty() {
+    if config.junction_share.is_some() && !train.samples.iter().any(|s| s.branch.is_some()) {
         bail!(
             "{}: --junctions found no junction frame with branch samples (prepare the dataset with --branches)",
             args.dataset.display()

@@ -44,34 +44,54 @@ impl FrameData {
 }
 
 /// Which of a split's samples to load.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Subset {
-    /// At most this many, evenly spread over the manifest (after `junctions_only`).
+    /// At most this many, evenly spread over the manifest (split by `junction_share`).
     pub limit: Option<usize>,
-    /// Only the junction frames that `prepare --branches` wrote branch samples for: each
-    /// branch sample and the drive's own sample of the same frame. The same camera then comes
-    /// with every branch's route and label, and only the route tells them apart.
-    pub junctions_only: bool,
+    /// The share of the samples drawn from the junction frames that `prepare --branches` wrote
+    /// branch samples for (each branch sample and the drive's own sample of the same frame: the
+    /// same camera comes with every branch's route and label, and only the route tells them
+    /// apart), the rest from the other frames. `Some(1.0)`: junction frames only; `None`: the
+    /// manifest as it is.
+    pub junction_share: Option<f64>,
 }
 
 impl Subset {
     /// At most `limit` samples of all (none: all of them).
     pub fn limit(limit: Option<usize>) -> Self {
-        Self { limit, junctions_only: false }
+        Self { limit, junction_share: None }
     }
 
-    /// Applies the subset to a split's samples, in manifest order.
-    pub fn select(&self, mut samples: Vec<Sample>) -> Vec<Sample> {
-        if self.junctions_only {
-            let junctions: HashSet<(usize, usize)> =
-                samples.iter().filter(|s| s.branch.is_some()).map(|s| (s.drive, s.frame)).collect();
-            samples.retain(|s| junctions.contains(&(s.drive, s.frame)));
-        }
-        if let Some(limit) = self.limit.filter(|&l| l < samples.len()) {
-            let n = samples.len();
-            samples = (0..limit).map(|i| samples[i * n / limit].clone()).collect();
-        }
-        samples
+    /// Applies the subset to a split's samples, in manifest order. Without a limit, all the
+    /// junction samples are kept and as many others as the share asks for (as far as there are).
+    pub fn select(&self, samples: Vec<Sample>) -> Vec<Sample> {
+        let Some(share) = self.junction_share else {
+            return spread(samples, self.limit);
+        };
+        let junctions: HashSet<(usize, usize)> =
+            samples.iter().filter(|s| s.branch.is_some()).map(|s| (s.drive, s.frame)).collect();
+        let (at_junction, others): (Vec<_>, Vec<_>) =
+            samples.into_iter().enumerate().partition(|(_, s)| junctions.contains(&(s.drive, s.frame)));
+        let junction_count = match self.limit {
+            Some(limit) => at_junction.len().min((limit as f64 * share).round() as usize),
+            None => at_junction.len(),
+        };
+        let other_count = match self.limit {
+            Some(limit) => limit - junction_count,
+            None => (junction_count as f64 * (1.0 - share) / share).round() as usize,
+        };
+        let mut kept = spread(at_junction, Some(junction_count));
+        kept.extend(spread(others, Some(other_count)));
+        kept.sort_unstable_by_key(|(i, _)| *i);
+        kept.into_iter().map(|(_, s)| s).collect()
+    }
+}
+
+/// At most `limit` of `items`, evenly spread, in order.
+fn spread<T: Clone>(items: Vec<T>, limit: Option<usize>) -> Vec<T> {
+    match limit.filter(|&l| l < items.len()) {
+        Some(limit) => (0..limit).map(|i| items[i * items.len() / limit].clone()).collect(),
+        None => items,
     }
 }
 
@@ -219,7 +239,7 @@ mod tests {
     }
 
     #[test]
-    fn junctions_only_keeps_each_branch_frame_with_its_own_sample() {
+    fn junction_share_one_keeps_each_branch_frame_with_its_own_sample() {
         let samples = vec![
             sample(0, 5, None),
             sample(0, 6, None),
@@ -228,13 +248,31 @@ mod tests {
             sample(1, 9, Some(Branch::Right)),
             sample(1, 9, None),
         ];
-        let kept = Subset { limit: None, junctions_only: true }.select(samples.clone());
+        let kept = Subset { limit: None, junction_share: Some(1.0) }.select(samples.clone());
         let keys: Vec<_> = kept.iter().map(|s| (s.drive, s.frame, s.branch)).collect();
         assert_eq!(keys, [(0, 6, None), (0, 6, Some(Branch::Left)), (1, 9, Some(Branch::Right)), (1, 9, None)]);
         // The limit applies after the junction filter, evenly spread.
-        let two = Subset { limit: Some(2), junctions_only: true }.select(samples.clone());
+        let two = Subset { limit: Some(2), junction_share: Some(1.0) }.select(samples.clone());
         assert_eq!(two.iter().map(|s| (s.drive, s.frame)).collect::<Vec<_>>(), [(0, 6), (1, 9)]);
         assert_eq!(Subset::default().select(samples.clone()).len(), samples.len());
         assert_eq!(Subset::limit(Some(3)).select(samples).len(), 3);
+    }
+
+    #[test]
+    fn junction_share_mixes_in_other_frames_in_manifest_order() {
+        // Frames 0..10 of one drive; 2 and 7 are junction frames with a branch sample each.
+        let mut samples: Vec<Sample> = (0..10).map(|f| sample(0, f, None)).collect();
+        samples.insert(3, sample(0, 2, Some(Branch::Left)));
+        samples.insert(9, sample(0, 7, Some(Branch::Right)));
+        let keys = |subset: Subset| -> Vec<_> {
+            subset.select(samples.clone()).iter().map(|s| (s.frame, s.branch.is_some())).collect()
+        };
+        // Half: the four junction samples and four of the eight others, evenly spread.
+        let half = keys(Subset { limit: None, junction_share: Some(0.5) });
+        assert_eq!(half.iter().filter(|(f, _)| *f == 2 || *f == 7).count(), 4);
+        assert_eq!(half.iter().map(|(f, _)| *f).collect::<Vec<_>>(), [0, 2, 2, 3, 5, 7, 7, 8]);
+        // A limit splits by the share: 1 of 4 at junctions, 3 others.
+        let quarter = keys(Subset { limit: Some(4), junction_share: Some(0.25) });
+        assert_eq!(quarter, [(0, false), (2, false), (3, false), (6, false)]);
     }
 }

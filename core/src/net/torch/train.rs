@@ -61,9 +61,10 @@ pub struct TrainConfig {
     /// checkpoint so that a resumed run sees the same samples.
     #[serde(default)]
     pub limit: Option<usize>,
-    /// Train only on the junction frames with branch samples (`data::Subset::junctions_only`).
+    /// The share of the training samples drawn from the junction frames with branch samples
+    /// (`data::Subset::junction_share`; 1: only those).
     #[serde(default)]
-    pub junctions_only: bool,
+    pub junction_share: Option<f64>,
 }
 
 impl TrainConfig {
@@ -87,18 +88,21 @@ impl TrainConfig {
             threads: 2,
             mirror: false,
             limit: None,
-            junctions_only: false,
+            junction_share: None,
         }
     }
 
     /// The training samples this config selects from a dataset.
     pub fn subset(&self) -> Subset {
-        Subset { limit: self.limit, junctions_only: self.junctions_only }
+        Subset { limit: self.limit, junction_share: self.junction_share }
     }
 
     fn validate(&self) -> Result<(), NetError> {
         if self.batch_size == 0 || self.epochs == 0 || self.threads == 0 || self.lr <= 0.0 || self.lambda_l1 < 0.0 {
             return Err(NetError::Config(format!("train config: {self:?} has a zero or negative value")));
+        }
+        if let Some(share) = self.junction_share.filter(|s| !(*s > 0.0 && *s <= 1.0)) {
+            return Err(NetError::Config(format!("junction share {share}: expected more than 0, at most 1")));
         }
         if self.mirror && self.model == ModelKind::E2e {
             return Err(NetError::Config(
