@@ -163,29 +163,12 @@ fn training_refuses_bad_runs_with_the_reason() {
     assert!(err.contains("--junctions") && err.contains("--branches") && err.contains("ds"), "{err}");
     assert!(!fx.root.join("j").exists(), "a refused run leaves no run folder");
     // A share of the junction frames too, and a share out of (0, 1] is refused by name.
-    let err = fails(&[
-        "train",
-        "--model",
-        "basic",
-        "--junctions",
-        "0.5",
-        "--dataset",
-        &fx.path("ds"),
-        "--out",
-        &fx.path("j"),
-    ]);
+    let with_share = |share: &str| {
+        fails(&["train", "--model", "basic", "--junctions", share, "--dataset", &fx.path("ds"), "--out", &fx.path("j")])
+    };
+    let err = with_share("0.5");
     assert!(err.contains("--junctions") && err.contains("--branches"), "{err}");
-    let err = fails(&[
-        "train",
-        "--model",
-        "basic",
-        "--junctions",
-        "1.5",
-        "--dataset",
-        &fx.path("ds"),
-        "--out",
-        &fx.path("j"),
-    ]);
+    let err = with_share("1.5");
     assert!(err.contains("junction share 1.5"), "{err}");
     assert!(!fx.root.join("j").exists(), "a refused run leaves no run folder");
     // A resumed run keeps its settings: one given beside --resume is refused, not ignored.

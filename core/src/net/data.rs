@@ -63,7 +63,8 @@ impl Subset {
     }
 
     /// Applies the subset to a split's samples, in manifest order. Without a limit, all the
-    /// junction samples are kept and as many others as the share asks for (as far as there are).
+    /// junction samples are kept and as many others as the share asks for (as far as there are);
+    /// with one, the share splits it, and the other frames fill what the junctions cannot.
     pub fn select(&self, samples: Vec<Sample>) -> Vec<Sample> {
         let Some(share) = self.junction_share else {
             return spread(samples, self.limit);
