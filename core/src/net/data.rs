@@ -73,13 +73,12 @@ impl Subset {
             samples.iter().filter(|s| s.branch.is_some()).map(|s| (s.drive, s.frame)).collect();
         let (at_junction, others): (Vec<_>, Vec<_>) =
             samples.into_iter().enumerate().partition(|(_, s)| junctions.contains(&(s.drive, s.frame)));
-        let junction_count = match self.limit {
-            Some(limit) => at_junction.len().min((limit as f64 * share).round() as usize),
-            None => at_junction.len(),
-        };
-        let other_count = match self.limit {
-            Some(limit) => limit - junction_count,
-            None => (junction_count as f64 * (1.0 - share) / share).round() as usize,
+        let (junction_count, other_count) = match self.limit {
+            Some(limit) => {
+                let junction_count = at_junction.len().min((limit as f64 * share).round() as usize);
+                (junction_count, limit.saturating_sub(junction_count))
+            }
+            None => (at_junction.len(), (at_junction.len() as f64 * (1.0 - share) / share).round() as usize),
         };
         let mut kept = spread(at_junction, Some(junction_count));
         kept.extend(spread(others, Some(other_count)));
