@@ -108,6 +108,17 @@ fn every_model_trains_resumes_repeats_and_predicts() {
     // Mirrored batches: same seed and data, other weights.
     fx.train("basic", "mirrored", &["--epochs", "1", "--mirror"]);
     assert!(!same_tensors(&first, &weights(&fx.path("mirrored"))), "--mirror changes what is learned");
+    // The lstm continued on another basic's encoder (--encoder), which stays frozen in turn.
+    let (other, init) = (weights(&fx.path("mirrored")), fx.path("lstm/checkpoint.safetensors"));
+    let encoder = fx.path("mirrored/weights.safetensors");
+    fx.train("lstm", "lstm_on", &["--epochs", "1", "--init", &init, "--encoder", &encoder]);
+    let moved = weights(&fx.path("lstm_on"));
+    let encoder_of = |w: &Weights| -> Vec<(String, Vec<f32>)> {
+        let tensors = w.sorted().into_iter().filter(|t| t.name.starts_with("g.enc."));
+        tensors.map(|t| (t.name.clone(), t.values.clone())).collect()
+    };
+    assert!(encoder_of(&moved) == encoder_of(&other), "encoder taken from --encoder");
+    assert!(encoder_of(&moved) != encoder_of(&lstm), "not --init's");
 
     fx.train("pix2pix", "p2p", &["--epochs", "1"]);
     assert_eq!(weights(&fx.path("p2p")).kind, ModelKind::Pix2pix);
@@ -158,6 +169,25 @@ fn training_refuses_bad_runs_with_the_reason() {
     assert!(err.contains("dataset.toml"), "{err}");
     let err = fails(&["train", "--model", "e2e", "--mirror", "--dataset", &fx.path("ds"), "--out", &fx.path("m")]);
     assert!(err.contains("mirror"), "{err}");
+    let encoder = fx.path("a/weights.safetensors");
+    let (ds, out) = (fx.path("ds"), fx.path("e"));
+    let err = fails(&[
+        "train",
+        "--model",
+        "basic",
+        "--init",
+        &encoder,
+        "--encoder",
+        &encoder,
+        "--dataset",
+        &ds,
+        "--config",
+        &fx.path("tiny.toml"),
+        "--out",
+        &out,
+    ]);
+    assert!(err.contains("cgan_lstm") && err.contains("weights.safetensors"), "{err}");
+    assert!(!fx.root.join("e").exists(), "a refused run leaves no run folder");
     // The fixture's dataset has no branch samples, so no junction frame to train on.
     let err = fails(&["train", "--model", "basic", "--junctions", "--dataset", &fx.path("ds"), "--out", &fx.path("j")]);
     assert!(err.contains("--junctions") && err.contains("--branches") && err.contains("ds"), "{err}");

@@ -40,12 +40,16 @@ pub struct TrainArgs {
     /// --threads may be given beside it).
     #[arg(
         long,
-        conflicts_with_all = ["model", "init", "batch_size", "lr", "gan_loss", "seed", "max_batches", "limit", "mirror", "junctions"]
+        conflicts_with_all = ["model", "init", "batch_size", "lr", "gan_loss", "seed", "max_batches", "limit", "mirror", "junctions", "encoder"]
     )]
     pub resume: bool,
     /// Weights or checkpoint to start from (required for lstm: a basic run).
     #[arg(long)]
     pub init: Option<PathBuf>,
+    /// lstm: take the frozen encoder from these weights (a basic run's) instead of --init's,
+    /// e.g. to continue an lstm run's ConvLSTM and decoder on a newer basic.
+    #[arg(long, requires = "init")]
+    pub encoder: Option<PathBuf>,
     /// Epochs in all (with --resume: up to this many).
     #[arg(long)]
     pub epochs: Option<usize>,
@@ -140,7 +144,10 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         let model = args.model.context("--model is required for a new run")?;
         let init = args.init.as_deref().map(Weights::read).transpose()?;
-        let trainer = Trainer::new(train_config(args, model)?, net_config(&args.config)?, init.as_ref())?;
+        let mut trainer = Trainer::new(train_config(args, model)?, net_config(&args.config)?, init.as_ref())?;
+        if let Some(path) = &args.encoder {
+            trainer.take_encoder(&Weights::read(path)?)?;
+        }
         (trainer, Vec::new())
     };
     let config = trainer.config().clone();

@@ -204,6 +204,20 @@ impl Trainer {
         Ok(Self { config, net_config, net_vs, net, critic, optimizer, frozen_encoder, epochs_done: 0, batches_done: 0 })
     }
 
+    /// cgan_lstm only: replaces the frozen encoder with `weights`' (a basic run's), e.g. to
+    /// carry an lstm run's ConvLSTM and decoder (`init`) on to a newer basic. Call before
+    /// training; returns how many encoder tensors were copied.
+    pub fn take_encoder(&mut self, weights: &Weights) -> Result<usize, NetError> {
+        let fail = |message: &str| NetError::Weights { origin: weights.origin.clone(), message: message.into() };
+        if self.config.model != ModelKind::Lstm {
+            return Err(fail("a separate encoder is only for cgan_lstm (its encoder is frozen)"));
+        }
+        if weights.config.depth != self.net_config.depth || weights.config.base_width != self.net_config.base_width {
+            return Err(fail("config differs from the run's"));
+        }
+        import(&self.net_vs, weights, "g.enc.", &[])
+    }
+
     /// Continues the run a checkpoint describes.
     pub fn resume(checkpoint: &Weights) -> Result<Self, NetError> {
         let fail = |message: String| NetError::Weights { origin: checkpoint.origin.clone(), message };
