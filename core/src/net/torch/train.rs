@@ -126,6 +126,18 @@ pub struct StepLosses {
     pub command: f64,
 }
 
+/// Refuses weights whose network has another depth or width than the run's (`--init`,
+/// `--encoder`).
+fn same_shape(weights: &Weights, config: &NetConfig) -> Result<(), NetError> {
+    if weights.config.depth != config.depth || weights.config.base_width != config.base_width {
+        return Err(NetError::Weights {
+            origin: weights.origin.clone(),
+            message: "config differs from the run's".into(),
+        });
+    }
+    Ok(())
+}
+
 /// Metadata keys of a checkpoint.
 const EPOCH_KEY: &str = "deepgoal.train.epochs_done";
 const STEP_KEY: &str = "deepgoal.train.batches_done";
@@ -172,12 +184,7 @@ impl Trainer {
                 return Err(NetError::Config("cgan_lstm fine-tunes a basic run: give its weights (--init)".into()));
             }
             (_, Some(init)) => {
-                if init.config.depth != net_config.depth || init.config.base_width != net_config.base_width {
-                    return Err(NetError::Weights {
-                        origin: init.origin.clone(),
-                        message: "config differs from the run's".into(),
-                    });
-                }
+                same_shape(init, &net_config)?;
                 import(&net_vs, init, prefix_of(config.model), &["g.lstm."])?;
                 if init.has("d.out.weight") {
                     import(&critic_vs, init, "d.", &[])?;
@@ -212,9 +219,7 @@ impl Trainer {
         if self.config.model != ModelKind::Lstm {
             return Err(fail("a separate encoder is only for cgan_lstm (its encoder is frozen)"));
         }
-        if weights.config.depth != self.net_config.depth || weights.config.base_width != self.net_config.base_width {
-            return Err(fail("config differs from the run's"));
-        }
+        same_shape(weights, &self.net_config)?;
         import(&self.net_vs, weights, "g.enc.", &[])
     }
 
