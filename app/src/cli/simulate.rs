@@ -41,6 +41,11 @@ pub struct SimulateArgs {
     /// Simulator configuration (TOML, fields of SimConfig; missing fields take defaults).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Simulate only the named drives of the plan (repeatable), e.g. a validation drive of a
+    /// `balanced` set: every drive has its own seed and the world is built from `--seed`, so a
+    /// drive comes out the same as in the whole set.
+    #[arg(long = "only", value_name = "NAME")]
+    pub only: Vec<String>,
 }
 
 /// Loads a map argument: a file or `builtin:grid`.
@@ -65,7 +70,14 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
     config.sensors().context("simulator configuration")?;
     let map = load_map(&args.map)?;
-    let drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
+    let mut drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
+    if !args.only.is_empty() {
+        if let Some(missing) = args.only.iter().find(|name| !drives.iter().any(|d| &d.name == *name)) {
+            let names: Vec<&str> = drives.iter().map(|d| d.name.as_str()).collect();
+            bail!("--only {missing}: no such drive in this plan (its drives: {})", names.join(", "));
+        }
+        drives.retain(|d| args.only.contains(&d.name));
+    }
     for spec in &drives {
         let target = args.out.join(&spec.name);
         if target.exists() {
