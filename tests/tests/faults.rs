@@ -5,6 +5,7 @@
 //! other; the same for weight files (how the trainer writes its checkpoints). Killing the
 //! trainer itself and resuming is `app/tests/train.rs` (feature train).
 
+use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
@@ -17,14 +18,20 @@ use rand::{Rng, SeedableRng};
 fn writer(mode: &str, target: &Path) -> Child {
     Command::new(env!("CARGO_BIN_EXE_fault_writer"))
         .args([mode, target.to_str().unwrap()])
-        .stdout(Stdio::null())
+        .stdout(Stdio::piped())
         .stderr(Stdio::inherit())
         .spawn()
         .expect("the fault writer starts")
 }
 
-/// Kills `child` after a random 0–`max_ms` ms (SIGKILL: no chance to clean up).
+/// Kills `child` a random 0–`max_ms` ms after it says it is ready (SIGKILL: no chance to clean
+/// up). Timed from its "ready" line, not from the spawn, so a slow start on a busy machine does
+/// not leave every kill before the first write.
 fn kill_after(mut child: Child, rng: &mut impl Rng, max_ms: u64) {
+    let mut line = String::new();
+    let stdout = child.stdout.take().expect("the writer's stdout is piped");
+    BufReader::new(stdout).read_line(&mut line).unwrap();
+    assert_eq!(line.trim(), "ready", "the writer's first line");
     std::thread::sleep(Duration::from_micros(rng.random_range(0..max_ms * 1000)));
     if let Some(status) = child.try_wait().unwrap() {
         panic!("the writer stopped by itself: {status}");

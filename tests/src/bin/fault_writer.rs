@@ -19,9 +19,14 @@ fn main() {
         std::process::exit(2);
     };
     let target = Path::new(target);
+    // The test times its kill from this line, not from the spawn: a process start on a busy
+    // machine can take longer than the whole kill window.
+    println!("ready");
+    let _ = std::io::Write::flush(&mut std::io::stdout());
     for round in 0u64.. {
-        // Every frame flips version once per pass over the frames.
-        let version = ((round / FRAMES as u64) % 2) as u8;
+        // Every frame flips version once per pass over the frames, starting with version 1:
+        // the test starts from version 0 on disk, so the first write already changes a file.
+        let version = 1 - ((round / FRAMES as u64) % 2) as u8;
         let result = match mode.as_str() {
             "labels" => {
                 let frame = (round as usize) % FRAMES;
@@ -30,7 +35,6 @@ fn main() {
             }
             "manifest" => deepgoal_core::fsio::write_atomic(target, manifest_version(version).as_bytes())
                 .map_err(|e| e.to_string()),
-            // Starting with version 1: the test starts from version 0 on disk.
             "checkpoint" => checkpoint_version(1 - (round % 2) as u8).write(target).map_err(|e| e.to_string()),
             other => Err(format!("unknown mode {other}")),
         };
