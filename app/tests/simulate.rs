@@ -5,7 +5,7 @@ mod common;
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use common::{fails, ok, simulate_two_drives};
+use common::{TWO_DRIVES, fails, ok, simulate_two_drives};
 
 /// Every file under `dir`, by its path relative to `dir`, with its bytes.
 fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
@@ -30,9 +30,7 @@ fn only_simulates_the_named_drive_byte_for_byte_as_in_the_whole_set() {
     let tmp = tempfile::tempdir().unwrap();
     simulate_two_drives(tmp.path());
     let alone = tmp.path().join("alone");
-    let args = ["simulate", "--map", "builtin:grid", "--drives", "2", "--frames", "40", "--seed", "5"];
-    let out = alone.to_str().unwrap();
-    ok(&[&args[..], &["--only", "drive_01", "--out", out]].concat());
+    ok(&[&TWO_DRIVES[..], &["--only", "drive_01", "--out", alone.to_str().unwrap()]].concat());
 
     let names: Vec<String> =
         std::fs::read_dir(&alone).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
@@ -50,19 +48,7 @@ fn only_simulates_the_named_drive_byte_for_byte_as_in_the_whole_set() {
 fn only_with_a_name_not_in_the_plan_is_refused_naming_it_and_writes_nothing() {
     let tmp = tempfile::tempdir().unwrap();
     let out = tmp.path().join("drives");
-    let err = fails(&[
-        "simulate",
-        "--map",
-        "builtin:grid",
-        "--drives",
-        "2",
-        "--frames",
-        "10",
-        "--only",
-        "drive_07",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let err = fails(&[&TWO_DRIVES[..], &["--only", "drive_07", "--out", out.to_str().unwrap()]].concat());
     assert!(err.contains("--only drive_07"), "{err}");
     assert!(err.contains("drive_00, drive_01"), "the error lists the plan's drives: {err}");
     assert!(!out.exists(), "nothing is written");

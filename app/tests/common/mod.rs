@@ -24,22 +24,14 @@ pub fn fails(args: &[&str]) -> String {
     String::from_utf8_lossy(&out.stderr).to_string()
 }
 
-/// Simulates two 40-frame drives on the built-in grid map (seed 5) into `dir/drives`.
+/// `deepgoal simulate` of two 40-frame drives on the built-in grid map (seed 5), less `--out`.
+pub const TWO_DRIVES: [&str; 9] =
+    ["simulate", "--map", "builtin:grid", "--drives", "2", "--frames", "40", "--seed", "5"];
+
+/// Simulates [`TWO_DRIVES`] into `dir/drives`.
 pub fn simulate_two_drives(dir: &Path) {
     let out = dir.join("drives");
-    ok(&[
-        "simulate",
-        "--map",
-        "builtin:grid",
-        "--drives",
-        "2",
-        "--frames",
-        "40",
-        "--seed",
-        "5",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    ok(&[&TWO_DRIVES[..], &["--out", out.to_str().unwrap()]].concat());
 }
 
 /// The demo drive's planar poses (x, y, yaw).
