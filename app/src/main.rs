@@ -5,9 +5,9 @@
 mod cli;
 #[cfg(not(target_arch = "wasm32"))]
 mod demo;
-mod gui;
 #[cfg(not(target_arch = "wasm32"))]
-mod overlay;
+mod figures;
+mod gui;
 #[cfg(target_arch = "wasm32")]
 mod web;
 

@@ -3,6 +3,7 @@
 
 pub mod dataset;
 pub mod drive;
+pub mod driver;
 pub mod eval;
 pub mod fsio;
 pub mod geometry;
@@ -10,5 +11,7 @@ pub mod label;
 pub mod map;
 pub mod motion;
 pub mod net;
+pub mod parallel;
+pub mod progress;
 pub mod route;
 pub mod sim;

@@ -10,11 +10,10 @@ mod predict;
 mod prepare;
 mod simulate;
 
-pub use simulate::load_map;
 #[cfg(feature = "train")]
 mod train;
 
-use clap::{Parser, Subcommand};
+use clap::Parser;
 use std::path::PathBuf;
 
 /// DeepGoal: driving intention from human demonstration.
@@ -41,7 +40,7 @@ pub struct Cli {
     #[arg(long)]
     pub live: bool,
     #[command(subcommand)]
-    pub command: Option<Command>,
+    pub command: Option<Subcommand>,
 }
 
 /// A junction branch on the command line.
@@ -68,8 +67,8 @@ impl BranchArg {
 }
 
 /// The research pipeline's stages.
-#[derive(Debug, Subcommand)]
-pub enum Command {
+#[derive(Debug, clap::Subcommand)]
+pub enum Subcommand {
     /// Simulate drives on a road map and write native drive folders.
     Simulate(simulate::SimulateArgs),
     /// Compose a contact sheet of frames from several drives (laser projected on one).
@@ -93,6 +92,8 @@ pub enum Command {
     ZipDrive(pack::ZipDriveArgs),
     /// Rewrite a weight file in another precision (f16 for the web demo's download).
     ConvertWeights(pack::ConvertWeightsArgs),
+    /// The GUI's keys as the README's table (Markdown), from the command table.
+    Keys,
     /// The GUI's frame time with every view open on the demo drive (inference excluded).
     BenchGui {
         /// Frames to step through.
@@ -104,21 +105,72 @@ pub enum Command {
     },
 }
 
+/// A bar over `len` steps of a command, with the step's name as its message (drawn only on a
+/// terminal; print beside it through `ProgressBar::suspend`).
+pub(crate) fn steps_bar(len: u64) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    if let Ok(style) = indicatif::ProgressStyle::with_template("[{bar:30}] {pos}/{len} {elapsed} {msg}") {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// Progress of a core stage as terminal bars, one per step (drawn only on a terminal).
+#[derive(Default)]
+pub(crate) struct Bars {
+    bar: std::sync::Mutex<Option<indicatif::ProgressBar>>,
+}
+
+impl Bars {
+    fn current(&self) -> std::sync::MutexGuard<'_, Option<indicatif::ProgressBar>> {
+        self.bar.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+}
+
+impl deepgoal_core::progress::Progress for Bars {
+    fn begin(&self, what: &str, total: u64) {
+        let bar = indicatif::ProgressBar::new(total);
+        if let Ok(style) =
+            indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:40}] {pos}/{len} {elapsed} eta {eta}")
+        {
+            bar.set_style(style);
+        }
+        bar.set_prefix(what.to_string());
+        *self.current() = Some(bar);
+    }
+
+    fn advance(&self, n: u64) {
+        if let Some(bar) = self.current().as_ref() {
+            bar.inc(n);
+        }
+    }
+
+    fn end(&self) {
+        if let Some(bar) = self.current().take() {
+            bar.finish();
+        }
+    }
+}
+
 /// Runs one subcommand.
-pub fn run(command: Command) -> anyhow::Result<()> {
+pub fn run(command: Subcommand) -> anyhow::Result<()> {
     match command {
-        Command::Simulate(args) => simulate::run(&args),
-        Command::ContactSheet(args) => contact_sheet::run(&args),
-        Command::Align(args) => align::run(&args),
-        Command::Prepare(args) => prepare::run(&args),
+        Subcommand::Simulate(args) => simulate::run(&args),
+        Subcommand::ContactSheet(args) => contact_sheet::run(&args),
+        Subcommand::Align(args) => align::run(&args),
+        Subcommand::Prepare(args) => prepare::run(&args),
         #[cfg(feature = "train")]
-        Command::Train(args) => train::run(&args),
-        Command::Predict(args) => predict::run(&args),
-        Command::EvalBranches(args) => eval_branches::run(&args),
-        Command::EvalIntention(args) => eval_intention::run(&args),
-        Command::Eval(args) => eval::run(&args),
-        Command::ZipDrive(args) => pack::zip_drive(&args),
-        Command::ConvertWeights(args) => pack::convert_weights(&args),
-        Command::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
+        Subcommand::Train(args) => train::run(&args),
+        Subcommand::Predict(args) => predict::run(&args),
+        Subcommand::EvalBranches(args) => eval_branches::run(&args),
+        Subcommand::EvalIntention(args) => eval_intention::run(&args),
+        Subcommand::Eval(args) => eval::run(&args),
+        Subcommand::ZipDrive(args) => pack::zip_drive(&args),
+        Subcommand::ConvertWeights(args) => pack::convert_weights(&args),
+        Subcommand::Keys => {
+            print!("{}", crate::gui::commands::key_table());
+            Ok(())
+        }
+        Subcommand::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
     }
 }

@@ -18,7 +18,7 @@ use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, fram
 use image::ImageFormat;
 use indicatif::{ProgressBar, ProgressStyle};
 
-use super::simulate::load_map;
+use deepgoal_core::map::load_map;
 
 /// Arguments of `deepgoal predict`.
 #[derive(Debug, Args)]

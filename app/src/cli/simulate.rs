@@ -2,9 +2,6 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
-use deepgoal_core::map::RoadMap;
-use deepgoal_core::map::layout::{GridSpec, grid_layout};
-use deepgoal_core::map::osm::{MapOptions, read_osm};
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::World;
 use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive};
@@ -48,17 +45,6 @@ pub struct SimulateArgs {
     pub only: Vec<String>,
 }
 
-/// Loads a map argument: a file or `builtin:grid`.
-pub fn load_map(spec: &str) -> anyhow::Result<RoadMap> {
-    if spec == "builtin:grid" {
-        return Ok(grid_layout(&GridSpec::default()));
-    }
-    if let Some(other) = spec.strip_prefix("builtin:") {
-        bail!("unknown built-in map {other:?}; the built-in map is builtin:grid");
-    }
-    Ok(read_osm(Path::new(spec), &MapOptions::default())?)
-}
-
 fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
     let Some(path) = path else { return Ok(SimConfig::default()) };
     let text = std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
@@ -69,7 +55,7 @@ fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
     config.sensors().context("simulator configuration")?;
-    let map = load_map(&args.map)?;
+    let map = deepgoal_core::map::load_map(&args.map)?;
     let mut drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
     if !args.only.is_empty() {
         if let Some(missing) = args.only.iter().find(|name| !drives.iter().any(|d| &d.name == *name)) {

@@ -8,7 +8,7 @@ use egui::{Color32, Pos2, Rect, Sense, Stroke, pos2, vec2};
 use nalgebra::Point2;
 
 use super::engine::FrameView;
-use super::state::{Command, MAX_DELAY_FRAMES, State};
+use super::state::{Action, MAX_DELAY_FRAMES, State};
 
 /// Seconds per frame of the paper's drives (delays are in frames of 0.3 s).
 const FRAME_S: f64 = 0.3;
@@ -70,11 +70,11 @@ fn score_colour(t: f32) -> Color32 {
 
 impl BevView {
     /// The view.
-    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Command>) {
+    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
         ui.horizontal_wrapped(|ui| {
             let mut n = state.settings.resolution_n;
             if ui.add(egui::Slider::new(&mut n, 3..=23).step_by(2.0).text("curves N (, .)")).changed() {
-                commands.push(Command::SetResolution(n));
+                commands.push(Action::SetResolution(n));
             }
             let mut delay_s = state.settings.delay_frames as f64 * FRAME_S;
             if ui
@@ -85,7 +85,7 @@ impl BevView {
                 )
                 .changed()
             {
-                commands.push(Command::SetDelay((delay_s / FRAME_S).round() as usize));
+                commands.push(Action::SetDelay((delay_s / FRAME_S).round() as usize));
             }
         });
         let Some(view) = view else {

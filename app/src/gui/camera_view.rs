@@ -3,13 +3,15 @@
 //! route inset, per-frame metrics), zoom and pan, hover read-out, and the annotation tools.
 
 use deepgoal_core::eval::intention::{IntentionScores, score};
+use deepgoal_core::label::overlay::boundaries;
 use deepgoal_core::label::{Class, LabelMap};
 use egui::{Color32, Pos2, Rect, Sense, Stroke, Vec2, pos2, vec2};
 use image::GrayImage;
 
 use super::annotate::Edit;
+use super::commands::UiCommand;
 use super::engine::{FrameView, threshold};
-use super::state::{Command, Overlay, State, Tool};
+use super::state::{Action, Overlay, State, Tool};
 
 /// Pixels drawn in the colours of the paper's figures.
 pub const PREDICTION: [u8; 3] = [40, 210, 60];
@@ -92,46 +94,6 @@ pub fn overlay_image(
     out
 }
 
-/// The left and right boundaries of a mask's region, smoothed: per row (every 4th), the first
-/// and last set pixel, as Catmull–Rom splines sampled 4 times per span. Image pixels.
-pub fn boundaries(mask: &GrayImage) -> [Vec<[f32; 2]>; 2] {
-    let mut left = Vec::new();
-    let mut right = Vec::new();
-    for v in (0..mask.height()).step_by(4) {
-        let set: Vec<u32> = (0..mask.width()).filter(|&u| mask.get_pixel(u, v).0[0] != 0).collect();
-        if let (Some(&a), Some(&b)) = (set.first(), set.last()) {
-            left.push([a as f32, v as f32 + 0.5]);
-            right.push([b as f32 + 1.0, v as f32 + 0.5]);
-        }
-    }
-    [catmull_rom(&left, 4), catmull_rom(&right, 4)]
-}
-
-/// A Catmull–Rom spline through `points` (ends clamped), `per_span` samples per span.
-pub fn catmull_rom(points: &[[f32; 2]], per_span: usize) -> Vec<[f32; 2]> {
-    if points.len() < 3 {
-        return points.to_vec();
-    }
-    let at = |k: isize| points[k.clamp(0, points.len() as isize - 1) as usize];
-    let mut out = Vec::new();
-    for k in 0..points.len() as isize - 1 {
-        let (p0, p1, p2, p3) = (at(k - 1), at(k), at(k + 1), at(k + 2));
-        for s in 0..per_span {
-            let t = s as f32 / per_span as f32;
-            let (t2, t3) = (t * t, t * t * t);
-            let f = |i: usize| {
-                0.5 * (2.0 * p1[i]
-                    + (-p0[i] + p2[i]) * t
-                    + (2.0 * p0[i] - 5.0 * p1[i] + 4.0 * p2[i] - p3[i]) * t2
-                    + (-p0[i] + 3.0 * p1[i] - 3.0 * p2[i] + p3[i]) * t3)
-            };
-            out.push([f(0), f(1)]);
-        }
-    }
-    out.push(*points.last().expect("3 or more points"));
-    out
-}
-
 /// A colour for a laser range: near red through yellow and green to far blue.
 pub fn range_colour(range_m: f32) -> Color32 {
     let t = (range_m / 40.0).clamp(0.0, 1.0);
@@ -147,7 +109,7 @@ impl CameraView {
     }
 
     /// The view; `commands` receives what the user did.
-    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Command>) {
+    pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
         self.toolbar(ui, state, commands);
         if let Some(view) = view.filter(|v| v.label.is_some()) {
             let frame = view.request.frame;
@@ -287,34 +249,38 @@ impl CameraView {
         }
     }
 
-    fn toolbar(&mut self, ui: &mut egui::Ui, state: &State, commands: &mut Vec<Command>) {
+    fn toolbar(&mut self, ui: &mut egui::Ui, state: &State, commands: &mut Vec<Action>) {
         ui.horizontal_wrapped(|ui| {
             for o in Overlay::ALL {
                 let mut on = state.settings.overlays.contains(&o);
-                if ui.toggle_value(&mut on, o.name()).on_hover_text(format!("key {:?}", o.key())).changed() {
-                    commands.push(Command::ToggleOverlay(o));
+                if ui
+                    .toggle_value(&mut on, o.name())
+                    .on_hover_text(format!("key {}", UiCommand::ToggleOverlay(o).key_text()))
+                    .changed()
+                {
+                    commands.push(Action::ToggleOverlay(o));
                 }
             }
             ui.separator();
             for t in Tool::ALL {
                 if ui
                     .selectable_label(state.settings.tool == t, t.name())
-                    .on_hover_text(format!("key {:?}", t.key()))
+                    .on_hover_text(format!("key {}", UiCommand::SetTool(t).key_text()))
                     .clicked()
                 {
-                    commands.push(Command::SetTool(t));
+                    commands.push(Action::SetTool(t));
                 }
             }
             let mut radius = state.settings.brush_radius_px;
             if ui.add(egui::DragValue::new(&mut radius).range(1.0..=60.0).prefix("brush ").suffix(" px")).changed() {
-                commands.push(Command::SetBrush(radius));
+                commands.push(Action::SetBrush(radius));
             }
             let mut opacity = state.settings.opacity;
             if ui.add(egui::Slider::new(&mut opacity, 0.05..=1.0).text("opacity")).changed() {
-                commands.push(Command::SetOpacity(opacity));
+                commands.push(Action::SetOpacity(opacity));
             }
             if ui.button("propagate (T)").on_hover_text("carry this frame's label to the next frames").clicked() {
-                commands.push(Command::Propagate);
+                commands.push(Action::Propagate);
             }
             if ui.button("reset view").clicked() {
                 self.zoom = 1.0;
@@ -333,7 +299,7 @@ impl CameraView {
         state: &State,
         view: &FrameView,
         label: Option<&LabelMap>,
-        commands: &mut Vec<Command>,
+        commands: &mut Vec<Action>,
         to_image: &dyn Fn(Pos2) -> [f32; 2],
     ) {
         let tool = state.settings.tool;
@@ -378,7 +344,7 @@ impl CameraView {
                 }
                 let released = response.drag_stopped() || response.clicked();
                 if released && !self.stroke.is_empty() {
-                    commands.push(Command::Edit(Edit::Stroke {
+                    commands.push(Action::Edit(Edit::Stroke {
                         points: std::mem::take(&mut self.stroke),
                         radius_px: state.settings.brush_radius_px,
                         erase: tool == Tool::Eraser,
@@ -415,13 +381,13 @@ impl CameraView {
                         (first[0] - q[0]).hypot(first[1] - q[1]) < 6.0
                     };
                     if closes {
-                        commands.push(Command::Edit(Edit::Polygon { vertices: std::mem::take(&mut self.polygon) }));
+                        commands.push(Action::Edit(Edit::Polygon { vertices: std::mem::take(&mut self.polygon) }));
                     } else if inside(q) {
                         self.polygon.push(q);
                     }
                 }
                 if ui.input(|i| i.key_pressed(egui::Key::Enter)) && self.polygon.len() >= 3 {
-                    commands.push(Command::Edit(Edit::Polygon { vertices: std::mem::take(&mut self.polygon) }));
+                    commands.push(Action::Edit(Edit::Polygon { vertices: std::mem::take(&mut self.polygon) }));
                 }
                 if ui.input(|i| i.key_pressed(egui::Key::Escape)) {
                     self.polygon.clear();
@@ -433,10 +399,8 @@ impl CameraView {
                 {
                     let q = to_image(p);
                     if inside(q) {
-                        commands.push(Command::Edit(Edit::Fill {
-                            at: [q[0] as u32, q[1] as u32],
-                            class: Class::Intention,
-                        }));
+                        commands
+                            .push(Action::Edit(Edit::Fill { at: [q[0] as u32, q[1] as u32], class: Class::Intention }));
                     }
                 }
             }
@@ -482,20 +446,5 @@ mod tests {
         let only_prediction = overlay_image(Some(&probability), Some(&label), &[Overlay::Prediction], 1.0, [4, 1]);
         assert_eq!(only_prediction.pixels[2], Color32::TRANSPARENT, "demonstration hidden");
         assert_eq!(only_prediction.pixels[1].g(), PREDICTION[1], "no intersection colour when it is off");
-    }
-
-    #[test]
-    fn boundaries_follow_a_slanted_region() {
-        // A band whose left edge runs from column 10 (top) to 30 (bottom), 20 px wide.
-        let mask =
-            GrayImage::from_fn(64, 40, |u, v| image::Luma([if u >= 10 + v / 2 && u < 30 + v / 2 { 255 } else { 0 }]));
-        let [left, right] = boundaries(&mask);
-        assert!(left.len() > 10);
-        for p in &left {
-            assert!((p[0] - (10.0 + p[1] / 2.0)).abs() < 1.5, "{p:?}");
-        }
-        for p in &right {
-            assert!((p[0] - (30.0 + p[1] / 2.0)).abs() < 1.5, "{p:?}");
-        }
     }
 }

@@ -3,12 +3,12 @@
 //! them, and the vehicle moves on by the chosen curvature (auto-steer) or the arrow keys.
 //! A goal clicked on the map plans a new route (A* on the road graph) that the network sees.
 //!
-//! Runs on its own thread natively: the UI sends [`Control`]s and takes the newest
+//! Runs on its own thread natively: the UI sends [`LiveControl`]s and takes the newest
 //! [`LiveFrame`].
 
 use std::collections::VecDeque;
 use std::sync::mpsc::{Receiver, Sender, channel};
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, PoisonError, Weak};
 use web_time::Instant;
 
 use deepgoal_core::geometry::{Pose2, Pose3};
@@ -29,7 +29,7 @@ use super::engine::{BranchRoute, FrameView, Request, RouteChoice, threshold};
 
 /// What the UI tells the live drive.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Control {
+pub struct LiveControl {
     /// Steer by the chosen curvature.
     pub auto_steer: bool,
     /// Manual curvature (when not auto-steering), 1/m.
@@ -44,7 +44,7 @@ pub struct Control {
     pub time_scale: f64,
 }
 
-impl Default for Control {
+impl Default for LiveControl {
     fn default() -> Self {
         Self { auto_steer: true, curvature_per_m: 0.0, speed_mps: 5.0, goal: None, resolution_n: 7, time_scale: 1.0 }
     }
@@ -62,10 +62,19 @@ pub struct LiveFrame {
     pub message: Option<String>,
 }
 
-/// The simulated world of the map, built once per run (it is large and the renderer borrows it).
-fn world(map: &RoadMap) -> &'static World {
-    static WORLD: OnceLock<World> = OnceLock::new();
-    WORLD.get_or_init(|| World::build(map, &WorldConfig::default(), 7))
+/// The simulated world of `map`: built once per map (seconds for a city extract) and kept
+/// for the next live drive on the same map; a live drive on another map builds that map's.
+fn world(map: &Arc<RoadMap>) -> Arc<World> {
+    static LAST: Mutex<Option<(Weak<RoadMap>, Arc<World>)>> = Mutex::new(None);
+    let mut last = LAST.lock().unwrap_or_else(PoisonError::into_inner);
+    if let Some((built_for, world)) = last.as_ref()
+        && built_for.upgrade().is_some_and(|m| Arc::ptr_eq(&m, map))
+    {
+        return world.clone();
+    }
+    let world = Arc::new(World::build(map, &WorldConfig::default(), 7));
+    *last = Some((Arc::downgrade(map), world.clone()));
+    world
 }
 
 /// The live drive's state.
@@ -96,8 +105,7 @@ impl LiveSim {
     ) -> anyhow::Result<Self> {
         let config = SimConfig::default();
         let (camera, laser) = config.sensors()?;
-        let world = world(&map);
-        let renderer = FrameRenderer::new(world, camera.clone(), laser.clone()).with_ego(config.vehicle);
+        let renderer = FrameRenderer::new(world(&map), camera.clone(), laser.clone()).with_ego(config.vehicle);
         Ok(Self {
             junctions: JunctionSet::new(&map),
             roads: RoadLayer::new(&map),
@@ -160,7 +168,7 @@ impl LiveSim {
 
     /// Renders the frame at the current pose, runs the network and motion generation, then
     /// moves the vehicle on by one frame period.
-    pub fn step(&mut self, control: &Control) -> anyhow::Result<LiveFrame> {
+    pub fn step(&mut self, control: &LiveControl) -> anyhow::Result<LiveFrame> {
         let started = Instant::now();
         let t = self.tick;
         let pose3 = Pose3::planar(self.pose);
@@ -249,14 +257,14 @@ impl LiveSim {
 
 /// The live drive on its thread.
 pub struct LiveHandle {
-    to: Sender<Control>,
+    to: Sender<LiveControl>,
     from: Receiver<Result<LiveFrame, String>>,
 }
 
 impl LiveHandle {
     /// Starts `sim` on a thread; `wake` is called after each frame.
-    pub fn spawn(mut sim: LiveSim, mut control: Control, wake: impl Fn() + Send + 'static) -> Self {
-        let (to, controls) = channel::<Control>();
+    pub fn spawn(mut sim: LiveSim, mut control: LiveControl, wake: impl Fn() + Send + 'static) -> Self {
+        let (to, controls) = channel::<LiveControl>();
         let (results, from) = channel();
         std::thread::spawn(move || {
             loop {
@@ -289,7 +297,7 @@ impl LiveHandle {
     }
 
     /// Sends a control.
-    pub fn send(&self, control: Control) {
+    pub fn send(&self, control: LiveControl) {
         // The thread only ends when this handle is dropped.
         let _ = self.to.send(control);
     }
@@ -312,7 +320,7 @@ mod tests {
         let start = drive.poses()[90].pose.to_pose2();
         let route = super::super::map_view::resample(drive.route(), 1.0);
         let mut sim = LiveSim::new(map, generator, start, route).unwrap();
-        let control = Control::default();
+        let control = LiveControl::default();
         let mut last = None;
         for _ in 0..8 {
             let frame = sim.step(&control).unwrap();
@@ -329,5 +337,21 @@ mod tests {
             .map(|p| (p.pose.to_pose2().position() - end.position()).norm())
             .fold(f64::INFINITY, f64::min);
         assert!(near_track < 3.0, "{near_track:.1} m from the demonstrated track");
+    }
+
+    #[test]
+    fn a_live_drive_on_another_map_renders_that_maps_city() {
+        use deepgoal_core::map::{GridSpec, grid_layout};
+        let small = Arc::new(grid_layout(&GridSpec { blocks_x: 2, blocks_y: 2, ..GridSpec::default() }));
+        let large = Arc::new(grid_layout(&GridSpec::default()));
+        let start = |map: &RoadMap| Pose2::new(map.nodes[0].x, map.nodes[0].y, 0.0);
+        let first = LiveSim::new(small.clone(), None, start(&small), Vec::new()).unwrap();
+        let second = LiveSim::new(large.clone(), None, start(&large), Vec::new()).unwrap();
+        let expected = World::build(&large, &WorldConfig::default(), 7);
+        assert_eq!(second.renderer.world().segments, expected.segments, "the second map's roads");
+        assert_ne!(first.renderer.world().segments, second.renderer.world().segments);
+        // The same map again reuses its world.
+        let again = LiveSim::new(large.clone(), None, start(&large), Vec::new()).unwrap();
+        assert!(std::ptr::eq(again.renderer.world(), second.renderer.world()));
     }
 }

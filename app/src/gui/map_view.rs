@@ -12,7 +12,7 @@ use nalgebra::Point2;
 use rand::SeedableRng;
 
 use super::engine::{FrameView, RouteChoice};
-use super::state::{Command, LiveCommand, State};
+use super::state::{Action, LiveAction, State};
 
 /// How far ahead along the vehicle's heading the offset handle sits, metres.
 const HANDLE_AHEAD_M: f64 = 15.0;
@@ -106,7 +106,7 @@ impl MapView {
         state: &State,
         view: Option<&FrameView>,
         data: &MapData,
-        commands: &mut Vec<Command>,
+        commands: &mut Vec<Action>,
     ) {
         let pose = match &data.live {
             Some(live) => Some(live.pose),
@@ -152,13 +152,12 @@ impl MapView {
             }
             if response.drag_stopped() && self.drawn.len() >= 2 {
                 let points = resample(&std::mem::take(&mut self.drawn), 1.0);
-                commands
-                    .push(Command::SetRoute(RouteChoice::Fake { name: "drawn".into(), points_m: Arc::new(points) }));
+                commands.push(Action::SetRoute(RouteChoice::Fake { name: "drawn".into(), points_m: Arc::new(points) }));
                 self.drawing = false;
             }
         } else if data.live.is_some() && response.clicked() {
             if let Some(p) = response.interact_pointer_pos() {
-                commands.push(Command::Live(LiveCommand::Goal(to_map(p))));
+                commands.push(Action::Live(LiveAction::Goal(to_map(p))));
             }
         } else if response.dragged() {
             let d = response.drag_delta();
@@ -239,7 +238,7 @@ impl MapView {
                         next.dy_m = q.y - HANDLE_AHEAD_M * sin;
                     }
                     self.offset = next;
-                    commands.push(Command::SetRoute(RouteChoice::Offset(next)));
+                    commands.push(Action::SetRoute(RouteChoice::Offset(next)));
                 }
                 handle.on_hover_text("drag: shift the route · Shift+drag: turn it");
             }
@@ -268,11 +267,11 @@ impl MapView {
         );
     }
 
-    fn controls(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Command>) {
+    fn controls(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
         ui.horizontal_wrapped(|ui| {
             ui.label(state.session.route.describe());
             if ui.button("recorded (0)").clicked() {
-                commands.push(Command::SetRoute(RouteChoice::Recorded));
+                commands.push(Action::SetRoute(RouteChoice::Recorded));
             }
             for (k, branch) in [Branch::Left, Branch::Straight, Branch::Right].into_iter().enumerate() {
                 let route = view.and_then(|v| v.junction.iter().find(|b| b.branch == branch));
@@ -282,7 +281,7 @@ impl MapView {
                 if response.clicked()
                     && let Some(r) = route
                 {
-                    commands.push(Command::SetRoute(RouteChoice::Fake {
+                    commands.push(Action::SetRoute(RouteChoice::Fake {
                         name: branch.name().into(),
                         points_m: r.points_m.clone(),
                     }));
@@ -319,7 +318,7 @@ impl MapView {
                 changed = true;
             }
             if changed {
-                commands.push(Command::SetRoute(RouteChoice::Offset(self.offset)));
+                commands.push(Action::SetRoute(RouteChoice::Offset(self.offset)));
             }
         });
     }

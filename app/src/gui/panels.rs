@@ -7,7 +7,7 @@ use egui::{Color32, Pos2, Rect, Sense, Stroke, pos2, vec2};
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
 
 use super::engine::FrameView;
-use super::state::{Command, State};
+use super::state::{Action, State};
 
 /// What the metrics plot keeps of every frame it has seen (recorded route, no delay).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -172,29 +172,29 @@ pub fn timeline_ui(
     markers: &Markers,
     history: &BTreeMap<usize, FrameMetrics>,
     status: &str,
-    commands: &mut Vec<Command>,
+    commands: &mut Vec<Action>,
 ) {
     let s = &state.session;
     let last = s.drive.len().saturating_sub(1);
     ui.horizontal(|ui| {
         if ui.button("|<").on_hover_text("first frame (Home)").clicked() {
-            commands.push(Command::JumpStart);
+            commands.push(Action::JumpStart);
         }
         if ui.button("<").on_hover_text("step back (←)").clicked() {
-            commands.push(Command::Step(-1));
+            commands.push(Action::Step(-1));
         }
         if ui.button(if s.playing { "pause" } else { "play" }).on_hover_text("Space").clicked() {
-            commands.push(Command::TogglePlay);
+            commands.push(Action::TogglePlay);
         }
         if ui.button(">").on_hover_text("step (→)").clicked() {
-            commands.push(Command::Step(1));
+            commands.push(Action::Step(1));
         }
         if ui.button(">|").on_hover_text("last frame (End)").clicked() {
-            commands.push(Command::JumpEnd);
+            commands.push(Action::JumpEnd);
         }
         let mut speed = state.settings.speed;
         if ui.add(egui::Slider::new(&mut speed, 0.25..=4.0).logarithmic(true).text("× speed (− +)")).changed() {
-            commands.push(Command::SetSpeed(speed));
+            commands.push(Action::SetSpeed(speed));
         }
         let t = s.drive.poses().get(s.frame).map_or(0.0, |p| p.t_s);
         ui.label(format!("frame {} / {last} · t = {t:.1} s · {}", s.frame, s.drive.source_name()));
@@ -235,7 +235,7 @@ pub fn timeline_ui(
         && let Some(p) = response.interact_pointer_pos()
     {
         let f = ((p.x - rect.min.x) / rect.width() * (last + 1) as f32).floor().clamp(0.0, last as f32) as usize;
-        commands.push(Command::Seek(f));
+        commands.push(Action::Seek(f));
     }
     ui.horizontal(|ui| {
         ui.small("markers: turning orange · junction yellow · corrected cyan · poor IoU red");

@@ -1,5 +1,5 @@
 //! The GUI's state and the commands that change it. Views never change the state directly:
-//! they emit [`Command`]s, and [`State::apply`] is the one place they take effect, which is also
+//! they emit [`Action`]s, and [`State::apply`] is the one place they take effect, which is also
 //! where undo and redo live. Nothing here draws, so it is tested (and fuzzed) without a window.
 
 use std::collections::{BTreeMap, BTreeSet};
@@ -57,19 +57,6 @@ impl Overlay {
             Overlay::Metrics => "metrics",
         }
     }
-
-    /// The key that toggles it.
-    pub fn key(self) -> egui::Key {
-        match self {
-            Overlay::Prediction => egui::Key::I,
-            Overlay::Demonstration => egui::Key::D,
-            Overlay::Intersection => egui::Key::X,
-            Overlay::Boundaries => egui::Key::B,
-            Overlay::Laser => egui::Key::Z,
-            Overlay::RouteInset => egui::Key::R,
-            Overlay::Metrics => egui::Key::M,
-        }
-    }
 }
 
 /// What a drag on the camera view does.
@@ -101,17 +88,6 @@ impl Tool {
             Tool::Fill => "fill",
         }
     }
-
-    /// The key that selects it.
-    pub fn key(self) -> egui::Key {
-        match self {
-            Tool::Navigate => egui::Key::N,
-            Tool::Brush => egui::Key::P,
-            Tool::Eraser => egui::Key::E,
-            Tool::Polygon => egui::Key::G,
-            Tool::Fill => egui::Key::F,
-        }
-    }
 }
 
 /// What persists between runs (eframe's storage).
@@ -136,6 +112,11 @@ pub struct Settings {
     pub tool: Tool,
     /// Drive folders opened, newest first.
     pub recent_drives: Vec<PathBuf>,
+    /// Inference dropout on: the intention is the mean of `dropout_samples` samples (the
+    /// paper's test-time sampling), their spread shown over the camera.
+    pub dropout: bool,
+    /// Dropout samples per frame.
+    pub dropout_samples: usize,
 }
 
 impl Default for Settings {
@@ -157,9 +138,17 @@ impl Default for Settings {
             propagate_frames: 5,
             tool: Tool::Navigate,
             recent_drives: Vec::new(),
+            dropout: false,
+            dropout_samples: 4,
         }
     }
 }
+
+/// Drive folders remembered in File → recent drives.
+pub const MAX_RECENT_DRIVES: usize = 10;
+
+/// The most dropout samples a frame takes.
+pub const MAX_DROPOUT_SAMPLES: usize = 16;
 
 /// The longest vision delay the slider offers: 2 s at 0.3 s a frame.
 pub const MAX_DELAY_FRAMES: usize = 7;
@@ -175,7 +164,8 @@ impl Settings {
         self.brush_radius_px =
             if self.brush_radius_px.is_finite() { self.brush_radius_px.clamp(1.0, 60.0) } else { 8.0 };
         self.propagate_frames = self.propagate_frames.clamp(1, 30);
-        self.recent_drives.truncate(10);
+        self.recent_drives.truncate(MAX_RECENT_DRIVES);
+        self.dropout_samples = self.dropout_samples.clamp(1, MAX_DROPOUT_SAMPLES);
         self
     }
 }
@@ -188,9 +178,13 @@ fn odd_resolution(n: usize) -> usize {
 
 /// Everything a user can do.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Command {
+pub enum Action {
     /// Play or pause.
     TogglePlay,
+    /// Play (true) or pause.
+    SetPlaying(bool),
+    /// Playback moves on this many frames (stops at the last).
+    Advance(usize),
     /// Step by frames (pauses).
     Step(i64),
     /// Go to a frame.
@@ -219,6 +213,16 @@ pub enum Command {
     Edit(Edit),
     /// Carry the current frame's label to the next `propagate_frames` frames (undoable).
     Propagate,
+    /// How many frames a propagation reaches.
+    SetPropagateFrames(usize),
+    /// Inference dropout on or off.
+    ToggleDropout,
+    /// Dropout samples per frame.
+    SetDropoutSamples(usize),
+    /// Show or hide the key table.
+    ToggleHelp,
+    /// A drive folder was opened: first in the recent drives.
+    RememberDrive(PathBuf),
     /// Undo the last route change or label edit.
     Undo,
     /// Redo what was undone.
@@ -226,12 +230,12 @@ pub enum Command {
     /// Write the edited labels.
     Save,
     /// Live drive mode (handled by the app, which owns the simulation).
-    Live(LiveCommand),
+    Live(LiveAction),
 }
 
 /// What the user tells the live drive.
 #[derive(Debug, Clone, PartialEq)]
-pub enum LiveCommand {
+pub enum LiveAction {
     /// Start from the current frame's pose, or stop.
     Toggle,
     /// Route to this map point.
@@ -282,6 +286,8 @@ pub struct Session {
     redo: Vec<Change>,
     /// Bumped by every label change, so views know to redraw.
     pub label_revision: u64,
+    /// Whether the key table is shown over the views.
+    pub help_open: bool,
 }
 
 /// Who edits labels: the user's login name when there is one.
@@ -316,6 +322,7 @@ impl Session {
             undo: Vec::new(),
             redo: Vec::new(),
             label_revision: 0,
+            help_open: false,
         }
     }
 
@@ -468,7 +475,7 @@ impl State {
     }
 
     /// Applies one command; an error is also left in `status`.
-    pub fn apply(&mut self, command: Command) -> Result<(), String> {
+    pub fn apply(&mut self, command: Action) -> Result<(), String> {
         let result = self.apply_inner(command);
         if let Err(e) = &result {
             self.status = e.clone();
@@ -476,52 +483,67 @@ impl State {
         result
     }
 
-    fn apply_inner(&mut self, command: Command) -> Result<(), String> {
+    fn apply_inner(&mut self, command: Action) -> Result<(), String> {
         let last = self.last_frame();
         let s = &mut self.session;
         match command {
-            Command::TogglePlay => {
+            Action::TogglePlay => {
                 if !s.playing && s.frame >= last {
                     s.frame = 0;
                 }
                 s.playing = !s.playing;
             }
-            Command::Step(delta) => {
+            Action::Step(delta) => {
                 s.playing = false;
                 s.frame = (s.frame as i64 + delta).clamp(0, last as i64) as usize;
             }
-            Command::Seek(frame) => s.frame = frame.min(last),
-            Command::JumpStart => s.frame = 0,
-            Command::JumpEnd => s.frame = last,
-            Command::SetSpeed(speed) => {
+            Action::SetPlaying(playing) => s.playing = playing,
+            Action::Advance(frames) => {
+                s.frame = (s.frame + frames).min(last);
+                if s.frame == last {
+                    s.playing = false;
+                }
+            }
+            Action::Seek(frame) => s.frame = frame.min(last),
+            Action::JumpStart => s.frame = 0,
+            Action::JumpEnd => s.frame = last,
+            Action::SetSpeed(speed) => {
                 self.settings.speed = if speed.is_finite() { speed.clamp(0.25, 4.0) } else { 1.0 }
             }
-            Command::ToggleOverlay(o) => {
+            Action::ToggleOverlay(o) => {
                 if !self.settings.overlays.remove(&o) {
                     self.settings.overlays.insert(o);
                 }
             }
-            Command::SetResolution(n) => self.settings.resolution_n = odd_resolution(n),
-            Command::SetDelay(d) => self.settings.delay_frames = d.min(MAX_DELAY_FRAMES),
-            Command::SetTool(t) => self.settings.tool = t,
-            Command::SetBrush(r) => {
-                self.settings.brush_radius_px = if r.is_finite() { r.clamp(1.0, 60.0) } else { 8.0 }
+            Action::SetResolution(n) => self.settings.resolution_n = odd_resolution(n),
+            Action::SetDelay(d) => self.settings.delay_frames = d.min(MAX_DELAY_FRAMES),
+            Action::SetTool(t) => self.settings.tool = t,
+            Action::SetPropagateFrames(n) => self.settings.propagate_frames = n.clamp(1, 30),
+            Action::ToggleDropout => self.settings.dropout = !self.settings.dropout,
+            Action::SetDropoutSamples(n) => self.settings.dropout_samples = n.clamp(1, MAX_DROPOUT_SAMPLES),
+            Action::ToggleHelp => s.help_open = !s.help_open,
+            Action::RememberDrive(path) => {
+                let recent = &mut self.settings.recent_drives;
+                recent.retain(|p| p != &path);
+                recent.insert(0, path);
+                recent.truncate(MAX_RECENT_DRIVES);
             }
-            Command::SetOpacity(a) => self.settings.opacity = if a.is_finite() { a.clamp(0.05, 1.0) } else { 0.5 },
-            Command::SetRoute(route) => {
+            Action::SetBrush(r) => self.settings.brush_radius_px = if r.is_finite() { r.clamp(1.0, 60.0) } else { 8.0 },
+            Action::SetOpacity(a) => self.settings.opacity = if a.is_finite() { a.clamp(0.05, 1.0) } else { 0.5 },
+            Action::SetRoute(route) => {
                 if route != s.route {
                     let change = Change::Route { before: s.route.clone(), after: route };
                     s.record(change);
                 }
             }
-            Command::Edit(edit) => {
+            Action::Edit(edit) => {
                 let frame = s.frame;
                 let before = s.edits.get(&frame).cloned();
                 let mut after = s.label_of(frame)?;
                 edit.apply(&mut after);
                 s.record(Change::Labels(vec![LabelChange { frame, before, after }]));
             }
-            Command::Propagate => {
+            Action::Propagate => {
                 let from = s.frame;
                 let source = s.label_of(from)?;
                 let poses = s.drive.poses();
@@ -541,21 +563,21 @@ impl State {
                 s.record(Change::Labels(changes));
                 self.status = format!("label of frame {from} carried to the next {n} frames");
             }
-            Command::Undo => {
+            Action::Undo => {
                 if let Some(change) = s.undo.pop() {
                     s.replay(&change, false);
                     s.redo.push(change);
                 }
             }
-            Command::Redo => {
+            Action::Redo => {
                 if let Some(change) = s.redo.pop() {
                     s.replay(&change, true);
                     s.undo.push(change);
                 }
             }
             // The app applies these: the live simulation is not part of the state.
-            Command::Live(_) => {}
-            Command::Save => {
+            Action::Live(_) => {}
+            Action::Save => {
                 let n = s.save()?;
                 let dir = s.label_dir.as_ref().map_or(String::new(), |d| d.display().to_string());
                 self.status = format!("saved {n} label{} to {dir}", if n == 1 { "" } else { "s" });
@@ -575,42 +597,42 @@ mod tests {
         State::new(Settings::default(), Session::new(drive, None))
     }
 
-    fn stroke() -> Command {
-        Command::Edit(Edit::Stroke { points: vec![[100.0, 20.0], [200.0, 20.0]], radius_px: 6.0, erase: false })
+    fn stroke() -> Action {
+        Action::Edit(Edit::Stroke { points: vec![[100.0, 20.0], [200.0, 20.0]], radius_px: 6.0, erase: false })
     }
 
     #[test]
     fn steps_clamp_to_the_drive_and_pause_playback() {
         let mut s = state();
-        s.apply(Command::TogglePlay).unwrap();
+        s.apply(Action::TogglePlay).unwrap();
         assert!(s.session.playing);
-        s.apply(Command::Step(-5)).unwrap();
+        s.apply(Action::Step(-5)).unwrap();
         assert_eq!((s.session.frame, s.session.playing), (0, false));
-        s.apply(Command::Seek(10_000)).unwrap();
+        s.apply(Action::Seek(10_000)).unwrap();
         assert_eq!(s.session.frame, s.session.drive.len() - 1);
-        s.apply(Command::SetResolution(8)).unwrap();
+        s.apply(Action::SetResolution(8)).unwrap();
         assert_eq!(s.settings.resolution_n, 7);
-        s.apply(Command::SetResolution(99)).unwrap();
+        s.apply(Action::SetResolution(99)).unwrap();
         assert_eq!(s.settings.resolution_n, 23);
     }
 
     #[test]
     fn an_edit_undoes_and_redoes_to_the_same_label() {
         let mut s = state();
-        s.apply(Command::Seek(40)).unwrap();
+        s.apply(Action::Seek(40)).unwrap();
         let generated = stored_label(&s.session.drive, 40).unwrap().0;
         s.apply(stroke()).unwrap();
         let edited = s.session.edited(40).unwrap().clone();
         assert!(edited.count(Class::Intention) > generated.count(Class::Intention));
         assert_eq!(s.session.dirty_frames(), vec![40]);
-        s.apply(Command::Undo).unwrap();
+        s.apply(Action::Undo).unwrap();
         assert!(s.session.edited(40).is_none());
         assert!(s.session.dirty_frames().is_empty());
-        s.apply(Command::Redo).unwrap();
+        s.apply(Action::Redo).unwrap();
         assert_eq!(s.session.edited(40), Some(&edited));
         // A new edit clears the redo history.
-        s.apply(Command::Undo).unwrap();
-        s.apply(Command::SetRoute(RouteChoice::Offset(Default::default()))).unwrap();
+        s.apply(Action::Undo).unwrap();
+        s.apply(Action::SetRoute(RouteChoice::Offset(Default::default()))).unwrap();
         assert_eq!(s.session.can_undo(), (true, false));
     }
 
@@ -618,7 +640,7 @@ mod tests {
     fn saving_without_a_folder_is_an_error_and_keeps_the_edit() {
         let mut s = state();
         s.apply(stroke()).unwrap();
-        let error = s.apply(Command::Save).unwrap_err();
+        let error = s.apply(Action::Save).unwrap_err();
         assert!(error.contains("no folder"), "{error}");
         assert_eq!(s.session.dirty_frames(), vec![0]);
     }
@@ -628,13 +650,13 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let drive = Arc::new(crate::demo::demo_drive().unwrap());
         let mut s = State::new(Settings::default(), Session::new(drive, Some(dir.path().to_path_buf())));
-        s.apply(Command::Seek(12)).unwrap();
+        s.apply(Action::Seek(12)).unwrap();
         s.apply(stroke()).unwrap();
         // A save killed mid-write by a process that is gone (PID beyond the kernel's maximum).
         std::fs::create_dir_all(dir.path().join("labels")).unwrap();
         let stale = dir.path().join("labels/.000012.png.4194305.tmp");
         std::fs::write(&stale, b"half a png").unwrap();
-        s.apply(Command::Save).unwrap();
+        s.apply(Action::Save).unwrap();
         assert!(s.session.dirty_frames().is_empty(), "{}", s.status);
         assert!(dir.path().join("labels/000012.png").is_file());
         assert!(!stale.exists(), "the dead writer's temporary file is swept up by the save");
@@ -653,7 +675,7 @@ mod tests {
             State::new(Settings::default(), s)
         };
         let mut s = session(&drive);
-        s.apply(Command::Seek(21)).unwrap();
+        s.apply(Action::Seek(21)).unwrap();
         s.apply(stroke()).unwrap();
         assert_eq!(s.session.autosave().unwrap(), 1);
         let edited = s.session.edited(21).unwrap().clone();
@@ -663,7 +685,7 @@ mod tests {
         assert_eq!(s.session.recover().unwrap(), 1);
         assert_eq!(s.session.edited(21), Some(&edited));
         assert_eq!(s.session.dirty_frames(), vec![21], "recovered edits are unsaved");
-        s.apply(Command::Save).unwrap();
+        s.apply(Action::Save).unwrap();
         assert!(!recovery.path().join("demo").exists(), "a save clears the recovery folder");
         let mut s = session(&drive);
         assert_eq!(s.session.recover().unwrap(), 0);
@@ -672,14 +694,14 @@ mod tests {
     #[test]
     fn propagation_fills_the_next_frames_and_undoes_as_one_step() {
         let mut s = state();
-        s.apply(Command::Seek(30)).unwrap();
+        s.apply(Action::Seek(30)).unwrap();
         s.apply(stroke()).unwrap();
-        s.apply(Command::Propagate).unwrap();
+        s.apply(Action::Propagate).unwrap();
         let frames: Vec<usize> = (31..=35).collect();
         for &f in &frames {
             assert!(s.session.edited(f).is_some(), "frame {f}");
         }
-        s.apply(Command::Undo).unwrap();
+        s.apply(Action::Undo).unwrap();
         assert!(frames.iter().all(|&f| s.session.edited(f).is_none()));
         assert!(s.session.edited(30).is_some(), "the stroke itself stays");
     }
@@ -705,7 +727,7 @@ mod tests {
             [(-100.0f32..760.0), (-100.0f32..420.0)]
         }
 
-        fn command() -> impl Strategy<Value = Command> {
+        fn command() -> impl Strategy<Value = Action> {
             let route = prop_oneof![
                 Just(RouteChoice::Recorded),
                 (-5.0f64..5.0, -5.0f64..5.0, -0.5f64..0.5)
@@ -725,24 +747,24 @@ mod tests {
                 }),
             ];
             prop_oneof![
-                1 => Just(Command::TogglePlay),
-                1 => (-400i64..400).prop_map(Command::Step),
-                1 => (0usize..1000).prop_map(Command::Seek),
-                1 => Just(Command::JumpStart),
-                1 => Just(Command::JumpEnd),
-                1 => any::<f32>().prop_map(Command::SetSpeed),
-                1 => (0usize..40).prop_map(Command::SetResolution),
-                1 => (0usize..40).prop_map(Command::SetDelay),
-                1 => any::<f32>().prop_map(Command::SetBrush),
-                1 => any::<f32>().prop_map(Command::SetOpacity),
-                1 => (0usize..Overlay::ALL.len()).prop_map(|i| Command::ToggleOverlay(Overlay::ALL[i])),
-                1 => (0usize..Tool::ALL.len()).prop_map(|i| Command::SetTool(Tool::ALL[i])),
-                1 => route.prop_map(Command::SetRoute),
-                3 => edit.prop_map(Command::Edit),
-                1 => Just(Command::Propagate),
-                3 => Just(Command::Undo),
-                2 => Just(Command::Redo),
-                1 => Just(Command::Save),
+                1 => Just(Action::TogglePlay),
+                1 => (-400i64..400).prop_map(Action::Step),
+                1 => (0usize..1000).prop_map(Action::Seek),
+                1 => Just(Action::JumpStart),
+                1 => Just(Action::JumpEnd),
+                1 => any::<f32>().prop_map(Action::SetSpeed),
+                1 => (0usize..40).prop_map(Action::SetResolution),
+                1 => (0usize..40).prop_map(Action::SetDelay),
+                1 => any::<f32>().prop_map(Action::SetBrush),
+                1 => any::<f32>().prop_map(Action::SetOpacity),
+                1 => (0usize..Overlay::ALL.len()).prop_map(|i| Action::ToggleOverlay(Overlay::ALL[i])),
+                1 => (0usize..Tool::ALL.len()).prop_map(|i| Action::SetTool(Tool::ALL[i])),
+                1 => route.prop_map(Action::SetRoute),
+                3 => edit.prop_map(Action::Edit),
+                1 => Just(Action::Propagate),
+                3 => Just(Action::Undo),
+                2 => Just(Action::Redo),
+                1 => Just(Action::Save),
             ]
         }
 
@@ -760,7 +782,7 @@ mod tests {
                 let last = drive.len() - 1;
                 let mut s = State::new(Settings::default(), Session::new(drive, Some(dir.path().to_path_buf())));
                 for command in commands {
-                    let saving = command == Command::Save;
+                    let saving = command == Action::Save;
                     // Errors are fine (a propagation from the last frame); panics are not.
                     let _ = s.apply(command);
                     let (st, se) = (&s.settings, &s.session);
@@ -776,13 +798,13 @@ mod tests {
                     let (undo, redo) = se.can_undo();
                     let before = snapshot(&s);
                     if undo {
-                        s.apply(Command::Undo).unwrap();
-                        s.apply(Command::Redo).unwrap();
+                        s.apply(Action::Undo).unwrap();
+                        s.apply(Action::Redo).unwrap();
                         prop_assert!(snapshot(&s) == before, "undo then redo changed the state");
                     }
                     if redo {
-                        s.apply(Command::Redo).unwrap();
-                        s.apply(Command::Undo).unwrap();
+                        s.apply(Action::Redo).unwrap();
+                        s.apply(Action::Undo).unwrap();
                         prop_assert!(snapshot(&s) == before, "redo then undo changed the state");
                     }
                     if saving && s.session.dirty_frames().is_empty() {

@@ -8,6 +8,7 @@ use egui::{Event, Key, Modifiers, PointerButton, Pos2, Rect, pos2, vec2};
 use egui_kittest::Harness;
 use egui_kittest::kittest::Queryable;
 
+use super::commands::UiCommand;
 use super::engine::RouteChoice;
 use super::state::Tool;
 use super::{App, Setup};
@@ -171,7 +172,7 @@ fn a_painted_stroke_undoes_redoes_saves_and_is_there_after_reopening() {
     let mut h = harness(dir.path());
     h.run_steps(3);
     h.key_press(Key::ArrowRight);
-    h.key_press(Tool::Brush.key());
+    h.key_press(UiCommand::SetTool(Tool::Brush).shortcuts()[0].logical_key);
     h.run_steps(2);
     assert_eq!(h.state().state.settings.tool, Tool::Brush);
     let frame = h.state().state.session.frame;

@@ -4,7 +4,8 @@
 //! by frame.
 //!
 //! This module holds the pure parts (classification, sampling, split, the manifest format);
-//! `prepare` in the CLI renders the route images and labels the manifest points to.
+//! [`DatasetWriter`] renders the route images and labels the manifest points to and writes
+//! the dataset folder (`deepgoal prepare`).
 
 use crate::drive::TimedPose;
 use crate::route::fake::Branch;
@@ -15,6 +16,10 @@ use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 use thiserror::Error;
+
+pub mod writer;
+
+pub use writer::{DatasetSummary, DatasetWriter, PrepareOptions, drive_folders};
 
 /// Why a dataset could not be made or read.
 #[derive(Debug, Error)]
@@ -37,6 +42,34 @@ pub enum DatasetError {
         /// What is wrong.
         message: String,
     },
+    /// A file or folder could not be read or written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        source: std::io::Error,
+    },
+    /// The inputs cannot make a dataset (the message says why and names the path).
+    #[error("{0}")]
+    Input(String),
+    /// A drive could not be read.
+    #[error(transparent)]
+    Drive(#[from] crate::drive::DriveError),
+    /// A drive could not be aligned to its route.
+    #[error("aligning {}: {source}", drive.display())]
+    Align {
+        /// The drive folder.
+        drive: PathBuf,
+        /// Why.
+        source: crate::route::align::AlignError,
+    },
+    /// A route image could not be drawn.
+    #[error(transparent)]
+    Route(#[from] crate::route::local::LocalRouteError),
+    /// A label could not be made or read.
+    #[error(transparent)]
+    Label(#[from] crate::label::LabelError),
 }
 
 /// Whether the demonstrated path ahead of a frame goes straight or turns.

@@ -1,8 +1,57 @@
 //! Evaluation (paper §Experiments, DESIGN.md §7): multi-modality at junctions, the
 //! branch-following share (`../shared/notes/feasibility.md`), the intention metrics (IoU,
 //! cover_rate, Δyaw) and the motion metrics (accuracy per resolution and tolerance, local error
-//! rate). `deepgoal eval` (app) composes them into the report.
+//! rate), and [`report`], which composes them into the paper's experiments section.
 
 pub mod branches;
 pub mod intention;
 pub mod motion;
+pub mod report;
+
+use std::path::{Path, PathBuf};
+
+use thiserror::Error;
+
+/// Why an evaluation could not run or write its results.
+#[derive(Debug, Error)]
+pub enum EvalError {
+    /// A drive's frames could not be read.
+    #[error(transparent)]
+    Drive(#[from] crate::drive::DriveError),
+    /// A drive could not be aligned to its route.
+    #[error(transparent)]
+    Align(#[from] crate::route::align::AlignError),
+    /// A route image could not be drawn.
+    #[error(transparent)]
+    Route(#[from] crate::route::local::LocalRouteError),
+    /// A label could not be made.
+    #[error(transparent)]
+    Label(#[from] crate::label::LabelError),
+    /// The motion planner refused its input.
+    #[error(transparent)]
+    Motion(#[from] crate::motion::MotionError),
+    /// A network refused its weights or input.
+    #[error(transparent)]
+    Net(#[from] crate::net::NetError),
+    /// An output file could not be written.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// What went wrong.
+        source: std::io::Error,
+    },
+    /// The inputs cannot be evaluated (no models, no frames).
+    #[error("{0}")]
+    Input(String),
+}
+
+/// Writes `image` as a PNG at `path`, whole or not at all.
+pub fn write_png(path: &Path, image: &image::RgbImage) -> Result<(), EvalError> {
+    let io = |source| EvalError::Io { path: path.to_path_buf(), source };
+    let mut png = Vec::new();
+    image
+        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
+        .map_err(|e| io(std::io::Error::other(e)))?;
+    crate::fsio::write_atomic(path, &png).map_err(io)
+}

@@ -17,7 +17,9 @@ pub const TOLERANCES: [usize; 3] = [0, 1, 2];
 /// demonstrated candidate index.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MotionTrial {
-    /// The frame.
+    /// Which of the evaluated drives (its index in the evaluation's list).
+    pub drive: usize,
+    /// The frame of that drive.
     pub frame: usize,
     /// Straight or turning.
     pub class: FrameClass,
@@ -28,9 +30,10 @@ pub struct MotionTrial {
 }
 
 impl MotionTrial {
-    /// DeepGoal's trial: the best candidate of each curve set on `map` against the demonstrated
-    /// curvature. `curves` are in [`RESOLUTIONS`] order.
+    /// DeepGoal's trial at `frame` of drive `drive`: the best candidate of each curve set on
+    /// `map` against the demonstrated curvature. `curves` are in [`RESOLUTIONS`] order.
     pub fn from_score_map(
+        drive: usize,
         frame: usize,
         class: FrameClass,
         map: &ScoreMap,
@@ -43,12 +46,13 @@ impl MotionTrial {
             chosen.push(set.command(&set.scores(map)?).index);
             demonstrated.push(nearest(set.resolution(), human_curvature_per_m));
         }
-        Ok(Self { frame, class, chosen, demonstrated })
+        Ok(Self { drive, frame, class, chosen, demonstrated })
     }
 
     /// A trial of a method that outputs a curvature (the end-to-end baseline): its curvature
     /// mapped to the same sections as the demonstrated one.
     pub fn from_curvature(
+        drive: usize,
         frame: usize,
         class: FrameClass,
         resolutions: &[Resolution],
@@ -56,6 +60,7 @@ impl MotionTrial {
         human_curvature_per_m: f64,
     ) -> Self {
         Self {
+            drive,
             frame,
             class,
             chosen: resolutions.iter().map(|r| nearest(r, curvature_per_m)).collect(),
@@ -103,7 +108,7 @@ mod tests {
     use super::*;
 
     fn trial(class: FrameClass, chosen: usize, demonstrated: usize) -> MotionTrial {
-        MotionTrial { frame: 0, class, chosen: vec![chosen], demonstrated: vec![demonstrated] }
+        MotionTrial { drive: 0, frame: 0, class, chosen: vec![chosen], demonstrated: vec![demonstrated] }
     }
 
     #[test]
@@ -125,11 +130,11 @@ mod tests {
     #[test]
     fn curvatures_map_to_the_sections_of_each_resolution() {
         let resolutions: Vec<Resolution> = [3, 7].iter().map(|&n| Resolution::new(n, -0.2, 0.2).unwrap()).collect();
-        let t = MotionTrial::from_curvature(5, FrameClass::Turning, &resolutions, 0.0, 0.2);
+        let t = MotionTrial::from_curvature(0, 5, FrameClass::Turning, &resolutions, 0.0, 0.2);
         assert_eq!(t.chosen, vec![1, 3], "straight is the middle section");
         assert_eq!(t.demonstrated, vec![2, 6], "the sharpest left is the last");
         // Beyond the range: the outermost section, not nothing.
-        let t = MotionTrial::from_curvature(5, FrameClass::Turning, &resolutions, -0.9, 0.07);
+        let t = MotionTrial::from_curvature(0, 5, FrameClass::Turning, &resolutions, -0.9, 0.07);
         assert_eq!(t.chosen, vec![0, 0]);
         assert_eq!(t.demonstrated, vec![1, 4], "0.07 1/m: 0.675 and 4.05 sections from the right");
     }

@@ -9,10 +9,12 @@
 //! horizon, far ground, ground in an obstacle's shadow, everything but the strip when the drive
 //! has no laser).
 
+pub mod branch;
 mod class;
 mod config;
 mod files;
 mod obstacles;
+pub mod overlay;
 mod propagate;
 mod raster;
 mod strip;

@@ -1,12 +1,14 @@
 //! The road map: drivable ways, buildings and a routable road graph in a local metric frame.
 //!
 //! Sources: a real OpenStreetMap extract (`osm`, .osm XML or .osm.pbf) or a generated layout
-//! (`layout`). Routing and route discretization live in `routing`.
+//! (`layout`), named on the command line by a [`MapSpec`] (`spec`). Routing and route
+//! discretization live in `routing`.
 
 pub mod enu;
 pub mod layout;
 pub mod osm;
 pub mod routing;
+pub mod spec;
 
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
@@ -17,6 +19,7 @@ pub use enu::GeoOrigin;
 pub use layout::{GridSpec, grid_layout};
 pub use osm::{MapOptions, read_osm, read_osm_pbf, read_osm_xml};
 pub use routing::{Route, discretize};
+pub use spec::{MapSpec, load_map};
 
 /// Why a map could not be read or a route not found.
 #[derive(Debug, Error)]
@@ -30,6 +33,9 @@ pub enum MapError {
     /// The extract holds no way a car may drive on.
     #[error("{path}: no drivable way (highway=motorway … service) in the extract")]
     NoDrivableWay { path: PathBuf },
+    /// A map name that names no map.
+    #[error("map {0}")]
+    Spec(String),
     /// Routing failed.
     #[error("no route: {0}")]
     NoRoute(String),

@@ -65,7 +65,7 @@ impl Resolution {
 
 /// The chosen steering command: the best candidate's curvature and index at a resolution.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Command {
+pub struct CurveChoice {
     /// Curvature 1/r, 1/m; positive turns left.
     pub curvature_per_m: f64,
     /// Index among the candidates, 0 = rightmost.
@@ -149,7 +149,7 @@ impl CurveSet {
 
     /// The best-scoring candidate as a command (ties go to the straighter curve), and all
     /// candidates with their points and scores.
-    pub fn evaluate(&self, map: &ScoreMap) -> Result<(Command, Vec<Candidate>), MotionError> {
+    pub fn evaluate(&self, map: &ScoreMap) -> Result<(CurveChoice, Vec<Candidate>), MotionError> {
         let scores = self.scores(map)?;
         let candidates: Vec<Candidate> = self
             .arcs
@@ -167,7 +167,7 @@ impl CurveSet {
     }
 
     /// The command of a list of scores from [`CurveSet::scores`].
-    pub fn command(&self, scores: &[f64]) -> Command {
+    pub fn command(&self, scores: &[f64]) -> CurveChoice {
         let mut best = self.resolution.n() / 2;
         for (index, &score) in scores.iter().enumerate() {
             let straighter = self.resolution.curvature_per_m(index).abs() < self.resolution.curvature_per_m(best).abs();
@@ -175,7 +175,7 @@ impl CurveSet {
                 best = index;
             }
         }
-        Command { curvature_per_m: self.resolution.curvature_per_m(best), index: best, n: self.resolution.n() }
+        CurveChoice { curvature_per_m: self.resolution.curvature_per_m(best), index: best, n: self.resolution.n() }
     }
 }
 

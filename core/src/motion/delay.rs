@@ -10,7 +10,7 @@
 use image::GrayImage;
 use nalgebra::{Point2, Point3};
 
-use super::curves::Command;
+use super::curves::CurveChoice;
 use super::grid::{Grid, GridSpec, Layout};
 use super::human::{human_curvature, speed_mps};
 use super::{MotionError, MotionPlanner, Plan};
@@ -123,9 +123,9 @@ pub struct DelayedFrame {
     /// The demonstrated curvature, 1/m; `None` near the end of the drive.
     pub human_curvature_per_m: Option<f64>,
     /// The command from the kept intention moved by odometry and the laser of this frame.
-    pub command: Command,
+    pub command: CurveChoice,
     /// The command of the frame the intention was predicted at, held.
-    pub held: Command,
+    pub held: CurveChoice,
 }
 
 /// Runs a drive with vision delivering every `delay_frames + 1` frames: `predict(t)` gives
@@ -139,7 +139,7 @@ pub fn evaluate_delay(
 ) -> Result<Vec<DelayedFrame>, MotionError> {
     let poses = drive.poses();
     let lookahead_m = planner.config().human_lookahead_m;
-    let mut kept: Option<(DelayedIntention, Command)> = None;
+    let mut kept: Option<(DelayedIntention, CurveChoice)> = None;
     let mut frames = Vec::with_capacity(poses.len());
     for (t, timed) in poses.iter().enumerate() {
         let points = drive.laser_scan(t)?.map(|scan| scan.points_vehicle(drive.laser())).unwrap_or_default();

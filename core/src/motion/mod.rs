@@ -5,7 +5,7 @@
 //!
 //! Per frame: [`GroundProjector::intention_cells`] (one pass over the mask through a table
 //! built once per camera) and [`obstacle_cells`] give the cells, [`ScoreMap::new`] the map,
-//! [`CurveSet::evaluate`] the candidates and the [`Command`]. [`MotionPlanner`] holds the
+//! [`CurveSet::evaluate`] the candidates and the [`CurveChoice`]. [`MotionPlanner`] holds the
 //! per-camera and per-resolution parts and runs the three.
 //!
 //! # Candidate curves
@@ -49,7 +49,7 @@ use crate::label::LabelError;
 
 pub use cells::{GroundProjector, INTENTION_THRESHOLD, obstacle_cells};
 pub use config::{MAX_CELLS_PER_SIDE, MAX_CURVES, MIN_CURVES, MotionConfig};
-pub use curves::{Candidate, Command, CurveSet, Resolution, arc_point};
+pub use curves::{Candidate, CurveChoice, CurveSet, Resolution, arc_point};
 pub use grid::{Grid, GridSpec, Layout};
 pub use human::{human_curvature, speed_mps};
 pub use laser::LaserProjector;
@@ -130,7 +130,7 @@ pub struct Plan {
     /// All candidate curves with their scores (paper Fig. (c)).
     pub candidates: Vec<Candidate>,
     /// The best candidate (paper Fig. (d)).
-    pub command: Command,
+    pub command: CurveChoice,
 }
 
 /// Motion generation for one camera and one configuration: the pixel→cell table and the

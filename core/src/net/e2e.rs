@@ -100,14 +100,14 @@ pub fn parameter_shapes(config: &NetConfig) -> Vec<(String, Vec<usize>)> {
 
 /// The predicted command of one frame.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Command {
+pub struct Control {
     /// Speed, m/s.
     pub speed_mps: f32,
     /// Angular speed (yaw rate, positive = left), rad/s.
     pub yaw_rate_rad_s: f32,
 }
 
-impl Command {
+impl Control {
     /// From the network's scaled outputs.
     pub fn from_outputs(outputs: [f32; 2]) -> Self {
         Self { speed_mps: outputs[0] * SPEED_SCALE_MPS, yaw_rate_rad_s: outputs[1] * YAW_RATE_SCALE_RAD_S }
@@ -201,7 +201,7 @@ impl E2eNet {
     }
 
     /// The command for the last of a window of per-frame features (oldest first).
-    pub fn command(&self, window: &[&[f32]]) -> Command {
+    pub fn command(&self, window: &[&[f32]]) -> Control {
         let mut h = vec![0.0f32; LSTM_HIDDEN];
         let mut c = vec![0.0f32; LSTM_HIDDEN];
         for x in window {
@@ -217,7 +217,7 @@ impl E2eNet {
         let mut hidden = self.head[0].forward(&h);
         hidden.iter_mut().for_each(|v| *v = v.max(0.0));
         let out = self.head[1].forward(&hidden);
-        Command::from_outputs([out[0], out[1]])
+        Control::from_outputs([out[0], out[1]])
     }
 }
 
@@ -244,7 +244,7 @@ mod tests {
 
     #[test]
     fn curvature_is_undefined_when_nearly_stopped() {
-        assert_eq!(Command { speed_mps: 0.2, yaw_rate_rad_s: 0.1 }.curvature_per_m(), None);
-        assert_eq!(Command::from_outputs([1.0, 0.2]).curvature_per_m(), Some(0.01));
+        assert_eq!(Control { speed_mps: 0.2, yaw_rate_rad_s: 0.1 }.curvature_per_m(), None);
+        assert_eq!(Control::from_outputs([1.0, 0.2]).curvature_per_m(), Some(0.01));
     }
 }

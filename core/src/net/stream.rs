@@ -5,7 +5,7 @@
 
 use std::collections::VecDeque;
 
-use super::e2e::{Command, E2eNet};
+use super::e2e::{Control, E2eNet};
 use super::generator::{Encoded, Generator};
 use super::ops::Tensor;
 
@@ -144,7 +144,7 @@ impl StreamingE2e {
         &mut self,
         t: usize,
         mut input_of: impl FnMut(usize) -> Result<(Tensor, Tensor), E>,
-    ) -> Result<Command, E> {
+    ) -> Result<Control, E> {
         let net = &self.net;
         let window = self.cache.fill(t, |f| {
             let (camera, route) = input_of(f)?;

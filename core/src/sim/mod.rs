@@ -13,12 +13,13 @@ pub mod world;
 use crate::drive::{
     CameraMeta, DriveError, DriveMeta, DriveWriter, GpsFix, LaserMeta, LaserScan, TimedPose, VehicleMeta,
 };
+use crate::driver::DriverConfig;
 use crate::geometry::{Camera, GeometryError, Laser, Pose3};
 use crate::map::{MapError, RoadMap};
-use driver::{DriverConfig, GpsConfig, Trajectory};
+use driver::{GpsConfig, Trajectory};
 use illumination::Illumination;
 use image::RgbImage;
-use render::Renderer;
+use render::{Renderer, WorldRef};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 use thiserror::Error;
@@ -112,7 +113,6 @@ pub struct SensorFrame {
 
 /// Renders camera and laser for one pose; keeps the ground-tile cache between calls.
 pub struct FrameRenderer<'w> {
-    world: &'w World,
     renderer: Renderer<'w>,
     laser: Laser,
     ego: Option<VehicleMeta>,
@@ -120,8 +120,13 @@ pub struct FrameRenderer<'w> {
 
 impl<'w> FrameRenderer<'w> {
     /// A renderer for the given sensors.
-    pub fn new(world: &'w World, camera: Camera, laser: Laser) -> Self {
-        Self { world, renderer: Renderer::new(world, camera), laser, ego: None }
+    pub fn new(world: impl Into<WorldRef<'w>>, camera: Camera, laser: Laser) -> Self {
+        Self { renderer: Renderer::new(world, camera), laser, ego: None }
+    }
+
+    /// The world it draws.
+    pub fn world(&self) -> &World {
+        self.renderer.world()
     }
 
     /// Leaves out moving agents (whole, body and cabin together) that overlap the recording
@@ -137,7 +142,8 @@ impl<'w> FrameRenderer<'w> {
     pub fn render(&mut self, pose: &Pose3, t_s: f64, illumination: &Illumination, seed: u32) -> SensorFrame {
         let radius = render::DRAW_DISTANCE_M.max(self.laser.max_range_m() + 10.0);
         let planar = crate::geometry::Pose2::new(pose.x_m, pose.y_m, pose.yaw_rad);
-        let scene = self.world.scene_at_keeping(planar.position(), radius, t_s, |agent| {
+        let world = self.renderer.world_ref().clone();
+        let scene = world.scene_at_keeping(planar.position(), radius, t_s, |agent| {
             self.ego.as_ref().is_none_or(|ego| !agent.iter().any(|prism| overlaps_ego(prism, &planar, ego)))
         });
         let image = self.renderer.render_scene(&scene, pose, illumination, seed);

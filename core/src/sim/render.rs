@@ -37,10 +37,43 @@ struct Tile {
     texels: Vec<[u8; 4]>,
 }
 
+/// The world a renderer draws: borrowed for the span of a batch (`simulate`), or shared where
+/// the renderer lives on its own (the GUI's live drive keeps one per map it drives in).
+#[derive(Clone)]
+pub enum WorldRef<'w> {
+    /// Borrowed from the caller.
+    Borrowed(&'w World),
+    /// Shared ownership.
+    Shared(Arc<World>),
+}
+
+impl std::ops::Deref for WorldRef<'_> {
+    type Target = World;
+
+    fn deref(&self) -> &World {
+        match self {
+            WorldRef::Borrowed(world) => world,
+            WorldRef::Shared(world) => world,
+        }
+    }
+}
+
+impl<'w> From<&'w World> for WorldRef<'w> {
+    fn from(world: &'w World) -> Self {
+        WorldRef::Borrowed(world)
+    }
+}
+
+impl From<Arc<World>> for WorldRef<'_> {
+    fn from(world: Arc<World>) -> Self {
+        WorldRef::Shared(world)
+    }
+}
+
 /// Renders camera frames of one world. Keeps a ground-tile cache between frames, so render
 /// consecutive frames with the same renderer.
 pub struct Renderer<'w> {
-    world: &'w World,
+    world: WorldRef<'w>,
     camera: Camera,
     tiles: RefCell<HashMap<TileKey, (Arc<Tile>, u64)>>,
     frame_counter: u64,
@@ -52,7 +85,8 @@ pub struct Renderer<'w> {
 
 impl<'w> Renderer<'w> {
     /// A renderer for `camera` images of `world`.
-    pub fn new(world: &'w World, camera: Camera) -> Self {
+    pub fn new(world: impl Into<WorldRef<'w>>, camera: Camera) -> Self {
+        let world = world.into();
         let (w, h) = (camera.width() as usize, camera.height() as usize);
         let (cx, cy) = (w as f32 / 2.0, h as f32 / 2.0);
         let r2 = cx * cx + cy * cy;
@@ -86,11 +120,23 @@ impl<'w> Renderer<'w> {
         &self.camera
     }
 
+    /// The world it draws.
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// The handle to the world it draws.
+    pub fn world_ref(&self) -> &WorldRef<'w> {
+        &self.world
+    }
+
     /// Renders the view from the vehicle at `vehicle_pose` (map←vehicle) at time `t_s`.
     /// `frame_seed` varies the sensor noise between frames.
     pub fn render(&mut self, vehicle_pose: &Pose3, t_s: f64, illumination: &Illumination, frame_seed: u32) -> RgbImage {
         let centre = Point2::new(vehicle_pose.x_m, vehicle_pose.y_m);
-        let scene = self.world.scene_at(centre, DRAW_DISTANCE_M, t_s);
+        // A handle of its own (a reference or an Arc), so the scene does not borrow `self`.
+        let world = self.world.clone();
+        let scene = world.scene_at(centre, DRAW_DISTANCE_M, t_s);
         self.render_scene(&scene, vehicle_pose, illumination, frame_seed)
     }
 
@@ -468,7 +514,7 @@ impl<'w> Renderer<'w> {
             *stamp = self.frame_counter;
             return tile.clone();
         }
-        let tile = Arc::new(rasterise_tile(self.world, key, tile_m, texel_m));
+        let tile = Arc::new(rasterise_tile(&self.world, key, tile_m, texel_m));
         tiles.insert(key, (tile.clone(), self.frame_counter));
         tile
     }

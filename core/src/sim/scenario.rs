@@ -9,8 +9,8 @@
 //! (with `Varied`, most still are, and a network can fit the labels by remembering places).
 
 use super::SimError;
-use super::driver::heading_change;
 use super::illumination::Preset;
+use crate::geometry::heading_change;
 use crate::map::RoadMap;
 use crate::map::routing::Route;
 use nalgebra::Point2;

@@ -4,65 +4,15 @@
 //! for k when k scores highest. Chance is the mean of 1 / branches. IoU alone cannot show route
 //! conditioning (a model without the route still scores high IoU straight ahead).
 //!
-//! A branch's intention region is what a demonstration of it would label: the track the
-//! simulator's driver ([`crate::sim::driver::replay`]) drives along the branch's lane path from
-//! the vehicle's recorded state, swept to the vehicle's width. Any other turn model (a pursuit
-//! with another lookahead, the lane at the vehicle's current offset) disagrees with the
-//! demonstrations at some junctions, so even the drive's own labels would not follow the
-//! branch it took there.
+//! The junction frames and each branch's intention region come from
+//! [`crate::label::branch`]: what a demonstration of the branch would label.
 
-use image::GrayImage;
-
-use crate::geometry::{Camera, Pose2};
-use crate::label::{IntentionStrip, LabelError, intention_mask};
+use crate::label::branch::{Junction, exclusive_cover};
 use crate::route::fake::Branch;
-use crate::sim::driver::{DriverState, LanePath, wrap_angle};
 
-/// The driver's state at frame `t` of a recorded track (poses with their times, seconds):
-/// speed and steered curvature over the step before it (at the first frame, the step after
-/// it), joining `path` at its nearest sample.
-pub fn recorded_state(poses: &[Pose2], times_s: &[f64], t: usize, path: &LanePath) -> DriverState {
-    let pose = poses[t];
-    let (a, b) = if t > 0 { (t - 1, t) } else { (t, (t + 1).min(poses.len() - 1)) };
-    let moved = (poses[b].position() - poses[a].position()).norm();
-    let dt = times_s[b] - times_s[a];
-    let speed_mps = if dt > 0.0 { moved / dt } else { 0.0 };
-    // Below a few centimetres the yaw change says nothing about the steering.
-    let steer_per_m = if moved > 0.05 { wrap_angle(poses[b].yaw_rad - poses[a].yaw_rad) / moved } else { 0.0 };
-    DriverState { pose, speed_mps, steer_per_m, progress: path.nearest(pose.position()) }
-}
+pub mod trials;
 
-/// The intention region of a driven `track` (the vehicle's pose first): the strip a vehicle of
-/// `width_m` sweeps along it for `horizon_m` (the labels' geometry).
-pub fn branch_region(
-    camera: &Camera,
-    track: &[Pose2],
-    horizon_m: f64,
-    width_m: f64,
-    step_m: f64,
-) -> Result<GrayImage, LabelError> {
-    let strip = IntentionStrip::from_track(track, horizon_m, width_m, step_m)?;
-    Ok(intention_mask(camera, &strip))
-}
-
-/// Share of each region's exclusive pixels (in no other region) that `prediction` covers;
-/// `None` for a region with no exclusive pixel. Masks are 0 / non-zero, all the same size.
-pub fn exclusive_cover(prediction: &GrayImage, regions: &[GrayImage]) -> Vec<Option<f64>> {
-    (0..regions.len())
-        .map(|b| {
-            let (mut exclusive, mut covered) = (0usize, 0usize);
-            for (i, p) in prediction.as_raw().iter().enumerate() {
-                let mine = regions[b].as_raw()[i] != 0;
-                let others = regions.iter().enumerate().any(|(o, r)| o != b && r.as_raw()[i] != 0);
-                if mine && !others {
-                    exclusive += 1;
-                    covered += usize::from(*p != 0);
-                }
-            }
-            (exclusive > 0).then(|| covered as f64 / exclusive as f64)
-        })
-        .collect()
-}
+pub use trials::{branch_trials, trial_panel};
 
 /// The outcome of showing the network one branch's route.
 #[derive(Debug, Clone, PartialEq)]
@@ -174,10 +124,86 @@ pub fn by_junction(trials: &[BranchTrial]) -> Vec<JunctionTally> {
     out
 }
 
+/// The demonstrated labels scored as a prediction for the branch the drive took, one trial
+/// per junction frame where that branch is known. Where labels and branch regions disagree,
+/// a network that learned the labels exactly would not follow the branch by this measure
+/// either.
+pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
+    found
+        .iter()
+        .filter_map(|j| {
+            Some(BranchTrial {
+                frame: j.frame,
+                junction: j.node,
+                branches: j.routes.iter().map(|r| r.branch).collect(),
+                shown: j.routes[j.taken?].branch,
+                scores: exclusive_cover(j.demonstrated.as_ref()?, &j.regions),
+            })
+        })
+        .collect()
+}
+
+/// Junction approaches named in [`breakdown`], the most missed first.
+const WORST_APPROACHES: usize = 3;
+
+/// The indented line under a summary: followed / trials by the branch shown.
+pub fn shown_tally(trials: &[BranchTrial]) -> String {
+    format!("  followed by branch shown: {}", shown_summary(trials))
+}
+
+/// Two indented lines under one drive's summary: [`shown_tally`], and the junction approaches
+/// with the most misses (where to look in the trial panels).
+pub fn breakdown(trials: &[BranchTrial]) -> String {
+    let worst: Vec<String> = by_junction(trials)
+        .iter()
+        .filter(|j| j.tally.missed() > 0)
+        .take(WORST_APPROACHES)
+        .map(|j| {
+            let (a, b) = j.frames;
+            format!("frames {a}–{b} (node {}) {} of {} missed", j.junction, j.tally.missed(), j.tally.trials)
+        })
+        .collect();
+    let worst = if worst.is_empty() { "none".to_owned() } else { worst.join(", ") };
+    format!("{}\n  most missed junction approaches: {worst}", shown_tally(trials))
+}
+
+/// The header of [`csv_rows`].
+pub const CSV_HEADER: &str = "weights,frame,branches,shown,scores,followed,junction,drive\n";
+
+/// The trials as CSV rows under the name `source`, of the drive named `drive`.
+pub fn csv_rows(source: &str, drive: &str, trials: &[BranchTrial]) -> String {
+    let mut rows = String::new();
+    for t in trials {
+        let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
+        let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
+        rows.push_str(&format!(
+            "{source},{},{},{},{},{},{},{drive}\n",
+            t.frame,
+            names.join(";"),
+            t.shown.name(),
+            scores.join(";"),
+            t.followed(),
+            t.junction
+        ));
+    }
+    rows
+}
+
+/// The summary line of one source's trials (`what` names it), `frames` junction frames judged.
+pub fn summary_line(what: &str, trials: &[BranchTrial], frames: usize) -> String {
+    let (share, chance) = summary(trials);
+    format!(
+        "{what}: branch-following {:.1} % over {} trials at {frames} junction frames (chance {:.1} %)",
+        100.0 * share,
+        trials.len(),
+        100.0 * chance
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
-    use image::Luma;
+    use image::{GrayImage, Luma};
 
     fn mask(w: u32, cols: std::ops::Range<u32>) -> GrayImage {
         GrayImage::from_fn(w, 2, |x, _| Luma([if cols.contains(&x) { 255 } else { 0 }]))
@@ -201,46 +227,6 @@ mod tests {
         assert!(!trial(Branch::Left).followed());
         let (share, chance) = summary(&[trial(Branch::Right), trial(Branch::Left)]);
         assert_eq!((share, chance), (0.5, 0.5));
-    }
-
-    #[test]
-    fn a_replay_from_a_recorded_state_follows_the_recorded_drive() {
-        use crate::map::layout::{GridSpec, grid_layout};
-        use crate::sim::driver::{DriverConfig, GpsConfig, drive_route, lane_path, replay};
-        use crate::sim::world::{World, WorldConfig};
-        let map = grid_layout(&GridSpec::default());
-        let quiet = WorldConfig {
-            moving_cars_per_km: 0.0,
-            pedestrians_per_km: 0.0,
-            cyclists_per_km: 0.0,
-            parked_cars_per_km: 0.0,
-            ..WorldConfig::default()
-        };
-        let world = World::build(&map, &quiet, 1);
-        let (min, max) = map.bounds();
-        let route = map.route(min, max).unwrap();
-        let steady = DriverConfig { wander_sigma_m: 0.0, speed_variation: 0.0, ..DriverConfig::default() };
-        let drive = drive_route(&world, &map, &route, &steady, &GpsConfig::default(), 0.1, None, 4);
-        let path = LanePath::new(lane_path(&map, &route));
-        // Every 20th frame, mid-turn ones included: 30 m replayed from what the poses say.
-        let mut worst = 0.0f64;
-        for t in (1..drive.poses.len().saturating_sub(400)).step_by(20) {
-            let start = recorded_state(&drive.poses, &drive.times_s, t, &path);
-            assert!((start.speed_mps - drive.speeds_mps[t]).abs() < 0.2, "frame {t}: {start:?}");
-            let track = replay(&path, start, &steady, 0.1, 30.0);
-            for (k, p) in track.iter().enumerate() {
-                worst = worst.max((p.position() - drive.poses[t + k].position()).norm());
-            }
-        }
-        assert!(worst < 0.3, "a replay strays {worst} m from the drive");
-        // A state that is not the driver's (standing, steering hard left) drives elsewhere.
-        let t = 200;
-        let wrong =
-            DriverState { speed_mps: 0.0, steer_per_m: 0.2, ..recorded_state(&drive.poses, &drive.times_s, t, &path) };
-        let track = replay(&path, wrong, &steady, 0.1, 30.0);
-        let off =
-            track.iter().zip(&drive.poses[t..]).map(|(p, q)| (p.position() - q.position()).norm()).fold(0.0, f64::max);
-        assert!(off > 1.0, "a wrong state replays the drive too ({off} m)");
     }
 
     #[test]
@@ -284,5 +270,31 @@ mod tests {
         let junctions = by_junction(&trials);
         let got: Vec<_> = junctions.iter().map(|j| (j.junction, j.frames, j.tally.missed(), j.tally.trials)).collect();
         assert_eq!(got, [(9, (20, 20), 2, 2), (7, (10, 15), 1, 3), (7, (30, 30), 0, 1)]);
+    }
+
+    #[test]
+    fn the_text_lines_name_the_share_the_misses_and_every_trial() {
+        let trial = |frame, shown, scores: [f64; 2]| BranchTrial {
+            frame,
+            junction: 4,
+            branches: vec![Branch::Left, Branch::Right],
+            shown,
+            scores: scores.map(Some).to_vec(),
+        };
+        let trials = [trial(3, Branch::Left, [0.9, 0.1]), trial(3, Branch::Right, [0.9, 0.2])];
+        assert_eq!(
+            summary_line("m", &trials, 1),
+            "m: branch-following 50.0 % over 2 trials at 1 junction frames (chance 50.0 %)"
+        );
+        assert_eq!(
+            breakdown(&trials),
+            "  followed by branch shown: left 1/1, right 0/1\n  most missed junction approaches: frames 3–3 (node 4) 1 of 2 missed"
+        );
+        assert_eq!(breakdown(&trials[..1]).lines().last(), Some("  most missed junction approaches: none"));
+        assert_eq!(
+            csv_rows("w", "d", &trials),
+            "w,3,left;right,left,0.900;0.100,true,4,d\nw,3,left;right,right,0.900;0.200,false,4,d\n"
+        );
+        assert_eq!(CSV_HEADER.split(',').count(), csv_rows("w", "d", &trials[..1]).split(',').count());
     }
 }

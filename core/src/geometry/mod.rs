@@ -4,7 +4,9 @@
 //! origin on the ground below the rear axle, camera optical frame x right / y down / z forward,
 //! image u right / v down with pixel centres at +0.5.
 
-use nalgebra::{Isometry3, Point2, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Isometry3, Point2, Point3, Quaternion, Translation3, UnitQuaternion, Vector2, Vector3};
+
+pub mod polyline;
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -37,6 +39,18 @@ fn finite(field: &'static str, value: f64) -> Result<f64, GeometryError> {
 
 fn positive(field: &'static str, value: f64) -> Result<f64, GeometryError> {
     if value.is_finite() && value > 0.0 { Ok(value) } else { Err(GeometryError::NotPositive { field, value }) }
+}
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = a.rem_euclid(t);
+    if r > std::f64::consts::PI { r - t } else { r }
+}
+
+/// Heading change from direction `a` to direction `b`, radians in (−π, π] (left positive).
+pub fn heading_change(a: Vector2<f64>, b: Vector2<f64>) -> f64 {
+    wrap_angle(b.y.atan2(b.x) - a.y.atan2(a.x))
 }
 
 /// A planar pose: position in metres and yaw counter-clockwise from the x axis.

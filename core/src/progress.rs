@@ -1,0 +1,19 @@
+//! Progress of a long stage, reported to whoever shows it (a terminal bar in the CLI, nothing
+//! in tests). Stages that work on several threads call it from any of them.
+
+/// Where a stage reports how far it is.
+pub trait Progress: Sync {
+    /// A new step of `total` units begins, named `what`.
+    fn begin(&self, what: &str, total: u64);
+    /// `n` more units of the current step are done.
+    fn advance(&self, n: u64);
+    /// The current step is over.
+    fn end(&self);
+}
+
+/// No progress shown.
+impl Progress for () {
+    fn begin(&self, _what: &str, _total: u64) {}
+    fn advance(&self, _n: u64) {}
+    fn end(&self) {}
+}
