@@ -1,5 +1,10 @@
 //! Embeds the demo drive folder (assets/demo) and the shipped weights (assets/weights) into the
 //! binary as tables of files.
+#![allow(
+    clippy::unwrap_used,
+    clippy::expect_used,
+    reason = "a build script reports a failure by panicking with its message"
+)]
 
 use std::fs;
 use std::io::Write;
@@ -22,7 +27,7 @@ fn collect(dir: &Path, root: &Path, out: &mut Vec<(String, PathBuf)>) {
 }
 
 fn main() {
-    // With `train`, an rpath to the libtorch torch-sys linked (../shared/notes/libtorch.md).
+    // With `train`, an rpath to the libtorch torch-sys linked (scripts/install-libtorch.sh says why).
     println!("cargo:rerun-if-env-changed=LIBTORCH");
     if std::env::var_os("CARGO_FEATURE_TRAIN").is_some()
         && let Some(libtorch) = std::env::var_os("LIBTORCH")

@@ -1,4 +1,4 @@
-"""PyTorch eager peer of `cargo bench --bench net`: the same generator (DESIGN.md §5), the same
+"""PyTorch eager peer of `cargo bench --bench net`: the same generator (docs/design.md#5-the-network), the same
 weights and input the bench exported, one frame, 2 threads. Prints the median time per frame
 and the max difference to the portable engine's output when given one."""
 

@@ -3,7 +3,7 @@
 #
 # `pip install torch` would pull 4.7 GB of CUDA; libtorch_cpu needs only two small CUDA
 # libraries, so this installs torch 2.13.0 with --no-deps plus those two, and builds a
-# LIBTORCH folder of symlinks (see ../shared/notes/libtorch.md for the measurements):
+# LIBTORCH folder of symlinks:
 #   include -> torch/include
 #   lib/    -> libtorch_cpu, libc10, libgomp, libcudart, libcupti, and an empty stub
 #              libtorch.so, so tch does not link libtorch_cuda

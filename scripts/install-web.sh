@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Installs the web toolchain of the browser build, from the registries this machine kind reaches
-# (../shared/notes/web.md has the measurements behind each choice):
+# (each choice measured on this project's machine kind):
 #   - rustup's wasm32-unknown-unknown target;
 #   - wasm-bindgen-cli from crates.io, at exactly the wasm-bindgen version in Cargo.lock
 #     (no --locked: a version it pins is missing from the registry mirror);

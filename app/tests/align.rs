@@ -1,4 +1,5 @@
 //! `deepgoal align` on the demo drive and on bad input, run as a user runs it.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

@@ -1,6 +1,7 @@
 //! `deepgoal eval` end to end on the embedded demo drive with the shipped weights, a few
 //! frames only: the report and its figures are written, the tables hold numbers, bad inputs
 //! are refused by name and leave no report behind.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

@@ -2,6 +2,7 @@
 //! trials and the demonstration's own labels, one row per trial in the CSV; the branch the
 //! drive took (found from the aligned route) agrees with where the drive's heading goes, and
 //! the drive's own labels follow it.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! `deepgoal zip-drive` and `deepgoal convert-weights` (what the web build downloads) as a user
 //! runs them, with their bad inputs.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

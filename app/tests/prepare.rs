@@ -1,4 +1,5 @@
 //! `deepgoal simulate` → `deepgoal align` → `deepgoal prepare`, run as a user runs them.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

@@ -1,4 +1,5 @@
 //! `deepgoal simulate --only`: one drive of a plan, the same as in the whole set.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 

@@ -1,5 +1,6 @@
 //! `deepgoal train` end to end on a tiny config (feature `train`): simulate → prepare → train
 //! every model for two batches, resume, repeat, fine-tune lstm from basic, predict.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 mod common;
 
@@ -231,7 +232,7 @@ fn mirroring_flips_input_and_target_of_the_same_samples_and_only_along_the_width
 
 #[test]
 fn training_killed_at_random_points_resumes_to_the_weights_of_an_uninterrupted_run() {
-    // Issue 9: SIGKILL mid-run (mid-epoch or mid-checkpoint), resume from the last checkpoint,
+    // SIGKILL mid-run (mid-epoch or mid-checkpoint), resume from the last checkpoint,
     // and end bit-identical to a run never interrupted; one thread (--threads 1) so libtorch's
     // reductions run in one order.
     use rand::{Rng, SeedableRng};

@@ -5,6 +5,7 @@
 //! computes, so `scripts/bench-dtw.sh` can compare the two; the `path` case times [`dtw`] with
 //! its warping path. With `DEEPGOAL_DTW_BENCH_DIR` set, every case's inputs and distance are
 //! written there for that script. Run: `cargo bench -p deepgoal-core --bench dtw`.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "a benchmark or example stops at the first bad step")]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use deepgoal_core::route::align::{Window, dtw, dtw_squared_distance};

@@ -9,6 +9,7 @@
 //! `DEEPGOAL_MOTION_BENCH_DIR` set, the inputs, the camera, the grid, the arcs' curvatures and
 //! our cells, score map and candidate scores are written there for `scripts/bench-motion.sh`.
 //! Run: `cargo bench -p deepgoal-core --bench motion`.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "a benchmark or example stops at the first bad step")]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use deepgoal_core::drive::{Drive, LaserScan};

@@ -6,6 +6,7 @@
 //! (`{config}.input.f32`, raw little-endian) are written there for `scripts/bench-net.sh`, whose
 //! PyTorch eager peer runs the same network.
 //! Run: `cargo bench -p deepgoal-core --bench net [--features train]`.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "a benchmark or example stops at the first bad step")]
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use deepgoal_core::net::generator::Encoded;

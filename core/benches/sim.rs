@@ -4,6 +4,7 @@
 //! Every iteration renders the same 40 consecutive frames of one route (from frame 40 on,
 //! after 40 frames of warm-up), so runs compare the same work; criterion reports frames/s.
 //! Run: `cargo bench -p deepgoal-core --bench sim`.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "a benchmark or example stops at the first bad step")]
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use deepgoal_core::geometry::{Camera, Laser, Pose3};

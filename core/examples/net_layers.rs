@@ -2,6 +2,7 @@
 //! convolution and each normalisation in a loop of its own (warm caches, so the figures are
 //! lower bounds; the whole network's time is `cargo bench -p deepgoal-core --bench net`).
 //! Run alone on the machine: `cargo run --release -p deepgoal-core --example net_layers`.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "a benchmark or example stops at the first bad step")]
 
 use deepgoal_core::net::NetConfig;
 use deepgoal_core::net::ops::{Conv2d, ConvTranspose2d, Tensor, UpsampleConvOut};

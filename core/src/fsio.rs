@@ -1,5 +1,5 @@
 //! Atomic file writes: write to a temporary file in the same folder, fsync, rename
-//! (DESIGN.md §3), so a reader only ever sees the old or the new complete file.
+//! (docs/design.md#3-conventions), so a reader only ever sees the old or the new complete file.
 
 use std::fs::{self, File};
 use std::io::{self, Write};

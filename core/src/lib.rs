@@ -1,4 +1,4 @@
-//! DeepGoal pipeline library: every stage of DESIGN.md §2 as plain functions over plain data.
+//! DeepGoal pipeline library: every stage of the pipeline (docs/design.md#2-the-pipeline) as plain functions over plain data.
 //! The GUI and the CLI (crate `deepgoal-app`) call into it; it never calls back.
 
 pub mod dataset;

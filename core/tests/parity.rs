@@ -1,6 +1,7 @@
 //! The portable engine against libtorch (feature `train`): same weights, same inputs, dropout
 //! off, max abs difference ≤ 1e-4 on the output, for basic, lstm (a k-frame window and the
 //! streaming path), pix2pix and e2e; on random weights and on the shipped ones.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use std::collections::BTreeMap;
 use std::path::Path;

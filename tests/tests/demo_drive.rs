@@ -1,5 +1,6 @@
 //! The committed demo drive (assets/demo) is what `deepgoal simulate` makes from the command
 //! in assets/demo/README.md: its first frames are regenerated here and compared pixel by pixel.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use deepgoal_core::drive::{Drive, LaserScan};
 use deepgoal_core::map::osm::{MapOptions, read_osm};

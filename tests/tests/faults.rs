@@ -1,9 +1,10 @@
-//! Faults (issue 9): a process killed while it saves never leaves a half-written file. The
+//! Faults: a process killed while it saves never leaves a half-written file. The
 //! helper binary `fault_writer` rewrites label files (the GUI's save) or a dataset manifest
 //! (`prepare`'s last write) in a loop, alternating two versions; each round here kills it with
 //! SIGKILL after a random delay and checks every file on disk is one complete version or the
 //! other; the same for weight files (how the trainer writes its checkpoints). Killing the
 //! trainer itself and resuming is `app/tests/train.rs` (feature train).
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use std::io::{BufRead, BufReader};
 use std::path::Path;

@@ -1,5 +1,6 @@
 //! Labels line up with the pictures: on a simulated street the laser's obstacle pixels fall on
 //! the rendered obstacle, and on the demo drive the intention region lies on the road.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use deepgoal_core::drive::Drive;
 use deepgoal_core::geometry::{Camera, Laser, Pose2, Pose3};

@@ -1,6 +1,7 @@
 //! Motion generation end to end: intention masks drawn through the camera give the curve a
 //! driver would take, obstacles push it away, and on the demo drive (labels standing in for
 //! predictions) the command matches the demonstrated curvature, also when vision lags.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use deepgoal_core::drive::Drive;
 use deepgoal_core::geometry::{Camera, Pose2, forward_camera_rotation};
@@ -14,7 +15,7 @@ use image::GrayImage;
 use nalgebra::{Isometry3, Point3, Translation3};
 use std::path::Path;
 
-/// Frames slower than this are left out of motion metrics (DESIGN.md §2).
+/// Frames slower than this are left out of motion metrics (docs/design.md#2-the-pipeline).
 const MIN_SPEED_MPS: f64 = 0.5;
 
 fn demo() -> Drive {

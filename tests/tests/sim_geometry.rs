@@ -1,6 +1,7 @@
 //! The renderer and the laser agree with `Camera::project` and with the world: lane markings,
 //! kerbs and a placed obstacle appear where the camera model says, and the laser measures the
 //! obstacle at its true range. Labels drawn later from the same camera then line up.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use deepgoal_core::drive::LaserScan;
 use deepgoal_core::geometry::{Camera, Laser, Pose2, Pose3};

@@ -1,5 +1,6 @@
 //! Realism is measured, not only looked at: presets change the light, the road looks unlike
 //! its surroundings, and the Helsinki world's buildings are the map's footprints.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use deepgoal_core::geometry::{Camera, Pose2, Pose3};
 use deepgoal_core::map::layout::{GridSpec, grid_layout};

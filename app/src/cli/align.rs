@@ -41,11 +41,18 @@ fn path_csv(a: &DriveAlignment) -> String {
 
 /// Runs `deepgoal align`.
 pub fn run(args: &AlignArgs) -> anyhow::Result<()> {
+    let steps = if args.source == Source::Gps { 4 } else { 3 };
+    let bar = super::steps_bar(steps);
+    bar.set_message("opening the drive");
     let drive = Drive::open(&args.drive).with_context(|| format!("opening drive {}", args.drive.display()))?;
+    bar.inc(1);
+    bar.set_message(format!("DTW of the {} against the route", args.source));
     let window = args.window.map_or(Window::Full, Window::Band);
     let aligned = align_drive(&drive, args.source, window, args.spacing)
         .with_context(|| format!("aligning {} ({}) to its route", args.drive.display(), args.source))?;
-    println!(
+    bar.inc(1);
+    let say = |line: String| bar.suspend(|| println!("{line}"));
+    say(format!(
         "{}: {} frames, {} route points at {} m; source {}, {}",
         args.drive.display(),
         drive.len(),
@@ -53,20 +60,24 @@ pub fn run(args: &AlignArgs) -> anyhow::Result<()> {
         args.spacing,
         args.source,
         args.window.map_or("full matrix".to_string(), |w| format!("band ±{w}")),
-    );
-    println!(
+    ));
+    say(format!(
         "normalised DTW distance (1/K)·sqrt(Σ w_k): {:.6} (K = {})",
         aligned.distance(),
         aligned.alignment.path.len()
-    );
+    ));
     if args.source == Source::Gps {
+        bar.set_message("DTW of the poses, to compare");
         let from_poses = align_drive(&drive, Source::Poses, window, args.spacing)
             .with_context(|| format!("aligning {} (poses) to its route", args.drive.display()))?;
+        bar.inc(1);
         let (mean_m, max_m) = alignment_error_m(&aligned, &from_poses);
-        println!("GPS vs poses along the route: mean {mean_m:.2} m, max {max_m:.2} m");
+        say(format!("GPS vs poses along the route: mean {mean_m:.2} m, max {max_m:.2} m"));
     }
+    bar.set_message("writing the path");
     write_atomic(&args.out, path_csv(&aligned).as_bytes())
         .with_context(|| format!("writing {}", args.out.display()))?;
+    bar.finish_and_clear();
     println!("wrote {} ({} path cells)", args.out.display(), aligned.alignment.path.len());
     Ok(())
 }

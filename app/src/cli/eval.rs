@@ -65,9 +65,12 @@ fn models(args: &EvalArgs) -> anyhow::Result<ReportModels> {
     Ok(models)
 }
 
+/// Drives with the names the report gives them.
+type NamedDrives = Vec<(String, Drive)>;
+
 /// The drives (named as the report names them) and their map: the embedded demo drive and
 /// its map when no drive is given.
-fn drives(args: &EvalArgs) -> anyhow::Result<(Vec<(String, Drive)>, Option<RoadMap>)> {
+fn drives(args: &EvalArgs) -> anyhow::Result<(NamedDrives, Option<RoadMap>)> {
     if args.drives.is_empty() {
         let map = match &args.map {
             Some(m) => load_map(m)?,

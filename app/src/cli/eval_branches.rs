@@ -1,4 +1,4 @@
-//! `deepgoal eval-branches`: the multi-modality test at junctions ([design §7](../../../docs/design.md#7-evaluation)). Along a
+//! `deepgoal eval-branches`: the multi-modality test at junctions (docs/design.md#7-evaluation). Along a
 //! (held-out) drive, at every junction 8–20 m ahead (the labels reach 25 m, so at least 5 m of every branch is visible) with at least two branches on the road, the
 //! network sees each branch's fake route in turn; it follows the branch when that branch's
 //! exclusive intention region is the one its prediction covers most.

@@ -1,20 +1,15 @@
-//! `deepgoal eval-intention`: the paper's intention metrics (IoU, cover_rate, Δyaw; DESIGN.md
-//! §7) of generator weights on a prepared dataset's test samples, overall and per class
-//! (straight, turning), at camera resolution.
+//! `deepgoal eval-intention`: the paper's intention metrics (IoU, cover_rate, Δyaw;
+//! docs/design.md#7-evaluation) of generator weights on a prepared dataset's test samples,
+//! overall and per class (straight, turning), at camera resolution
+//! (`core::eval::intention::score_dataset`).
 
 use std::path::PathBuf;
 
-use anyhow::Context;
 use clap::Args;
-use deepgoal_core::dataset::{FrameClass, Split, layout};
-use deepgoal_core::eval::intention::{IntentionScores, mean, score};
-use deepgoal_core::label::{Class, LabelMap};
+use deepgoal_core::dataset::{FrameClass, Split};
+use deepgoal_core::eval::intention::{IntentionScores, mean, score_dataset};
 use deepgoal_core::net::data::{Subset, TrainingSet};
-use deepgoal_core::net::input::intention_mask;
 use deepgoal_core::net::{Generator, Weights};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rayon::prelude::*;
 
 /// Arguments of `deepgoal eval-intention`.
 #[derive(Debug, Args)]
@@ -41,23 +36,7 @@ pub fn run(args: &EvalIntentionArgs) -> anyhow::Result<()> {
         let (kind, config) = (generator.kind(), generator.config().clone());
         let data =
             TrainingSet::load(&args.dataset, &config, Split::Test, Subset::limit(args.limit), kind.is_sequential())?;
-        let scored: Vec<(FrameClass, IntentionScores)> = data
-            .samples
-            .par_iter()
-            .map(|s| -> anyhow::Result<_> {
-                let frames = if kind.is_sequential() { &s.frames[..] } else { &s.frames[s.frames.len() - 1..] };
-                let inputs: Vec<_> =
-                    frames.iter().map(|&f| data.frame(s, f).generator_input(kind, data.height, data.width)).collect();
-                let mut rng = ChaCha8Rng::seed_from_u64((s.drive as u64) << 32 | s.frame as u64);
-                let probability = generator.predict(&inputs, args.dropout.then_some(&mut rng));
-                let label_path = args.dataset.join(layout::label(s.drive, s.frame));
-                let ids = image::open(&label_path).with_context(|| format!("reading {}", label_path.display()))?;
-                let label = LabelMap::from_ids(ids.to_luma8()).with_context(|| label_path.display().to_string())?;
-                let demonstrated = label.mask(Class::Intention);
-                let predicted = intention_mask(&probability, demonstrated.width(), demonstrated.height());
-                Ok((s.class, score(&predicted, &demonstrated)))
-            })
-            .collect::<anyhow::Result<_>>()?;
+        let scored = score_dataset(&generator, &data, args.dropout, &super::Bars::default())?;
         for (name, class) in
             [("all", None), ("straight", Some(FrameClass::Straight)), ("turning", Some(FrameClass::Turning))]
         {

@@ -20,6 +20,9 @@ pub const DEMONSTRATION: [u8; 3] = [230, 40, 40];
 /// Where both agree.
 pub const INTERSECTION: [u8; 3] = [40, 90, 240];
 
+/// Colour of the dropout samples' spread (its opacity grows with the spread).
+pub const SPREAD: [u8; 3] = [255, 170, 0];
+
 /// Textures kept between frames, with what they were made from.
 struct Cached<K> {
     key: K,
@@ -64,6 +67,7 @@ fn color_image(image: &image::RgbImage) -> egui::ColorImage {
 /// The intention overlay: prediction, demonstration and intersection as translucent colours.
 pub fn overlay_image(
     probability: Option<&GrayImage>,
+    spread: Option<&GrayImage>,
     label: Option<&LabelMap>,
     overlays: &[Overlay],
     opacity: f32,
@@ -77,6 +81,7 @@ pub fn overlay_image(
     // Raw buffers when their sizes match the view (they always do for a computed frame).
     let probability = probability.map(|p| p.as_raw().as_slice()).filter(|p| p.len() == n);
     let label = label.map(|l| l.ids().as_raw().as_slice()).filter(|l| l.len() == n);
+    let spread = spread.map(|s| s.as_raw().as_slice()).filter(|s| s.len() == n && on(Overlay::Spread));
     let colour = |[r, g, b]: [u8; 3]| Color32::from_rgba_unmultiplied(r, g, b, alpha);
     let (intersection, prediction, demonstration) = (colour(INTERSECTION), colour(PREDICTION), colour(DEMONSTRATION));
     let intention = Class::Intention as u8;
@@ -89,6 +94,11 @@ pub fn overlay_image(
             *px = prediction;
         } else if shown && on(Overlay::Demonstration) {
             *px = demonstration;
+        }
+        // Where the samples disagree, over the rest: a spread of 0.5 (the most) is opaque.
+        if let Some(s) = spread.map(|s| s[k]).filter(|&s| s > 16) {
+            let a = (u16::from(s) * u16::from(alpha) / 255) as u8;
+            *px = Color32::from_rgba_unmultiplied(SPREAD[0], SPREAD[1], SPREAD[2], a.max(px.a()));
         }
     }
     out
@@ -146,6 +156,7 @@ impl CameraView {
         if self.overlay.as_ref().is_none_or(|c| c.key != key) {
             let image = overlay_image(
                 view.probability.as_deref(),
+                view.spread.as_deref(),
                 label,
                 &overlays,
                 state.settings.opacity,
@@ -439,11 +450,12 @@ mod tests {
         label.set(1, 0, Class::Intention);
         label.set(2, 0, Class::Intention);
         let all = [Overlay::Prediction, Overlay::Demonstration, Overlay::Intersection];
-        let image = overlay_image(Some(&probability), Some(&label), &all, 1.0, [4, 1]);
+        let image = overlay_image(Some(&probability), None, Some(&label), &all, 1.0, [4, 1]);
         let rgb = |k: usize| [image.pixels[k].r(), image.pixels[k].g(), image.pixels[k].b()];
         assert_eq!([rgb(0), rgb(1), rgb(2)], [PREDICTION, INTERSECTION, DEMONSTRATION]);
         assert_eq!(image.pixels[3], Color32::TRANSPARENT);
-        let only_prediction = overlay_image(Some(&probability), Some(&label), &[Overlay::Prediction], 1.0, [4, 1]);
+        let only_prediction =
+            overlay_image(Some(&probability), None, Some(&label), &[Overlay::Prediction], 1.0, [4, 1]);
         assert_eq!(only_prediction.pixels[2], Color32::TRANSPARENT, "demonstration hidden");
         assert_eq!(only_prediction.pixels[1].g(), PREDICTION[1], "no intersection colour when it is off");
     }

@@ -195,6 +195,7 @@ impl UiCommand {
                 Overlay::Laser => Key::Z,
                 Overlay::RouteInset => Key::R,
                 Overlay::Metrics => Key::M,
+                Overlay::Spread => Key::V,
             })],
             ToggleHelp => vec![key(Key::Questionmark), key(Key::F1)],
             TogglePlay => vec![key(Key::Space)],

@@ -19,7 +19,7 @@ use deepgoal_core::label::{Class, LabelConfig, LabelMap, Source as LabelSource, 
 use deepgoal_core::map::RoadMap;
 use deepgoal_core::motion::delay::DelayedIntention;
 use deepgoal_core::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
-use deepgoal_core::net::input::{generator_input, image_planes, probability_image};
+use deepgoal_core::net::input::{generator_input, image_planes, probability_image, sample_mean_spread};
 use deepgoal_core::net::ops::Tensor;
 use deepgoal_core::net::stream::{StreamingE2e, StreamingGenerator};
 use deepgoal_core::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
@@ -73,7 +73,13 @@ pub struct Request {
     pub delay_frames: usize,
     /// Whether to run the junction probe (three predictions more).
     pub probe: bool,
+    /// Dropout samples of the intention (the paper's test-time sampling; the probe stays
+    /// without); `None`: dropout off.
+    pub dropout_samples: Option<usize>,
 }
+
+/// Seed of the GUI's dropout samples (each frame's samples are the same every time).
+const DROPOUT_SEED: u64 = 0x5a_3b1e;
 
 /// One way through the junction ahead.
 #[derive(Debug, Clone, PartialEq)]
@@ -113,8 +119,12 @@ pub struct FrameView {
     pub label: Option<Arc<LabelMap>>,
     /// Whether `label` is a stored corrected label.
     pub label_corrected: bool,
-    /// The network's intention probability at camera size, 0–255.
+    /// The network's intention probability at camera size, 0–255 (with dropout samples, their
+    /// mean).
     pub probability: Option<Arc<GrayImage>>,
+    /// With dropout samples, their standard deviation per pixel at camera size (0–255 for
+    /// 0–0.5).
+    pub spread: Option<Arc<GrayImage>>,
     /// The route image shown to the network.
     pub route_image: Option<Arc<RgbImage>>,
     /// Motion generation from the (possibly delayed) intention.
@@ -240,6 +250,7 @@ impl Engine {
         self.alignment.as_ref().map_or(&[], |a| a.route_m.as_slice())
     }
 
+    #[allow(clippy::expect_used, reason = "just pushed")]
     fn planner(&mut self, n: usize) -> Result<&MotionPlanner, String> {
         if let Some(k) = self.planners.iter().position(|(m, _)| *m == n) {
             return Ok(&self.planners[k].1);
@@ -346,17 +357,38 @@ impl Engine {
     }
 
     /// The intention probability of `frame` for `route`, camera size.
-    fn probability(&mut self, frame: usize, route: &RouteChoice) -> Result<Option<GrayImage>, String> {
+    /// The intention probability of `frame` under `route` at camera size: one pass without
+    /// dropout, or the mean of `samples` dropout samples with their spread.
+    fn probability(
+        &mut self,
+        frame: usize,
+        route: &RouteChoice,
+        samples: Option<usize>,
+    ) -> Result<Option<(GrayImage, Option<GrayImage>)>, String> {
         if self.alignment.is_none() {
             return Ok(None);
         }
         self.use_route(route);
         let Some(mut generator) = self.generator.take() else { return Ok(None) };
         let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
-        let result = generator.predict(frame, |f| self.generator_input_of(kind, &config, route, f));
+        let input_of = |f| self.generator_input_of(kind, &config, route, f);
+        let result = match samples {
+            None => generator.predict(frame, input_of).map(|p| (p, None)),
+            Some(n) => generator.predict_samples(frame, input_of, n.max(1), DROPOUT_SEED).and_then(|samples| {
+                let (mean, spread) = sample_mean_spread(&samples).ok_or_else(|| "no dropout samples".to_string())?;
+                Ok((mean, Some(spread)))
+            }),
+        };
         self.generator = Some(generator);
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
-        result.map(|p| Some(probability_image(&p, w, h)))
+        result.map(|(p, spread)| {
+            // 0.5, the largest spread of a probability, shows as 255.
+            let spread = spread.map(|mut s| {
+                s.data.iter_mut().for_each(|v| *v *= 2.0);
+                probability_image(&s, w, h)
+            });
+            Some((probability_image(&p, w, h), spread))
+        })
     }
 
     fn e2e_curvature(&mut self, frame: usize, route: &RouteChoice) -> Result<Option<f64>, String> {
@@ -403,7 +435,11 @@ impl Engine {
             Some(_) => self.route_image(&request.route, t).map_err(|e| keep(Err(e))).ok(),
             None => None,
         };
-        let probability = self.probability(t, &request.route).map_err(|e| keep(Err(e))).ok().flatten();
+        let (probability, spread) =
+            match self.probability(t, &request.route, request.dropout_samples).map_err(|e| keep(Err(e))) {
+                Ok(Some((p, spread))) => (Some(p), spread),
+                _ => (None, None),
+            };
         let points = self.laser_points(t);
 
         // Motion: from the intention of `delay_frames` ago, moved by odometry, with today's laser.
@@ -413,7 +449,8 @@ impl Engine {
         let delayed_probability = if delay == 0 {
             probability.clone()
         } else {
-            self.probability(t - delay, &request.route).map_err(|e| keep(Err(e))).ok().flatten()
+            let past = self.probability(t - delay, &request.route, request.dropout_samples);
+            past.map_err(|e| keep(Err(e))).ok().flatten().map(|(p, _)| p)
         };
         if let Some(p) = &delayed_probability {
             let mask = threshold(p);
@@ -458,6 +495,7 @@ impl Engine {
             label: label.map(Arc::new),
             label_corrected,
             probability: probability.map(Arc::new),
+            spread: spread.map(Arc::new),
             route_image: route_image.map(Arc::new),
             plan,
             delay_track_m,

@@ -138,6 +138,7 @@ impl LiveSim {
         Ok(())
     }
 
+    #[allow(clippy::expect_used, reason = "just pushed")]
     fn planner(&mut self, n: usize) -> anyhow::Result<&MotionPlanner> {
         if let Some(k) = self.planners.iter().position(|(m, _)| *m == n) {
             return Ok(&self.planners[k].1);
@@ -232,11 +233,13 @@ impl LiveSim {
                 resolution_n: control.resolution_n,
                 delay_frames: 0,
                 probe: false,
+                dropout_samples: None,
             },
             camera: Arc::new(frame.image),
             label: None,
             label_corrected: false,
             probability: probability.map(Arc::new),
+            spread: None,
             route_image: Some(Arc::new(route_image)),
             plan,
             delay_track_m: Vec::new(),

@@ -300,6 +300,7 @@ impl App {
             resolution_n: self.state.settings.resolution_n,
             delay_frames: self.state.settings.delay_frames,
             probe: probe_visible,
+            dropout_samples: self.state.settings.dropout.then_some(self.state.settings.dropout_samples),
         }
     }
 

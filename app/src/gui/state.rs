@@ -31,11 +31,13 @@ pub enum Overlay {
     RouteInset,
     /// IoU / cover_rate / Δyaw in the top-right corner.
     Metrics,
+    /// Where dropout samples disagree (orange), with dropout sampling on.
+    Spread,
 }
 
 impl Overlay {
     /// Every overlay, in menu order.
-    pub const ALL: [Overlay; 7] = [
+    pub const ALL: [Overlay; 8] = [
         Overlay::Prediction,
         Overlay::Demonstration,
         Overlay::Intersection,
@@ -43,6 +45,7 @@ impl Overlay {
         Overlay::Laser,
         Overlay::RouteInset,
         Overlay::Metrics,
+        Overlay::Spread,
     ];
 
     /// The menu name.
@@ -55,6 +58,7 @@ impl Overlay {
             Overlay::Laser => "laser",
             Overlay::RouteInset => "route inset",
             Overlay::Metrics => "metrics",
+            Overlay::Spread => "dropout spread",
         }
     }
 }
@@ -128,6 +132,7 @@ impl Default for Settings {
                 Overlay::Intersection,
                 Overlay::RouteInset,
                 Overlay::Metrics,
+                Overlay::Spread,
             ]
             .into(),
             resolution_n: 7,
@@ -714,7 +719,7 @@ mod tests {
         assert_eq!(toml::from_str::<Settings>(&text).unwrap(), Settings::default());
     }
 
-    /// Random command sequences (issue 9's GUI fuzz): any sequence keeps the state valid, an
+    /// Random command sequences (the GUI's fuzz): any sequence keeps the state valid, an
     /// undo after a redo (and a redo after an undo) returns the same state, and every save
     /// writes files that read back equal to the edits.
     mod fuzz {

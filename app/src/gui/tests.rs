@@ -286,8 +286,14 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
     let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
-    let request =
-        |frame| Request { frame, route: RouteChoice::Recorded, resolution_n: 7, delay_frames: 0, probe: false };
+    let request = |frame| Request {
+        frame,
+        route: RouteChoice::Recorded,
+        resolution_n: 7,
+        delay_frames: 0,
+        probe: false,
+        dropout_samples: None,
+    };
     let mut inline = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
     let mut sliced = Worker::sliced(Engine::new(drive, map, Models::shipped()));
     let polls_for = |worker: &mut Worker, frame| {
@@ -376,7 +382,14 @@ fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
     let mut differing = 0;
     let mut total = 0;
     for frame in [10, 40, 70, 95] {
-        let request = Request { frame, route: RouteChoice::Recorded, resolution_n: 7, delay_frames: 0, probe: false };
+        let request = Request {
+            frame,
+            route: RouteChoice::Recorded,
+            resolution_n: 7,
+            delay_frames: 0,
+            probe: false,
+            dropout_samples: None,
+        };
         full.send(Job::Frame(request.clone()));
         half.send(Job::Frame(request));
         let (va, vb) = (full.receive().unwrap(), half.receive().unwrap());
@@ -389,4 +402,31 @@ fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
     let share = differing as f64 / total as f64;
     eprintln!("f16 vs f32 mask pixels differing: {:.4} %", 100.0 * share);
     assert!(share < 0.005, "{:.3} % of mask pixels differ", 100.0 * share);
+}
+
+#[test]
+fn dropout_sampling_shows_the_samples_mean_and_where_they_disagree() {
+    use super::engine::{Engine, Models, Request};
+    use std::sync::Arc;
+    let drive = Arc::new(crate::demo::demo_drive().unwrap());
+    let mut engine = Engine::new(drive, Some(Arc::new(crate::demo::demo_map().unwrap())), Models::shipped());
+    let request = |dropout_samples| Request {
+        frame: 60,
+        route: RouteChoice::Recorded,
+        resolution_n: 7,
+        delay_frames: 0,
+        probe: false,
+        dropout_samples,
+    };
+    let plain = engine.compute(&request(None));
+    assert!(plain.spread.is_none(), "no spread without dropout");
+    let sampled = engine.compute(&request(Some(4)));
+    let spread = sampled.spread.as_ref().expect("a spread with dropout samples");
+    assert!(spread.pixels().any(|p| p.0[0] > 16), "four dropout samples disagree somewhere");
+    assert_ne!(sampled.probability, plain.probability, "the mean of samples is not the dropout-free pass");
+    let again = engine.compute(&request(Some(4)));
+    assert_eq!(again.probability, sampled.probability, "a frame's samples are seeded: the same each time");
+    // A single sample has no spread to show.
+    let one = engine.compute(&request(Some(1)));
+    assert!(one.spread.as_ref().is_some_and(|s| s.pixels().all(|p| p.0[0] == 0)));
 }

@@ -3,7 +3,7 @@
 //! A [`Drive`] keeps its metadata, poses, GPS fixes, route and file list in memory and loads
 //! camera images and laser scans on demand. Everything a drive holds is checked when it is
 //! opened, so a bad folder fails early with an error naming the file (and, for text files, the
-//! line); the layout is DESIGN.md §4.
+//! line); the layout is docs/design.md#4-data.
 
 pub mod archive;
 mod frame;
@@ -292,7 +292,7 @@ impl Drive {
         }
     }
 
-    /// Opens a native drive folder (DESIGN.md §4).
+    /// Opens a native drive folder (docs/design.md#4-data).
     pub fn open_native(dir: &Path) -> Result<Drive, DriveError> {
         store::require_nonempty_dir(dir)?;
         native::load(Store::Folder(dir.to_path_buf()))

@@ -1,4 +1,4 @@
-//! Reading the native drive folder (DESIGN.md §4) from a [`Store`], with every check made at
+//! Reading the native drive folder (docs/design.md#4-data) from a [`Store`], with every check made at
 //! open time.
 
 use super::store::Store;

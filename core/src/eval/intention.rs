@@ -1,4 +1,4 @@
-//! The paper's intention metrics (§Experiments, DESIGN.md §7), at camera resolution with a 2 px
+//! The paper's intention metrics (§Experiments, docs/design.md#7-evaluation), at camera resolution with a 2 px
 //! border excluded: IoU of the predicted and demonstrated regions; cover_rate, the share of the
 //! predicted centre line inside the demonstrated region; Δyaw, the angle between the two centre
 //! lines' least-squares directions, degrees. A centre line is the per-row midpoint of a region.
@@ -86,6 +86,39 @@ pub fn mean(scores: &[IntentionScores]) -> (f64, f64, f64) {
         avg(scores.iter().filter_map(|s| s.cover_rate).collect()),
         avg(scores.iter().filter_map(|s| s.delta_yaw_deg).collect()),
     )
+}
+
+/// The intention scores of `generator` on every sample of `data` (a prepared dataset's
+/// split), with its class: the prediction at the sample's last frame (over its window for a
+/// sequential model) against the dataset's label, at label resolution. Dropout, when on, is
+/// seeded by the sample.
+pub fn score_dataset(
+    generator: &crate::net::Generator,
+    data: &crate::net::data::TrainingSet,
+    dropout: bool,
+    progress: &dyn crate::progress::Progress,
+) -> Result<Vec<(crate::dataset::FrameClass, IntentionScores)>, crate::eval::EvalError> {
+    use rand::SeedableRng;
+    let kind = generator.kind();
+    progress.begin("samples", data.samples.len() as u64);
+    let scored = crate::parallel::try_map(&data.samples, |s| -> Result<_, crate::eval::EvalError> {
+        let frames = if kind.is_sequential() { &s.frames[..] } else { &s.frames[s.frames.len() - 1..] };
+        let inputs: Vec<_> =
+            frames.iter().map(|&f| data.frame(s, f).generator_input(kind, data.height, data.width)).collect();
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64((s.drive as u64) << 32 | s.frame as u64);
+        let probability = generator.predict(&inputs, dropout.then_some(&mut rng));
+        let label_path = data.dir.join(crate::dataset::layout::label(s.drive, s.frame));
+        let ids = image::open(&label_path)
+            .map_err(|e| crate::eval::EvalError::Input(format!("reading {}: {e}", label_path.display())))?;
+        let label = crate::label::LabelMap::from_ids(ids.to_luma8())
+            .map_err(|e| crate::eval::EvalError::Input(format!("{}: {e}", label_path.display())))?;
+        let demonstrated = label.mask(crate::label::Class::Intention);
+        let predicted = crate::net::input::intention_mask(&probability, demonstrated.width(), demonstrated.height());
+        progress.advance(1);
+        Ok((s.class, score(&predicted, &demonstrated)))
+    })?;
+    progress.end();
+    Ok(scored)
 }
 
 #[cfg(test)]

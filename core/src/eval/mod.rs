@@ -1,5 +1,5 @@
-//! Evaluation (paper §Experiments, DESIGN.md §7): multi-modality at junctions, the
-//! branch-following share (`../shared/notes/feasibility.md`), the intention metrics (IoU,
+//! Evaluation (paper §Experiments, docs/design.md#7-evaluation): multi-modality at junctions, the
+//! branch-following share (docs/design.md#7-evaluation), the intention metrics (IoU,
 //! cover_rate, Δyaw) and the motion metrics (accuracy per resolution and tolerance, local error
 //! rate), and [`report`], which composes them into the paper's experiments section.
 

@@ -1,4 +1,4 @@
-//! Motion metrics (DESIGN.md §7): the share of frames whose chosen command lies within Δg
+//! Motion metrics (docs/design.md#7-evaluation): the share of frames whose chosen command lies within Δg
 //! grid steps of the demonstrated one, at each control resolution N, overall and per frame
 //! class; and the local error rate along the route (the paper's error-density map).
 

@@ -1,6 +1,6 @@
 //! Poses, the camera and the laser: the only place that projects and back-projects.
 //!
-//! Conventions (DESIGN.md §3): map frame ENU, vehicle frame x forward / y left / z up with the
+//! Conventions (docs/design.md#3-conventions): map frame ENU, vehicle frame x forward / y left / z up with the
 //! origin on the ground below the rear axle, camera optical frame x right / y down / z forward,
 //! image u right / v down with pixel centres at +0.5.
 
@@ -18,10 +18,20 @@ const MIN_DEPTH_M: f64 = 1e-3;
 pub enum GeometryError {
     /// A value that must be finite and positive was not.
     #[error("{field} must be finite and > 0, got {value}")]
-    NotPositive { field: &'static str, value: f64 },
+    NotPositive {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// A value that must be finite was not.
     #[error("{field} must be finite, got {value}")]
-    NotFinite { field: &'static str, value: f64 },
+    NotFinite {
+        /// The field.
+        field: &'static str,
+        /// Its value.
+        value: f64,
+    },
     /// A rotation quaternion that is zero or not finite.
     #[error("rotation quaternion [w,x,y,z] = {0:?} is not a valid rotation")]
     BadRotation([f64; 4]),
@@ -90,7 +100,7 @@ impl Pose2 {
     }
 }
 
-/// A 3D pose with yaw, pitch and roll applied in Z-Y-X order (DESIGN.md §3).
+/// A 3D pose with yaw, pitch and roll applied in Z-Y-X order (docs/design.md#3-conventions).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 pub struct Pose3 {
     /// Position x, metres.
@@ -232,6 +242,7 @@ impl Camera {
 
     /// The default front camera: ZED left image size (648 × 314), ≈ 87° horizontal field of
     /// view, 1.5 m high, 1.2 m ahead of the rear axle, pitched 5° down.
+    #[allow(clippy::expect_used, reason = "the built-in camera is valid")]
     pub fn default_front() -> Self {
         let intrinsics = Intrinsics { fx: 340.0, fy: 340.0, cx: 324.0, cy: 157.0, width: 648, height: 314 };
         let mount = Isometry3::from_parts(Translation3::new(1.2, 0.0, 1.5), forward_camera_rotation(5f64.to_radians()));
@@ -375,6 +386,7 @@ impl Laser {
 
     /// A VLP-16: 16 beams from −15° to +15° every 2°, 1800 azimuth bins (0.2°), 100 m, mounted
     /// 1.9 m high above the rear axle.
+    #[allow(clippy::expect_used, reason = "the built-in laser is valid")]
     pub fn vlp16() -> Self {
         let elevations = (0..16).map(|i| (-15.0 + 2.0 * f64::from(i)).to_radians()).collect();
         let mount = Isometry3::translation(0.0, 0.0, 1.9);

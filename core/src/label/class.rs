@@ -1,4 +1,4 @@
-//! Label classes and the per-pixel class map (DESIGN.md §4: 0 unknown, 1 free, 2 obstacle,
+//! Label classes and the per-pixel class map (docs/design.md#4-data: 0 unknown, 1 free, 2 obstacle,
 //! 3 intention).
 
 use image::{GrayImage, Luma};

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use super::LabelError;
 
-/// Settings of label generation; the defaults are the paper's setting (DESIGN.md §3).
+/// Settings of label generation; the defaults are the paper's setting (docs/design.md#3-conventions).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LabelConfig {

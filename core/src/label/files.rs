@@ -1,4 +1,4 @@
-//! Label files of a drive folder (DESIGN.md §4): `labels/NNNNNN.png`, 8-bit grey class ids of
+//! Label files of a drive folder (docs/design.md#4-data): `labels/NNNNNN.png`, 8-bit grey class ids of
 //! the frame's image size, and `labels/provenance.csv` with one row per labelled frame.
 
 use std::collections::BTreeMap;

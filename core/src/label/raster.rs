@@ -1,5 +1,5 @@
 //! Ground geometry into the image: clipped at a near plane in front of the camera, projected
-//! with [`Camera`], and filled by pixel centre (+0.5, DESIGN.md §3), without anti-aliasing.
+//! with [`Camera`], and filled by pixel centre (+0.5, docs/design.md#3-conventions), without anti-aliasing.
 
 use image::{GrayImage, Luma};
 use nalgebra::{Point2, Point3};

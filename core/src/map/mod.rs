@@ -26,13 +26,26 @@ pub use spec::{MapSpec, load_map};
 pub enum MapError {
     /// The file could not be read.
     #[error("{path}: {source}")]
-    Io { path: PathBuf, source: std::io::Error },
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Why.
+        source: std::io::Error,
+    },
     /// The file's content is not a valid OSM extract.
     #[error("{path}: {message}")]
-    Parse { path: PathBuf, message: String },
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
     /// The extract holds no way a car may drive on.
     #[error("{path}: no drivable way (highway=motorway … service) in the extract")]
-    NoDrivableWay { path: PathBuf },
+    NoDrivableWay {
+        /// The file.
+        path: PathBuf,
+    },
     /// A map name that names no map.
     #[error("map {0}")]
     Spec(String),

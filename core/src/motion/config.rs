@@ -12,7 +12,7 @@ pub const MIN_CURVES: usize = 3;
 /// Most candidate curves (the paper's finest control resolution).
 pub const MAX_CURVES: usize = 23;
 
-/// Settings of motion generation; the defaults are the paper's setting (DESIGN.md §6).
+/// Settings of motion generation; the defaults are the paper's setting (docs/design.md#6-motion-generation).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct MotionConfig {

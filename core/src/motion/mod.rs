@@ -1,5 +1,5 @@
 //! Motion generation with driving intention (paper §"Motion generation with driving
-//! intention", DESIGN.md §6): intention pixels and laser points onto a vehicle-frame ground
+//! intention", docs/design.md#6-motion-generation): intention pixels and laser points onto a vehicle-frame ground
 //! grid, a Gaussian navigation score map, N candidate arcs scored on it, the best as the
 //! command; [`delay`] keeps an intention across frames for when vision lags.
 //!
@@ -23,7 +23,7 @@
 //! score map, sampled every `arc_step_m` (bilinear), origin excluded. Scores are not
 //! normalised by length, so an arc cut short by the grid's edge is not favoured.
 //!
-//! The default length is 10 m, not DESIGN.md §6's 20 m. The human command is the curvature
+//! The default length is 10 m, not docs/design.md#6-motion-generation's 20 m. The human command is the curvature
 //! over the next 5 m and the camera sees the ground from ≈ 3.8 m ahead, so a 10 m arc scores
 //! the stretch the human command describes, where a 20 m arc is pulled by where the road
 //! goes after it. On the demo drive with labels standing in for predictions, resolution 7

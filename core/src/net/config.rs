@@ -1,4 +1,4 @@
-//! The shape of the intention network (DESIGN.md §5): input size, widths, depth, dropout and the
+//! The shape of the intention network (docs/design.md#5-the-network): input size, widths, depth, dropout and the
 //! ConvLSTM, with the paper's configuration and the small one the demo weights use.
 
 use std::fmt;
@@ -67,7 +67,7 @@ impl FromStr for ModelKind {
     }
 }
 
-/// Shape of the generator (and of the e2e baseline's input); see DESIGN.md §5.
+/// Shape of the generator (and of the e2e baseline's input); see docs/design.md#5-the-network.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NetConfig {
@@ -219,6 +219,7 @@ impl NetConfig {
     }
 
     /// The config as TOML text (what weight files carry in their metadata).
+    #[allow(clippy::expect_used, reason = "a NetConfig always serializes")]
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("a NetConfig always serializes")
     }
@@ -226,7 +227,7 @@ impl NetConfig {
 
 /// Rows and columns of the ConvLSTM kernel that can reach data on an `h`×`w` bottleneck with
 /// "same" padding: `(first_row, rows, first_col, cols)`. On the paper's 1×2 bottleneck a 5×5
-/// kernel only reaches taps [2, 1..4), 88 % of its weights never touch data (DESIGN.md §5).
+/// kernel only reaches taps [2, 1..4), 88 % of its weights never touch data (docs/design.md#5-the-network).
 pub fn reachable_taps(kernel: usize, h: usize, w: usize) -> (usize, usize, usize, usize) {
     let pad = kernel / 2;
     let span = |n: usize| {

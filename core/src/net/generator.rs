@@ -1,4 +1,4 @@
-//! The portable engine's generator (DESIGN.md §5): U-Net encoder, optional ConvLSTM at the
+//! The portable engine's generator (docs/design.md#5-the-network): U-Net encoder, optional ConvLSTM at the
 //! bottleneck, decoder with skips, tanh mapped to [0, 1]. Loads the trainer's weight files.
 
 use rand_chacha::ChaCha8Rng;
@@ -19,6 +19,7 @@ pub struct Encoded {
 
 impl Encoded {
     /// The bottleneck features.
+    #[allow(clippy::expect_used, reason = "an encoding has at least two blocks")]
     pub fn bottleneck(&self) -> &Tensor {
         self.blocks.last().expect("an encoding has at least two blocks")
     }
@@ -34,6 +35,7 @@ struct ConvLstm {
 
 impl ConvLstm {
     /// Runs from a zero state over `inputs`; returns the last hidden state.
+    #[allow(clippy::expect_used, reason = "a ConvLSTM window has at least one frame")]
     fn run(&self, inputs: &[&Tensor]) -> Tensor {
         let first = inputs.first().expect("a ConvLSTM window has at least one frame");
         let (h_rows, w_cols) = (first.height, first.width);
@@ -198,6 +200,7 @@ impl Generator {
 
     /// The bottleneck the decoder reads for the last of `window` (oldest first): the ConvLSTM
     /// run from zero over the window, or the last frame's own bottleneck without one.
+    #[allow(clippy::expect_used, reason = "a window has at least one frame")]
     pub fn temporal_bottleneck(&self, window: &[&Encoded]) -> Tensor {
         let last = window.last().expect("a window has at least one frame");
         match &self.lstm {
@@ -208,6 +211,7 @@ impl Generator {
 
     /// The intention probability for the last of `inputs` (oldest first; one frame is enough
     /// without a ConvLSTM, and only the last `window()` are read).
+    #[allow(clippy::expect_used, reason = "at least one input")]
     pub fn predict(&self, inputs: &[Tensor], mut dropout: Option<&mut ChaCha8Rng>) -> Tensor {
         let start = inputs.len().saturating_sub(self.window());
         let encoded: Vec<Encoded> = inputs[start..].iter().map(|x| self.encode(x, dropout.as_deref_mut())).collect();

@@ -1,6 +1,6 @@
 //! What the network reads and writes, as images: the camera frame and the route image resized to
 //! the input size and mapped to [−1, 1]; the training target from a label; the predicted
-//! probability back to a mask at camera resolution (DESIGN.md §5).
+//! probability back to a mask at camera resolution (docs/design.md#5-the-network).
 
 use image::imageops::{self, FilterType};
 use image::{GrayImage, Luma, RgbImage};
@@ -9,7 +9,7 @@ use super::ops::Tensor;
 use super::{ModelKind, NetConfig};
 use crate::label::{Class, LabelMap};
 
-/// Threshold on the probability: the intention mask is `p > 0.5` (DESIGN.md §5).
+/// Threshold on the probability: the intention mask is `p > 0.5` (docs/design.md#5-the-network).
 pub const MASK_THRESHOLD: f32 = 0.5;
 
 /// Appends an RGB image, resized to `height × width` (bilinear), as three planes in [−1, 1].
@@ -61,6 +61,24 @@ pub fn probability_image(probability: &Tensor, width: u32, height: u32) -> GrayI
     imageops::resize(&small, width, height, FilterType::Triangle)
 }
 
+/// The per-pixel mean and standard deviation of dropout samples of the same frame's intention
+/// probability (all the same size; `None` without samples).
+pub fn sample_mean_spread(samples: &[Tensor]) -> Option<(Tensor, Tensor)> {
+    let first = samples.first()?;
+    let n = samples.len() as f32;
+    let mut mean = vec![0.0f32; first.data.len()];
+    let mut square = vec![0.0f32; first.data.len()];
+    for sample in samples {
+        for ((m, q), &p) in mean.iter_mut().zip(&mut square).zip(&sample.data) {
+            *m += p / n;
+            *q += p * p / n;
+        }
+    }
+    let spread = mean.iter().zip(&square).map(|(m, q)| (q - m * m).max(0.0).sqrt()).collect();
+    let (c, h, w) = (first.channels, first.height, first.width);
+    Some((Tensor::from_data(c, h, w, mean), Tensor::from_data(c, h, w, spread)))
+}
+
 /// The intention mask at `width × height`: probability above [`MASK_THRESHOLD`] → 255.
 pub fn intention_mask(probability: &Tensor, width: u32, height: u32) -> GrayImage {
     let mut image = probability_image(probability, width, height);
@@ -73,6 +91,15 @@ pub fn intention_mask(probability: &Tensor, width: u32, height: u32) -> GrayImag
 mod tests {
     use super::*;
     use image::Rgb;
+
+    #[test]
+    fn samples_give_their_mean_and_spread_per_pixel() {
+        let sample = |a: f32, b: f32| Tensor::from_data(1, 1, 2, vec![a, b]);
+        let (mean, spread) = sample_mean_spread(&[sample(0.0, 0.5), sample(1.0, 0.5)]).unwrap();
+        assert_eq!(mean.data, [0.5, 0.5]);
+        assert_eq!(spread.data, [0.5, 0.0], "one pixel split, one agreed");
+        assert!(sample_mean_spread(&[]).is_none());
+    }
 
     #[test]
     fn inputs_are_resized_and_mapped_to_minus_one_one() {

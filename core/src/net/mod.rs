@@ -1,4 +1,4 @@
-//! The driving-intention network (paper §Driving intention learning, DESIGN.md §5).
+//! The driving-intention network (paper §Driving intention learning, docs/design.md#5-the-network).
 //!
 //! - [`config`]: `NetConfig` (the paper and demo presets) and the model kinds.
 //! - [`weights`]: the safetensors weight files shared by every engine.

@@ -131,6 +131,7 @@ pub fn fast_tanh(x: f32) -> f32 {
 }
 
 /// Channels, rows and columns of the channel-wise concatenation of `parts` (all one size).
+#[allow(clippy::expect_used, reason = "at least one input")]
 fn concat_size(parts: &[&Tensor]) -> (usize, usize, usize) {
     let first = parts.first().expect("at least one input");
     assert!(parts.iter().all(|p| (p.height, p.width) == (first.height, first.width)), "concat sizes");
@@ -216,6 +217,7 @@ fn parallelism(work: usize) -> gemm::Parallelism {
 /// Lowers a convolution's input to columns: row `(c, ty, tx)`, column `(oy, ox)` holds
 /// `x[c][oy·stride + offsets_y[ty]][ox·stride + offsets_x[tx]]`, zero outside the image.
 /// Channels are lowered in parallel (the gemm after it is too).
+#[allow(clippy::expect_used, reason = "im2col rows")]
 fn im2col(x: &Tensor, stride: usize, offsets_y: &[isize], offsets_x: &[isize], out_h: usize, out_w: usize) -> Vec<f32> {
     let n = out_h * out_w;
     let per_channel = offsets_y.len() * offsets_x.len() * n;
@@ -317,7 +319,7 @@ impl Conv2d {
 
     /// The same convolution restricted to kernel rows `row0..row0 + rows` and columns
     /// `col0..col0 + cols`, padding reduced to match: identical output wherever the dropped taps
-    /// only ever meet padding (the ConvLSTM on a 1×2 bottleneck, DESIGN.md §5).
+    /// only ever meet padding (the ConvLSTM on a 1×2 bottleneck, docs/design.md#5-the-network).
     pub fn cropped(&self, row0: usize, rows: usize, col0: usize, cols: usize) -> Self {
         assert!(
             row0 + rows <= self.kernel_h && col0 + cols <= self.kernel_w && row0 <= self.pad_h && col0 <= self.pad_w

@@ -1,9 +1,12 @@
-//! Streaming prediction along a drive, as the GUI runs it (DESIGN.md §5): each frame's encoder
+//! Streaming prediction along a drive, as the GUI runs it (docs/design.md#5-the-network): each frame's encoder
 //! output is computed once and cached; the ConvLSTM reruns from zero over the last k cached
 //! bottlenecks and the last one is decoded, identical to the training window [t − k + 1, t].
 //! Near the start of a drive the window is shorter (frames before 0 do not exist).
 
 use std::collections::VecDeque;
+
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
 
 use super::e2e::{Control, E2eNet};
 use super::generator::{Encoded, Generator};
@@ -95,11 +98,36 @@ impl StreamingGenerator {
     }
 
     /// The intention probability of frame `t`; `input_of(f)` gives frame f's input tensor.
+    #[allow(clippy::expect_used, reason = "the window holds t")]
     pub fn predict<E>(&mut self, t: usize, mut input_of: impl FnMut(usize) -> Result<Tensor, E>) -> Result<Tensor, E> {
         let generator = &self.generator;
         let window = self.cache.fill(t, |f| Ok(generator.encode(&input_of(f)?, None)))?;
         let bottleneck = generator.temporal_bottleneck(&window);
         Ok(generator.decode(window.last().expect("the window holds t"), &bottleneck, None))
+    }
+
+    /// `samples` dropout samples of frame `t`'s intention (the paper's test-time sampling): the
+    /// window's encodings as cached (without dropout: the demo configuration has none in the
+    /// encoder), then the ConvLSTM and the decoder once per sample with dropout seeded by
+    /// (`seed`, `t`, sample), so a frame shows the same samples every time it is computed.
+    pub fn predict_samples<E>(
+        &mut self,
+        t: usize,
+        mut input_of: impl FnMut(usize) -> Result<Tensor, E>,
+        samples: usize,
+        seed: u64,
+    ) -> Result<Vec<Tensor>, E> {
+        let generator = &self.generator;
+        let window = self.cache.fill(t, |f| Ok(generator.encode(&input_of(f)?, None)))?;
+        let bottleneck = generator.temporal_bottleneck(&window);
+        let Some(newest) = window.last() else { return Ok(Vec::new()) };
+        Ok((0..samples)
+            .map(|k| {
+                let mut rng =
+                    ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9e37_79b9) ^ ((k as u64) << 48));
+                generator.decode(newest, &bottleneck, Some(&mut rng))
+            })
+            .collect())
     }
 
     /// Encodes one frame of `t`'s window that is not cached yet (a slice of

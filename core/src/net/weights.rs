@@ -1,5 +1,5 @@
 //! Weight files: f32 safetensors whose metadata carries the model kind and its `NetConfig`, the
-//! one format the trainer writes and every engine reads (DESIGN.md §5). f16 and bf16 files are
+//! one format the trainer writes and every engine reads (docs/design.md#5-the-network). f16 and bf16 files are
 //! read too (widened to f32): the web demo ships its weights as f16 to halve the download.
 
 use std::collections::{BTreeMap, HashMap};
@@ -58,6 +58,7 @@ impl Weights {
 
     /// Random weights of `kind` at `config` (N(0, 0.02), as the trainer's init): benchmarks and
     /// tests of the portable engine without a trained file.
+    #[allow(clippy::expect_used, reason = "a valid normal")]
     pub fn random(kind: ModelKind, config: &NetConfig, seed: u64) -> Self {
         use rand::SeedableRng;
         use rand_distr::Distribution;

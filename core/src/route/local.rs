@@ -286,6 +286,7 @@ pub fn route_window(route: &[Point2<f64>], index: usize, behind_m: f64, ahead_m:
 
 /// Renders the local route image for a vehicle at `pose` (map frame) with the route piece
 /// `route_m` (map frame, e.g. from [`route_window`] or a fake route) displaced by `offset`.
+#[allow(clippy::expect_used, reason = "just pushed; validated non-zero size")]
 pub fn render_local_route(
     roads: &RoadLayer,
     route_m: &[Point2<f64>],
@@ -380,6 +381,7 @@ fn stroke(pixmap: &mut Pixmap, builder: PathBuilder, rgb: [u8; 3], width_px: f32
 }
 
 /// The opaque pixmap's pixels as RGB.
+#[allow(clippy::expect_used, reason = "pixmap size matches")]
 fn to_rgb(pixmap: &Pixmap) -> RgbImage {
     let data: Vec<u8> = pixmap.data().chunks_exact(4).flat_map(|px| [px[0], px[1], px[2]]).collect();
     RgbImage::from_raw(pixmap.width(), pixmap.height(), data).expect("pixmap size matches")

@@ -1,4 +1,4 @@
-//! The drive simulator, the embedded default (DESIGN.md §4): a world built from a road map,
+//! The drive simulator, the embedded default (docs/design.md#4-data): a world built from a road map,
 //! a human-like driver along a planned route, the front camera rendered on the CPU, a
 //! VLP-16-like laser, accurate poses and a noisy GPS track, written as native drive folders.
 

@@ -493,6 +493,7 @@ impl<'w> Renderer<'w> {
 
     /// The tile `key`, from the one-tile `slot` when it holds it, else from the cache.
     #[inline(always)]
+    #[allow(clippy::expect_used, reason = "slot filled above")]
     fn slot_tile<'s>(&self, slot: &'s mut Option<(TileKey, Arc<Tile>)>, key: TileKey) -> &'s Tile {
         if slot.as_ref().is_none_or(|(k, _)| *k != key) {
             self.refill_slot(slot, key);
@@ -530,6 +531,7 @@ impl<'w> Renderer<'w> {
         tiles.retain(|_, (_, s)| *s >= cutoff);
     }
 
+    #[allow(clippy::expect_used, reason = "the buffer has the image's size; the sRGB table has 4096 entries")]
     fn finish(&self, ill: &Illumination, frame_seed: u32) -> RgbImage {
         let (w, h) = (self.camera.width(), self.camera.height());
         let mut bytes = vec![0u8; self.colour.len() * 3];

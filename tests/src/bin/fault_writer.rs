@@ -7,6 +7,7 @@
 //! `deepgoal prepare` writes last).
 //! `fault_writer checkpoint FILE`: a weight file through `Weights::write` (how the trainer
 //! writes `checkpoint.safetensors` and `weights.safetensors`).
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
 
 use std::path::Path;
 

@@ -633,6 +633,9 @@ fn table_two(
     Ok(rows)
 }
 
+/// End-to-end's curvature per frame of each drive (`None` where it has none).
+type E2eCurvatures = Vec<Vec<Option<f64>>>;
+
 /// Motion accuracy: DeepGoal (the lstm's masks, else basic's) against end-to-end; also every
 /// drive's end-to-end curvatures (for the time delay).
 fn motion_section(
@@ -640,7 +643,7 @@ fn motion_section(
     runs: &Runs,
     e2e: Option<&E2eNet>,
     roads: &RoadLayer,
-) -> Result<(MotionSection, Vec<Vec<Option<f64>>>), EvalError> {
+) -> Result<(MotionSection, E2eCurvatures), EvalError> {
     let motion = MotionConfig::default();
     let Some(first) = tests.first() else { return Ok((MotionSection::default(), Vec::new())) };
     let planner = MotionPlanner::new(first.drive.camera(), motion.clone())?;

@@ -1,5 +1,5 @@
 //! The networks in libtorch (crate `tch`): generator, ConvLSTM, PatchGAN discriminator and the
-//! e2e baseline, with the parameter names the portable engine reads (DESIGN.md §5).
+//! e2e baseline, with the parameter names the portable engine reads (docs/design.md#5-the-network).
 
 use tch::nn::{self, Module};
 use tch::{Kind, Tensor};
@@ -11,7 +11,7 @@ use crate::net::e2e::{
 use crate::net::generator::LEAKY_SLOPE;
 use crate::net::{ModelKind, NetConfig};
 
-/// The GAN's weight init: N(0, 0.02) (DESIGN.md §5).
+/// The GAN's weight init: N(0, 0.02) (docs/design.md#5-the-network).
 fn gan_init() -> nn::Init {
     nn::Init::Randn { mean: 0.0, stdev: 0.02 }
 }

@@ -1,4 +1,4 @@
-//! Training (paper §Training, DESIGN.md §5): cgan_basic and pix2pix with one D step then one G
+//! Training (paper §Training, docs/design.md#5-the-network): cgan_basic and pix2pix with one D step then one G
 //! step per batch (cGAN loss, least-squares by default, + λ·L1); cgan_lstm fine-tuned from a
 //! basic run with the encoder frozen, the loss summed over the k steps; the e2e baseline by
 //! regression of (v, ω). Seeded: the same seed, data and config give the same weights.
@@ -467,7 +467,7 @@ fn gan_step(
     critic_opt.step();
 
     let g_gan = adversarial(&critic.forward(&Tensor::cat(&[&fake_frames, &condition], 1)), true, config.gan_loss);
-    // L1 per step (mean over batch and pixels), summed over the k steps (DESIGN.md §5).
+    // L1 per step (mean over batch and pixels), summed over the k steps (docs/design.md#5-the-network).
     let l1 = (&fake - real).abs().mean_dim([0i64, 2, 3, 4].as_slice(), false, Kind::Float).sum(Kind::Float);
     let g_loss = &g_gan + &l1 * config.lambda_l1;
     g_opt.zero_grad();
