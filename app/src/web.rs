@@ -165,7 +165,7 @@ impl eframe::App for WebApp {
                     Ok(Err(e)) => next = Some(Phase::Failed(e)),
                     Err(_) => {}
                 }
-                centered(ui, |ui| {
+                centered_ui(ui, |ui| {
                     ui.spinner();
                     ui.label("Loading the demo drive, its map and the network…");
                 });
@@ -184,7 +184,7 @@ impl eframe::App for WebApp {
                     }
                     Err(e) => Phase::Failed(e),
                 });
-                centered(ui, |ui| {
+                centered_ui(ui, |ui| {
                     ui.spinner();
                     ui.label("Preparing the drive…");
                 });
@@ -196,7 +196,7 @@ impl eframe::App for WebApp {
             }
             Phase::Failed(message) => {
                 let message = message.clone();
-                centered(ui, |ui| {
+                centered_ui(ui, |ui| {
                     ui.colored_label(egui::Color32::RED, format!("The demo cannot start: {message}"));
                 });
             }
@@ -217,7 +217,7 @@ impl eframe::App for WebApp {
     }
 }
 
-fn centered(ui: &mut egui::Ui, add: impl FnOnce(&mut egui::Ui)) {
+fn centered_ui(ui: &mut egui::Ui, add: impl FnOnce(&mut egui::Ui)) {
     egui::CentralPanel::default().show(ui, |ui| {
         ui.centered_and_justified(|ui| {
             ui.vertical_centered(add);

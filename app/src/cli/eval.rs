@@ -90,10 +90,11 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let config = models.config()?;
     let (drives, map) = drives(args)?;
     let roads = map.as_ref().map_or_else(RoadLayer::empty, RoadLayer::new);
+    // An unwritable --out fails now, not after the evaluation.
+    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let bars = super::Bars::default();
     let tests = load_drives(drives, args.every, &config, &bars)?;
     let report = evaluate(&tests, &models, map.as_ref(), &roads, args.seed, &bars)?;
-    std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     crate::figures::report_figures(&args.out, &report, &tests, map.as_ref())?;
     report.write_panels(&args.out)?;
     let command: String = std::env::args().skip(2).map(|a| format!(" {a}")).collect();

@@ -147,7 +147,7 @@ impl deepgoal_core::progress::Progress for Bars {
 
     fn end(&self) {
         if let Some(bar) = self.current().take() {
-            bar.finish();
+            bar.finish_and_clear();
         }
     }
 }

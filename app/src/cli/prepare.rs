@@ -83,9 +83,9 @@ pub fn run(args: &PrepareArgs) -> anyhow::Result<()> {
         ..PrepareOptions::default()
     };
     let map = args.map.as_deref().map(load_map).transpose()?;
-    let folders = drive_folders(&args.drives)?;
+    // The writer before the drives: an existing --out is refused before any drive is read.
     let mut writer = DatasetWriter::create(&args.out, options, map.as_ref())?;
-    for folder in &folders {
+    for folder in &drive_folders(&args.drives)? {
         writer.add_drive(folder)?;
     }
     let summary = writer.finish(&super::Bars::default())?;

@@ -13,13 +13,13 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::Args;
 use deepgoal_core::dataset::Split;
-use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::net::data::{Subset, TrainingSet};
-use deepgoal_core::net::torch::train::{GanLoss, Plane, StepLosses, TrainConfig, Trainer, batch_planes};
+use deepgoal_core::net::torch::run_log::{
+    SAMPLE_FRAMES, append_log, loss_text, plot_losses, portable, read_steps, write_samples, write_steps,
+};
+use deepgoal_core::net::torch::train::{GanLoss, TrainConfig, Trainer};
 use deepgoal_core::net::{ModelKind, NetConfig, Weights};
-use image::{ImageFormat, Rgb, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
-use tch::Tensor;
 
 /// Arguments of `deepgoal train`.
 #[derive(Debug, Args)]
@@ -86,8 +86,6 @@ pub struct TrainArgs {
 
 const CHECKPOINT: &str = "checkpoint.safetensors";
 const WEIGHTS: &str = "weights.safetensors";
-/// Test frames shown in each epoch's sample image.
-const SAMPLE_FRAMES: usize = 4;
 
 fn net_config(spec: &str) -> anyhow::Result<NetConfig> {
     if Path::new(spec).is_file() {
@@ -209,23 +207,6 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn loss_text(model: ModelKind, l: &StepLosses) -> String {
-    match model {
-        ModelKind::E2e => format!("mse {:.4}", l.command),
-        _ => format!("D {:.3} G {:.3} L1 {:.4}", l.d, l.g_gan, l.l1),
-    }
-}
-
-/// A path as a weight file records it: absolute paths (of this machine) by their last component.
-fn portable(arg: &str) -> String {
-    let path = Path::new(arg);
-    if path.is_absolute() {
-        path.file_name().map_or_else(|| arg.to_string(), |n| n.to_string_lossy().into_owned())
-    } else {
-        arg.to_string()
-    }
-}
-
 /// What a weight file records about how it was made (no paths of the machine it ran on).
 fn provenance(args: &TrainArgs, config: &TrainConfig, batches: usize) -> BTreeMap<String, String> {
     let command: Vec<String> =
@@ -248,123 +229,4 @@ fn commit() -> String {
         .ok()
         .filter(|o| o.status.success())
         .map_or_else(|| "unknown".into(), |o| String::from_utf8_lossy(&o.stdout).trim().to_string())
-}
-
-const STEPS_HEADER: &str = "batch,d,g_gan,l1,command";
-
-fn write_steps(path: &Path, steps: &[StepLosses]) -> anyhow::Result<()> {
-    let mut text = format!("{STEPS_HEADER}\n");
-    for (i, s) in steps.iter().enumerate() {
-        text.push_str(&format!("{},{},{},{},{}\n", i + 1, s.d, s.g_gan, s.l1, s.command));
-    }
-    write_atomic(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
-}
-
-/// The first `batches` rows of a run's steps.csv (the checkpoint's; later rows were lost work).
-fn read_steps(path: &Path, batches: usize) -> anyhow::Result<Vec<StepLosses>> {
-    let Ok(text) = std::fs::read_to_string(path) else { return Ok(Vec::new()) };
-    let mut out = Vec::new();
-    for (n, line) in text.lines().enumerate().skip(1).take(batches) {
-        let v: Vec<f64> = line
-            .split(',')
-            .skip(1)
-            .map(str::parse)
-            .collect::<Result<_, _>>()
-            .with_context(|| format!("{} line {}: not numbers", path.display(), n + 1))?;
-        let [d, g_gan, l1, command] = v[..] else { bail!("{} line {}: expected 5 columns", path.display(), n + 1) };
-        out.push(StepLosses { d, g_gan, l1, command });
-    }
-    Ok(out)
-}
-
-fn append_log(path: &Path, epoch: usize, batches: usize, mean: &StepLosses, seconds: f64) -> anyhow::Result<()> {
-    let mut text =
-        std::fs::read_to_string(path).unwrap_or_else(|_| "epoch,batches,d,g_gan,l1,command,seconds\n".into());
-    // A repeated epoch (resumed after a crash mid-epoch) replaces its row.
-    let mut lines: Vec<&str> = text.lines().filter(|l| !l.starts_with(&format!("{epoch},"))).collect();
-    let row = format!("{epoch},{batches},{},{},{},{},{seconds:.1}", mean.d, mean.g_gan, mean.l1, mean.command);
-    lines.push(&row);
-    text = lines.join("\n") + "\n";
-    write_atomic(path, text.as_bytes()).with_context(|| format!("writing {}", path.display()))
-}
-
-/// One panel per loss (D red, G adversarial blue, L1 green; e2e: MSE), a 25-batch moving mean,
-/// each scaled to its own range.
-fn plot_losses(path: &Path, model: ModelKind, steps: &[StepLosses]) -> anyhow::Result<()> {
-    let series: Vec<(Vec<f64>, Rgb<u8>)> = match model {
-        ModelKind::E2e => vec![(steps.iter().map(|s| s.command).collect(), Rgb([200, 120, 0]))],
-        _ => vec![
-            (steps.iter().map(|s| s.d).collect(), Rgb([200, 40, 40])),
-            (steps.iter().map(|s| s.g_gan).collect(), Rgb([40, 80, 200])),
-            (steps.iter().map(|s| s.l1).collect(), Rgb([30, 150, 60])),
-        ],
-    };
-    let (w, panel_h) = (600u32, 150u32);
-    let mut image = RgbImage::from_pixel(w, panel_h * series.len() as u32, Rgb([255, 255, 255]));
-    for (p, (values, colour)) in series.iter().enumerate() {
-        let smooth: Vec<f64> = (0..values.len())
-            .map(|i| {
-                let lo = i.saturating_sub(24);
-                values[lo..=i].iter().sum::<f64>() / (i + 1 - lo) as f64
-            })
-            .collect();
-        let (lo, hi) = smooth.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
-        let span = (hi - lo).max(1e-12);
-        let top = p as u32 * panel_h;
-        for x in 0..w {
-            image.put_pixel(x, top + panel_h - 1, Rgb([180, 180, 180]));
-        }
-        for (i, v) in smooth.iter().enumerate() {
-            let x = (i as u64 * u64::from(w - 1) / (smooth.len() as u64 - 1).max(1)) as u32;
-            let y = top + 5 + ((hi - v) / span * f64::from(panel_h - 10)) as u32;
-            image.put_pixel(x, y.min(top + panel_h - 2), *colour);
-        }
-    }
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image.write_to(&mut bytes, ImageFormat::Png)?;
-    write_atomic(path, bytes.get_ref()).with_context(|| format!("writing {}", path.display()))
-}
-
-fn plane_image(t: &Tensor, h: usize, w: usize) -> RgbImage {
-    let values = Vec::<f32>::try_from(&t.contiguous().view([-1])).unwrap_or_default();
-    let channels = values.len() / (h * w);
-    RgbImage::from_fn(w as u32, h as u32, |x, y| {
-        let at = |c: usize| {
-            let v = values[(c.min(channels - 1) * h + y as usize) * w + x as usize];
-            ((v + 1.0) * 127.5).clamp(0.0, 255.0) as u8
-        };
-        Rgb([at(0), at(1), at(2)])
-    })
-}
-
-/// Camera | route | target | prediction for the first test frames, one row each.
-fn write_samples(path: &Path, trainer: &Trainer, data: &TrainingSet) -> anyhow::Result<()> {
-    let (h, w) = (data.height, data.width);
-    let model = trainer.config().model;
-    let rows: Vec<_> = data.samples.iter().take(SAMPLE_FRAMES).collect();
-    let mut sheet = RgbImage::from_pixel(4 * w as u32, (h * rows.len()) as u32, Rgb([0, 0, 0]));
-    for (r, sample) in rows.iter().enumerate() {
-        let one = [*sample];
-        let last = |plane| batch_planes(data, &one, false, plane).select(1, 0).select(0, 0);
-        let mut panels = vec![plane_image(&last(Plane::Camera), h, w), plane_image(&last(Plane::Route), h, w)];
-        panels.push(plane_image(&last(Plane::Target), h, w));
-        let sequential = model.is_sequential();
-        let camera = batch_planes(data, &one, sequential, Plane::Camera);
-        let input = if model.input_channels() == 6 {
-            Tensor::cat(&[camera, batch_planes(data, &one, sequential, Plane::Route)], 2)
-        } else {
-            camera
-        };
-        if let Some(p) = trainer.predict(&input) {
-            let steps = p.size()[1];
-            let probability = p.select(1, steps - 1).select(0, 0) * 2.0 - 1.0;
-            panels.push(plane_image(&probability, h, w));
-        }
-        for (c, panel) in panels.iter().enumerate() {
-            image::imageops::replace(&mut sheet, panel, (c * w) as i64, (r * h) as i64);
-        }
-    }
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    sheet.write_to(&mut bytes, ImageFormat::Png)?;
-    write_atomic(path, bytes.get_ref()).with_context(|| format!("writing {}", path.display()))
 }

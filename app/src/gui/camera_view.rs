@@ -120,7 +120,7 @@ impl CameraView {
 
     /// The view; `commands` receives what the user did.
     pub fn ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
-        self.toolbar(ui, state, commands);
+        self.toolbar_ui(ui, state, commands);
         if let Some(view) = view.filter(|v| v.label.is_some()) {
             let frame = view.request.frame;
             let source = if state.session.edited(frame).is_some() {
@@ -260,7 +260,7 @@ impl CameraView {
         }
     }
 
-    fn toolbar(&mut self, ui: &mut egui::Ui, state: &State, commands: &mut Vec<Action>) {
+    fn toolbar_ui(&mut self, ui: &mut egui::Ui, state: &State, commands: &mut Vec<Action>) {
         ui.horizontal_wrapped(|ui| {
             for o in Overlay::ALL {
                 let mut on = state.settings.overlays.contains(&o);

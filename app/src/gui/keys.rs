@@ -52,6 +52,10 @@ impl App {
     /// the one steered now (0 when neither is held).
     pub(super) fn held_steering(&self, ctx: &egui::Context) -> Option<f64> {
         let live = self.live.as_ref()?;
+        if ctx.egui_wants_keyboard_input() {
+            // The arrows move a text cursor, not the car.
+            return None;
+        }
         let held = |command: UiCommand| {
             let keys: Vec<Key> = command.shortcuts().iter().map(|s| s.logical_key).collect();
             ctx.input(|i| keys.iter().any(|&k| i.key_down(k)))

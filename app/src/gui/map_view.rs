@@ -112,7 +112,7 @@ impl MapView {
             Some(live) => Some(live.pose),
             None => state.session.drive.poses().get(state.session.frame).map(|p| p.pose.to_pose2()),
         };
-        self.controls(ui, state, view, commands);
+        self.controls_ui(ui, state, view, commands);
         let (rect, response) = ui.allocate_exact_size(ui.available_size(), Sense::click_and_drag());
         self.rect = Some(rect);
         let painter = ui.painter_at(rect);
@@ -267,7 +267,7 @@ impl MapView {
         );
     }
 
-    fn controls(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
+    fn controls_ui(&mut self, ui: &mut egui::Ui, state: &State, view: Option<&FrameView>, commands: &mut Vec<Action>) {
         ui.horizontal_wrapped(|ui| {
             ui.label(state.session.route.describe());
             if ui.button("recorded (0)").clicked() {

@@ -23,7 +23,9 @@ impl App {
         egui::MenuBar::new().ui(ui, |ui| {
             for menu in Menu::ALL {
                 ui.menu_button(menu.title(), |ui| {
-                    for command in UiCommand::all().into_iter().filter(|c| c.menu() == menu && c.available()) {
+                    for command in
+                        UiCommand::all().into_iter().filter(|c| c.menu() == menu && c.available() && !c.held())
+                    {
                         let button = egui::Button::new(command.name()).shortcut_text(command.key_text());
                         if ui.add_enabled(self.enabled(command), button).clicked() {
                             commands.push(command);

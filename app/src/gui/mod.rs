@@ -333,7 +333,10 @@ impl App {
             }
             self.last_result = Some(now);
         }
-        if view.request.route == RouteChoice::Recorded && view.request.delay_frames == 0 {
+        if view.request.route == RouteChoice::Recorded
+            && view.request.delay_frames == 0
+            && view.request.dropout_samples.is_none()
+        {
             self.history.insert(view.request.frame, FrameMetrics::of(&view));
         }
         self.view = Some(view);

@@ -137,7 +137,8 @@ pub fn drive_folders(paths: &[PathBuf]) -> Result<Vec<PathBuf>, DatasetError> {
             out.push(path.clone());
             continue;
         }
-        let entries = std::fs::read_dir(path).map_err(|source| DatasetError::Io { path: path.clone(), source })?;
+        let entries = std::fs::read_dir(path)
+            .map_err(|e| DatasetError::Input(format!("{}: not a drive or a folder of drives ({e})", path.display())))?;
         let mut found: Vec<PathBuf> =
             entries.filter_map(Result::ok).map(|e| e.path()).filter(|p| p.join("drive.toml").exists()).collect();
         if found.is_empty() {

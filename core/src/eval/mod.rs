@@ -19,8 +19,13 @@ pub enum EvalError {
     #[error(transparent)]
     Drive(#[from] crate::drive::DriveError),
     /// A drive could not be aligned to its route.
-    #[error(transparent)]
-    Align(#[from] crate::route::align::AlignError),
+    #[error("aligning {drive}: {source}")]
+    Align {
+        /// How the drive is named.
+        drive: String,
+        /// Why.
+        source: crate::route::align::AlignError,
+    },
     /// A route image could not be drawn.
     #[error(transparent)]
     Route(#[from] crate::route::local::LocalRouteError),

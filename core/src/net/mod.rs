@@ -52,4 +52,12 @@ pub enum NetError {
     /// An input image or label is not usable.
     #[error("network input: {0}")]
     Input(String),
+    /// A file of a training run's folder cannot be read or written.
+    #[error("run file {}: {message}", path.display())]
+    RunFile {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What is wrong.
+        message: String,
+    },
 }

@@ -106,10 +106,11 @@ impl StreamingGenerator {
         Ok(generator.decode(window.last().expect("the window holds t"), &bottleneck, None))
     }
 
-    /// `samples` dropout samples of frame `t`'s intention (the paper's test-time sampling): the
-    /// window's encodings as cached (without dropout: the demo configuration has none in the
-    /// encoder), then the ConvLSTM and the decoder once per sample with dropout seeded by
-    /// (`seed`, `t`, sample), so a frame shows the same samples every time it is computed.
+    /// `samples` dropout samples of frame `t`'s intention (the paper's test-time sampling),
+    /// each seeded by (`seed`, `t`, sample) so a frame shows the same samples every time. A
+    /// network without encoder dropout (the demo preset) reuses the cached encodings and the
+    /// ConvLSTM's output and samples only the decoder; one with encoder dropout (the paper
+    /// preset) encodes the window again for every sample.
     pub fn predict_samples<E>(
         &mut self,
         t: usize,
@@ -118,16 +119,18 @@ impl StreamingGenerator {
         seed: u64,
     ) -> Result<Vec<Tensor>, E> {
         let generator = &self.generator;
+        let rng =
+            |k: usize| ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9e37_79b9) ^ ((k as u64) << 48));
+        let config = generator.config();
+        if (0..config.depth).any(|i| config.encoder_has_dropout(i)) {
+            let first = t.saturating_sub(generator.window() - 1);
+            let inputs = (first..=t).map(&mut input_of).collect::<Result<Vec<_>, E>>()?;
+            return Ok((0..samples).map(|k| generator.predict(&inputs, Some(&mut rng(k)))).collect());
+        }
         let window = self.cache.fill(t, |f| Ok(generator.encode(&input_of(f)?, None)))?;
         let bottleneck = generator.temporal_bottleneck(&window);
         let Some(newest) = window.last() else { return Ok(Vec::new()) };
-        Ok((0..samples)
-            .map(|k| {
-                let mut rng =
-                    ChaCha8Rng::seed_from_u64(seed ^ (t as u64).wrapping_mul(0x9e37_79b9) ^ ((k as u64) << 48));
-                generator.decode(newest, &bottleneck, Some(&mut rng))
-            })
-            .collect())
+        Ok((0..samples).map(|k| generator.decode(newest, &bottleneck, Some(&mut rng(k)))).collect())
     }
 
     /// Encodes one frame of `t`'s window that is not cached yet (a slice of

@@ -60,10 +60,12 @@ fn write_all(md: &mut String, report: &Report, command: &str, elapsed_s: f64) ->
     motion(md, &report.motion)?;
     for density in &report.densities {
         let figure = error_density_figure(density.drive);
+        let drive = &report.drives[density.drive];
+        // One heading per drive: with several, each names its drive.
+        let heading = if report.drives.len() > 1 { format!(": {drive}") } else { String::new() };
         writeln!(
             md,
-            "## Error-rate density along the route\n\nEach moving frame's position coloured by the error share (N = 7, Δg = 0) of the frames within 15 m: green none, red all ({}).\n\n![Error density]({figure}.png)\n",
-            report.drives[density.drive]
+            "## Error-rate density along the route{heading}\n\nEach moving frame's position coloured by the error share (N = 7, Δg = 0) of the frames within 15 m: green none, red all ({drive}).\n\n![Error density]({figure}.png)\n"
         )?;
     }
     if let Some(delay) = &report.delay {

@@ -109,7 +109,8 @@ fn frame_rng(seed: u64, salt: u64, f: usize) -> ChaCha8Rng {
 impl EvalDrive {
     /// Aligns `drive`, labels every `every`-th frame and decodes every frame at `config`'s size.
     pub fn load(name: String, drive: Drive, every: usize, config: &NetConfig) -> Result<Self, EvalError> {
-        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)?;
+        let alignment = align_drive(&drive, Source::Poses, Window::Full, 1.0)
+            .map_err(|source| EvalError::Align { drive: name.clone(), source })?;
         let frames: Vec<usize> = (0..drive.len()).step_by(every.max(1)).collect();
         let labelled = try_map(&frames, |&t| -> Result<_, EvalError> {
             let label = label_frame(&drive, t, &LabelConfig::default())?.map;

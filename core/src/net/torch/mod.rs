@@ -3,6 +3,7 @@
 
 pub mod adam;
 pub mod models;
+pub mod run_log;
 pub mod train;
 
 use std::collections::BTreeMap;
@@ -26,6 +27,7 @@ pub fn export(vs: &nn::VarStore, prefix: &str) -> Vec<NamedTensor> {
 }
 
 /// A tensor's values as a [`NamedTensor`].
+#[allow(clippy::expect_used, reason = "a float tensor converts to Vec<f32>")]
 pub fn named_tensor(name: String, t: &Tensor) -> NamedTensor {
     let shape = t.size().iter().map(|&d| d as usize).collect();
     let flat = t.detach().to_kind(Kind::Float).to_device(Device::Cpu).contiguous().view([-1]);

@@ -143,6 +143,7 @@ impl TorchGenerator {
     /// The output for every step of `[b, t, c, H, W]` inputs (in [−1, 1]): `[b, t, 1, H, W]`,
     /// tanh range. Without a ConvLSTM each frame is decoded on its own. With
     /// `frozen_encoder` the encoder runs without gradients (cgan_lstm fine-tuning).
+    #[allow(clippy::expect_used, reason = "depth ≥ 2")]
     pub fn forward_sequence(&self, x: &Tensor, train: bool, frozen_encoder: bool) -> Tensor {
         let s = x.size();
         let (b, t) = (s[0], s[1]);

@@ -316,6 +316,7 @@ impl Trainer {
         Ok(StepLosses { d: sum.d / n, g_gan: sum.g_gan / n, l1: sum.l1 / n, command: sum.command / n })
     }
 
+    #[allow(clippy::expect_used, reason = "usable samples have a command")]
     fn train_batch(&mut self, data: &TrainingSet, batch: &[&Sample]) -> StepLosses {
         let sequential = self.config.model.is_sequential();
         let camera = batch_planes(data, batch, sequential, Plane::Camera);
@@ -365,6 +366,7 @@ impl Trainer {
     }
 
     /// Everything a resume needs: both networks, both optimizers' moments, the counters.
+    #[allow(clippy::expect_used, reason = "a TrainConfig serializes")]
     pub fn checkpoint(&self) -> Weights {
         let mut tensors = export(&self.net_vs, prefix_of(self.config.model));
         tensors.extend(self.optimizer.state("adam.net."));
