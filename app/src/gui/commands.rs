@@ -303,7 +303,8 @@ pub fn shortcut_text(shortcut: &KeyboardShortcut) -> String {
     text
 }
 
-/// The README's key table: every command with a key, two to a row.
+/// The README's key table: every command with a key, two to a row (`deepgoal keys`).
+#[cfg(not(target_arch = "wasm32"))]
 pub fn key_table() -> String {
     let rows: Vec<(String, String)> =
         UiCommand::all().into_iter().filter(|c| !c.shortcuts().is_empty()).map(|c| (c.key_text(), c.name())).collect();

@@ -7,7 +7,9 @@ use deepgoal_core::net::Weights;
 
 use super::App;
 use super::commands::UiCommand;
-use super::engine::{Job, Models};
+use super::engine::Job;
+#[cfg(not(target_arch = "wasm32"))]
+use super::engine::Models;
 use super::layout::default_layout;
 use super::setup::Setup;
 use super::state::Action;
