@@ -14,7 +14,7 @@ use crate::map::{Oneway, RoadMap, Route};
 /// Integration step of the vehicle model, seconds.
 pub(crate) const STEP_S: f64 = 0.05;
 /// Spacing of the lane path the driver follows, metres.
-const PATH_STEP_M: f64 = 0.5;
+pub const PATH_STEP_M: f64 = 0.5;
 
 /// How the simulated human drives.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

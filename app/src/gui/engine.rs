@@ -81,6 +81,22 @@ pub struct Request {
 /// Seed of the GUI's dropout samples (each frame's samples are the same every time).
 const DROPOUT_SEED: u64 = 0x5a_3b1e;
 
+impl Request {
+    /// Frame `frame` with the recorded route, the default 7 curves, no delay, no probe and no
+    /// dropout sampling.
+    #[cfg(test)]
+    pub fn recorded(frame: usize) -> Self {
+        Self {
+            frame,
+            route: RouteChoice::Recorded,
+            resolution_n: 7,
+            delay_frames: 0,
+            probe: false,
+            dropout_samples: None,
+        }
+    }
+}
+
 /// One way through the junction ahead.
 #[derive(Debug, Clone, PartialEq)]
 pub struct BranchRoute {

@@ -286,14 +286,7 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
     let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
-    let request = |frame| Request {
-        frame,
-        route: RouteChoice::Recorded,
-        resolution_n: 7,
-        delay_frames: 0,
-        probe: false,
-        dropout_samples: None,
-    };
+    let request = Request::recorded;
     let mut inline = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
     let mut sliced = Worker::sliced(Engine::new(drive, map, Models::shipped()));
     let polls_for = |worker: &mut Worker, frame| {
@@ -382,14 +375,7 @@ fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
     let mut differing = 0;
     let mut total = 0;
     for frame in [10, 40, 70, 95] {
-        let request = Request {
-            frame,
-            route: RouteChoice::Recorded,
-            resolution_n: 7,
-            delay_frames: 0,
-            probe: false,
-            dropout_samples: None,
-        };
+        let request = Request::recorded(frame);
         full.send(Job::Frame(request.clone()));
         half.send(Job::Frame(request));
         let (va, vb) = (full.receive().unwrap(), half.receive().unwrap());
@@ -410,14 +396,7 @@ fn dropout_sampling_shows_the_samples_mean_and_where_they_disagree() {
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
     let mut engine = Engine::new(drive, Some(Arc::new(crate::demo::demo_map().unwrap())), Models::shipped());
-    let request = |dropout_samples| Request {
-        frame: 60,
-        route: RouteChoice::Recorded,
-        resolution_n: 7,
-        delay_frames: 0,
-        probe: false,
-        dropout_samples,
-    };
+    let request = |dropout_samples| Request { dropout_samples, ..Request::recorded(60) };
     let plain = engine.compute(&request(None));
     assert!(plain.spread.is_none(), "no spread without dropout");
     let sampled = engine.compute(&request(Some(4)));
