@@ -8,7 +8,7 @@ use anyhow::Context;
 use deepgoal_core::dataset::FrameClass;
 use deepgoal_core::eval::motion::{MotionTrial, RESOLUTIONS, accuracy};
 use deepgoal_core::eval::report::markdown::{ACCURACY_FIGURE, TIME_DELAY_FIGURE, error_density_figure};
-use deepgoal_core::eval::report::{DelaySection, ErrorDensity, EvalDrive, MotionSection, Report};
+use deepgoal_core::eval::report::{DelaySection, ErrorDensity, MotionSection, Report};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::map::RoadMap;
 use plotters::coord::Shift;
@@ -16,10 +16,10 @@ use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 
 /// Draws every figure `report` has into `out`.
-pub fn report_figures(out: &Path, report: &Report, tests: &[EvalDrive], map: Option<&RoadMap>) -> anyhow::Result<()> {
+pub fn report_figures(out: &Path, report: &Report, map: Option<&RoadMap>) -> anyhow::Result<()> {
     accuracy_figure(out, &report.motion)?;
     for density in &report.densities {
-        error_density(out, density, &tests[density.drive].name, map)?;
+        error_density(out, density, &report.drives[density.drive], map)?;
     }
     if let Some(delay) = &report.delay {
         time_delay(out, delay)?;

@@ -11,6 +11,28 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> io::Result<()> {
     write_atomic_with(path, |file| file.write_all(bytes))
 }
 
+/// `image` encoded as PNG (an encoding failure is an I/O error of kind `Other`).
+pub fn png_bytes<P, C>(image: &image::ImageBuffer<P, C>) -> io::Result<Vec<u8>>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    let mut bytes = io::Cursor::new(Vec::new());
+    image.write_to(&mut bytes, image::ImageFormat::Png).map_err(io::Error::other)?;
+    Ok(bytes.into_inner())
+}
+
+/// Writes `image` as a PNG at `path` atomically.
+pub fn write_png<P, C>(path: &Path, image: &image::ImageBuffer<P, C>) -> io::Result<()>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    write_atomic(path, &png_bytes(image)?)
+}
+
 /// Like [`write_atomic`], with the content produced by `write` into the temporary file.
 pub fn write_atomic_with(path: &Path, write: impl FnOnce(&mut File) -> io::Result<()>) -> io::Result<()> {
     let dir = match path.parent() {

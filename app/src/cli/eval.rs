@@ -95,7 +95,7 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     let bars = super::Bars::default();
     let tests = load_drives(drives, args.every, &config, &bars)?;
     let report = evaluate(&tests, &models, map.as_ref(), &roads, args.seed, &bars)?;
-    crate::figures::report_figures(&args.out, &report, &tests, map.as_ref())?;
+    crate::figures::report_figures(&args.out, &report, map.as_ref())?;
     report.write_panels(&args.out)?;
     let command: String = std::env::args().skip(2).map(|a| format!(" {a}")).collect();
     let md = markdown(&report, &command, started.elapsed().as_secs_f64());

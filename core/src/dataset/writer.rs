@@ -10,10 +10,8 @@
 
 use std::collections::BTreeSet;
 use std::fmt;
-use std::io::Cursor;
 use std::path::{Path, PathBuf};
 
-use image::ImageFormat;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
@@ -160,10 +158,13 @@ fn frame_offset(options: &PrepareOptions, drive: usize, frame: usize) -> RouteOf
     options.offset_level.sample(&mut rng, options.yaw_sigma_deg.to_radians())
 }
 
-fn png_bytes(write: impl FnOnce(&mut Cursor<Vec<u8>>) -> image::ImageResult<()>) -> Result<Vec<u8>, DatasetError> {
-    let mut cursor = Cursor::new(Vec::new());
-    write(&mut cursor).map_err(|e| DatasetError::Input(format!("encoding a PNG: {e}")))?;
-    Ok(cursor.into_inner())
+fn png_bytes<P, C>(image: &image::ImageBuffer<P, C>) -> Result<Vec<u8>, DatasetError>
+where
+    P: image::PixelWithColorType,
+    [P::Subpixel]: image::EncodableLayout,
+    C: std::ops::Deref<Target = [P::Subpixel]>,
+{
+    crate::fsio::png_bytes(image).map_err(|e| DatasetError::Input(format!("encoding a PNG: {e}")))
 }
 
 /// Writes `bytes` at `dir/rel`, creating its folder (a plain write: the folder is staged).
@@ -322,8 +323,8 @@ impl<'m> DatasetWriter<'m> {
         let offset = frame_offset(&self.options, d, f);
         let route_image = frame_route_image(&self.roads, alignment, drive, f, &offset, &self.options.route)?;
         let (label, was_corrected) = frame_label(drive, f, &self.options.label)?;
-        let route_png = png_bytes(|c| route_image.write_to(c, ImageFormat::Png))?;
-        let label_png = png_bytes(|c| label.ids().write_to(c, ImageFormat::Png))?;
+        let route_png = png_bytes(&route_image)?;
+        let label_png = png_bytes(label.ids())?;
         write_staged(&self.staging, layout::route_image(d, f), &route_png)?;
         write_staged(&self.staging, layout::label(d, f), &label_png)?;
         Ok(was_corrected)
@@ -383,8 +384,8 @@ impl<'m> DatasetWriter<'m> {
                 let pose = drive.poses()[f].pose.to_pose2();
                 let route_image = render_local_route(&self.roads, &points, &pose, &offset, route_config)?;
                 let label = label_track(drive, f, &finder.replay_from(f, &j.lanes[b]), &self.options.label)?.map;
-                let route_png = png_bytes(|c| route_image.write_to(c, ImageFormat::Png))?;
-                let label_png = png_bytes(|c| label.ids().write_to(c, ImageFormat::Png))?;
+                let route_png = png_bytes(&route_image)?;
+                let label_png = png_bytes(label.ids())?;
                 write_staged(&self.staging, layout::branch_route_image(d, j.frame, branch, f), &route_png)?;
                 write_staged(&self.staging, layout::branch_label(d, j.frame, branch, f), &label_png)?;
             }
@@ -466,7 +467,7 @@ impl<'m> DatasetWriter<'m> {
             let panel = crate::label::overlay::compose(&camera, Some(&label), None, Some(&route));
             let route = s.branch.map_or(String::new(), |b| format!("_{b}"));
             let path = preview_dir.join(format!("{k:03}_{}_{}_{:06}{route}.png", s.class, drive.meta().name, s.frame));
-            let bytes = png_bytes(|c| panel.write_to(c, ImageFormat::Png))?;
+            let bytes = png_bytes(&panel)?;
             write_atomic(&path, &bytes).map_err(|source| DatasetError::Io { path, source })?;
         }
         Ok(())

@@ -53,10 +53,5 @@ pub enum EvalError {
 
 /// Writes `image` as a PNG at `path`, whole or not at all.
 pub fn write_png(path: &Path, image: &image::RgbImage) -> Result<(), EvalError> {
-    let io = |source| EvalError::Io { path: path.to_path_buf(), source };
-    let mut png = Vec::new();
-    image
-        .write_to(&mut std::io::Cursor::new(&mut png), image::ImageFormat::Png)
-        .map_err(|e| io(std::io::Error::other(e)))?;
-    crate::fsio::write_atomic(path, &png).map_err(io)
+    crate::fsio::write_png(path, image).map_err(|source| EvalError::Io { path: path.to_path_buf(), source })
 }

@@ -3,7 +3,7 @@
 
 use std::collections::BTreeMap;
 use std::fs;
-use std::io::{Cursor, ErrorKind};
+use std::io::ErrorKind;
 use std::path::{Path, PathBuf};
 
 use image::{DynamicImage, ImageFormat};
@@ -138,12 +138,8 @@ fn key_path(dir: &Path, key: &str) -> PathBuf {
 
 /// The label as an 8-bit grey PNG; `path` names it in errors.
 fn encode_png(label: &LabelMap, path: &Path) -> Result<Vec<u8>, LabelError> {
-    let mut bytes = Cursor::new(Vec::new());
-    label
-        .ids()
-        .write_to(&mut bytes, ImageFormat::Png)
-        .map_err(|e| LabelError::Image { path: path.to_path_buf(), message: format!("cannot encode: {e}") })?;
-    Ok(bytes.into_inner())
+    crate::fsio::png_bytes(label.ids())
+        .map_err(|e| LabelError::Image { path: path.to_path_buf(), message: format!("cannot encode: {e}") })
 }
 
 /// Decodes a label PNG that must be 8-bit grey of `size` (width, height) holding class ids.
@@ -258,7 +254,7 @@ mod tests {
     }
 
     fn png(image: DynamicImage) -> Vec<u8> {
-        let mut bytes = Cursor::new(Vec::new());
+        let mut bytes = std::io::Cursor::new(Vec::new());
         image.write_to(&mut bytes, ImageFormat::Png).unwrap();
         bytes.into_inner()
     }

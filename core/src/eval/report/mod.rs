@@ -94,12 +94,6 @@ pub struct Predictions {
     pub scores: Vec<IntentionScores>,
 }
 
-fn concat(camera: &Tensor, route: &Tensor) -> Tensor {
-    let mut data = camera.data.clone();
-    data.extend_from_slice(&route.data);
-    Tensor::from_data(6, camera.height, camera.width, data)
-}
-
 /// The dropout generator of frame `f` under `seed` (`salt` tells the encoder's from the
 /// decoder's): each frame has its own sample, whatever order frames run in.
 fn frame_rng(seed: u64, salt: u64, f: usize) -> ChaCha8Rng {
@@ -177,7 +171,7 @@ impl EvalDrive {
                 let input = if kind == ModelKind::Pix2pix {
                     self.cameras[f].clone()
                 } else {
-                    concat(&self.cameras[f], &image_planes(&self.route_image(roads, f, &offset(f))?, config))
+                    self.cameras[f].concat(&image_planes(&self.route_image(roads, f, &offset(f))?, config))
                 };
                 let mut r = dropout.map(|seed| frame_rng(seed, 0x5eed_e7c0, f));
                 Ok(Some(generator.encode(&input, r.as_mut())))
@@ -810,7 +804,7 @@ fn off_road_shares(
         let inputs = (t.saturating_sub(generator.window() - 1)..=*t)
             .map(|f| -> Result<Tensor, EvalError> {
                 let route = render_local_route(roads, points, &test.pose(f), &RouteOffset::default(), &route_config)?;
-                Ok(concat(&test.cameras[f], &image_planes(&route, config)))
+                Ok(test.cameras[f].concat(&image_planes(&route, config)))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (*t as u64).wrapping_mul(0x9e37_79b9));

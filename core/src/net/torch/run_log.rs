@@ -5,7 +5,7 @@
 
 use std::path::Path;
 
-use image::{ImageFormat, Rgb, RgbImage};
+use image::{Rgb, RgbImage};
 use tch::Tensor;
 
 use super::train::{Plane, StepLosses, Trainer, batch_planes};
@@ -89,9 +89,7 @@ pub fn append_log(path: &Path, epoch: usize, batches: usize, mean: &StepLosses, 
 }
 
 fn write_png(path: &Path, image: &RgbImage) -> Result<(), NetError> {
-    let mut bytes = std::io::Cursor::new(Vec::new());
-    image.write_to(&mut bytes, ImageFormat::Png).map_err(|e| bad(path, e.to_string()))?;
-    write_atomic(path, bytes.get_ref()).map_err(io(path))
+    crate::fsio::write_png(path, image).map_err(io(path))
 }
 
 /// One panel per loss (D red, G adversarial blue, L1 green; e2e: MSE), a 25-batch moving mean,
