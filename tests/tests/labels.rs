@@ -16,8 +16,15 @@ use std::path::Path;
 /// A straight two-way road along +x, 7 m wide, with a red 1 m box 1.5 m high at (15, 1.75).
 fn street_with_a_box() -> World {
     let nodes = vec![Point2::new(-60.0, 0.0), Point2::new(250.0, 0.0)];
-    let way =
-        Way { osm_id: 1, class: RoadClass::Residential, oneway: Oneway::No, lanes: 2, width_m: 7.0, nodes: vec![0, 1] };
+    let way = Way {
+        osm_id: 1,
+        class: RoadClass::Residential,
+        oneway: Oneway::No,
+        lanes: 2,
+        width_m: 7.0,
+        nodes: vec![0, 1],
+        roundabout: false,
+    };
     let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
     let config = WorldConfig::bare();
     let mut world = World::build(&map, &config, 1);

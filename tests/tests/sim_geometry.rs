@@ -24,6 +24,7 @@ fn straight_road_world() -> World {
         lanes: 2,
         width_m: 2.0 * HALF_WIDTH_M,
         nodes: vec![0, 1],
+        roundabout: false,
     };
     let map = RoadMap::from_parts(GeoOrigin::default(), nodes, vec![way], Vec::new());
     let config = WorldConfig::bare();

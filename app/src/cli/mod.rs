@@ -5,6 +5,7 @@ mod contact_sheet;
 mod eval;
 mod eval_branches;
 mod eval_intention;
+mod map;
 mod pack;
 mod predict;
 mod prepare;
@@ -23,8 +24,8 @@ pub struct Cli {
     /// Drive folder to open in the GUI (default: the embedded demo drive).
     #[arg(long)]
     pub drive: Option<PathBuf>,
-    /// Road map of that drive (.osm/.osm.pbf or builtin:grid): roads under the route, as the
-    /// network was trained with.
+    /// Road map of that drive (.osm/.osm.pbf, a city spec .toml, builtin:grid or
+    /// procedural:SEED): roads under the route, as the network was trained with.
     #[arg(long)]
     pub map: Option<String>,
     /// Start paused at this frame.
@@ -71,6 +72,10 @@ impl BranchArg {
 pub enum Subcommand {
     /// Simulate drives on a road map and write native drive folders.
     Simulate(simulate::SimulateArgs),
+    /// What a map holds: road length, junctions by arms and shape, roundabouts, dead ends.
+    MapStats(map::MapStatsArgs),
+    /// Write a map (a procedural city, say) as an OSM XML file other tools open.
+    MapExport(map::MapExportArgs),
     /// Compose a contact sheet of frames from several drives (laser projected on one).
     ContactSheet(contact_sheet::ContactSheetArgs),
     /// Align a drive to its global route with DTW and write the warping path.
@@ -156,6 +161,8 @@ impl deepgoal_core::progress::Progress for Bars {
 pub fn run(command: Subcommand) -> anyhow::Result<()> {
     match command {
         Subcommand::Simulate(args) => simulate::run(&args),
+        Subcommand::MapStats(args) => map::stats(&args),
+        Subcommand::MapExport(args) => map::export(&args),
         Subcommand::ContactSheet(args) => contact_sheet::run(&args),
         Subcommand::Align(args) => align::run(&args),
         Subcommand::Prepare(args) => prepare::run(&args),

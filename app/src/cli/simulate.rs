@@ -11,7 +11,8 @@ use std::path::{Path, PathBuf};
 /// Arguments of `deepgoal simulate`.
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
-    /// Road map: an OSM extract (.osm, .osm.pbf) or `builtin:grid`.
+    /// Road map: an OSM extract (.osm, .osm.pbf), a procedural city (`procedural:SEED`, with
+    /// `,FIELD=VALUE` for its fields, or a city spec .toml) or `builtin:grid`.
     #[arg(long, default_value = "builtin:grid")]
     pub map: String,
     /// Number of drives: scenario `random` (1 when 0) and the training drives of `balanced`

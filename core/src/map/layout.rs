@@ -132,6 +132,7 @@ impl Grid {
                     lanes: if oneway == Oneway::No { 2 } else { 1 },
                     width_m: self.width_m,
                     nodes: std::mem::take(run),
+                    roundabout: false,
                 });
             }
             run.clear();

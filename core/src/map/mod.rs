@@ -5,10 +5,13 @@
 //! discretization live in `routing`.
 
 pub mod enu;
+pub mod export;
 pub mod layout;
 pub mod osm;
+pub mod procedural;
 pub mod routing;
 pub mod spec;
+pub mod stats;
 
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
@@ -16,10 +19,13 @@ use std::path::PathBuf;
 use thiserror::Error;
 
 pub use enu::GeoOrigin;
+pub use export::write_osm_xml;
 pub use layout::{GridSpec, grid_layout};
 pub use osm::{MapOptions, read_osm, read_osm_pbf, read_osm_xml};
+pub use procedural::{CitySpec, city};
 pub use routing::{Route, discretize};
 pub use spec::{MapSpec, load_map};
+pub use stats::{MapStats, map_stats};
 
 /// Why a map could not be read or a route not found.
 #[derive(Debug, Error)]
@@ -102,8 +108,12 @@ pub struct Way {
     pub lanes: u32,
     /// Carriageway width, metres (from `width`, else lanes × lane width).
     pub width_m: f64,
-    /// Node indices into [`RoadMap::nodes`], in OSM order, at least two.
+    /// Node indices into [`RoadMap::nodes`], in OSM order, at least two (a roundabout's ring
+    /// is closed: its last node is its first).
     pub nodes: Vec<usize>,
+    /// Part of a roundabout's ring (`junction=roundabout`).
+    #[serde(default)]
+    pub roundabout: bool,
 }
 
 /// A building footprint (closed polygon, counter-clockwise, last point not repeated).

@@ -328,6 +328,7 @@ struct RoadAttributes {
     oneway: Oneway,
     lanes: u32,
     width_m: f64,
+    roundabout: bool,
 }
 
 fn road_class(highway: &str) -> Option<RoadClass> {
@@ -361,7 +362,8 @@ fn road_attributes(tags: &HashMap<String, String>, options: &MapOptions) -> Opti
     if class != RoadClass::Service && matches!(tag("access"), Some("no" | "private")) {
         return None;
     }
-    let implied_oneway = class == RoadClass::Motorway || matches!(tag("junction"), Some("roundabout" | "circular"));
+    let roundabout = matches!(tag("junction"), Some("roundabout" | "circular"));
+    let implied_oneway = class == RoadClass::Motorway || roundabout;
     let oneway = match tag("oneway") {
         Some("yes" | "true" | "1") => Oneway::Forward,
         Some("-1" | "reverse") => Oneway::Backward,
@@ -380,7 +382,7 @@ fn road_attributes(tags: &HashMap<String, String>, options: &MapOptions) -> Opti
         .filter(|&n| n > 0)
         .unwrap_or(default_lanes);
     let width_m = tag("width").and_then(parse_metres).unwrap_or(f64::from(lanes) * options.lane_width_m);
-    Some(RoadAttributes { class, oneway, lanes, width_m })
+    Some(RoadAttributes { class, oneway, lanes, width_m, roundabout })
 }
 
 /// Height of a building from its tags: `height`, else `building:levels` × 3 m, else the default.
@@ -504,6 +506,7 @@ fn build(raw: RawOsm, source: &Path, options: &MapOptions) -> Result<RoadMap, Ma
             lanes: attributes.lanes,
             width_m: attributes.width_m,
             nodes: way_nodes,
+            roundabout: attributes.roundabout,
         });
     }
     let map = RoadMap::from_parts(origin, nodes, ways, buildings(&raw, &origin, options));

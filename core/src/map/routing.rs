@@ -227,7 +227,15 @@ mod tests {
     use rand_chacha::ChaCha8Rng;
 
     fn way(nodes: &[usize], oneway: Oneway) -> Way {
-        Way { osm_id: 1, class: RoadClass::Residential, oneway, lanes: 2, width_m: 7.0, nodes: nodes.to_vec() }
+        Way {
+            osm_id: 1,
+            class: RoadClass::Residential,
+            oneway,
+            lanes: 2,
+            width_m: 7.0,
+            nodes: nodes.to_vec(),
+            roundabout: false,
+        }
     }
 
     /// A 100 m square A(0) B(1) C(2) D(3), counter-clockwise, with A→B one-way.

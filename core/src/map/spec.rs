@@ -1,11 +1,13 @@
 //! What a user names a map by on the command line or in a drive's settings: a file (`.osm`
-//! XML or `.osm.pbf`) or a built-in generated layout (`builtin:grid`).
+//! XML or `.osm.pbf`, or a `.toml` procedural city spec), a built-in generated layout
+//! (`builtin:grid`) or a procedural city (`procedural:SEED[,FIELD=VALUE…]`, the fields of
+//! [`CitySpec`]).
 
 use std::fmt;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
-use super::{GridSpec, MapError, MapOptions, RoadMap, grid_layout, read_osm};
+use super::{CitySpec, GridSpec, MapError, MapOptions, RoadMap, city, grid_layout, read_osm};
 
 /// A map by name: a file or a built-in layout.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,15 +16,53 @@ pub enum MapSpec {
     File(PathBuf),
     /// The generated grid layout with its default parameters (`builtin:grid`).
     BuiltinGrid,
+    /// A procedural city (`procedural:SEED[,FIELD=VALUE…]`).
+    Procedural(Box<CitySpec>),
 }
 
 /// The prefix of the built-in maps' names.
 const BUILTIN: &str = "builtin:";
+/// The prefix of procedural cities' names.
+const PROCEDURAL: &str = "procedural:";
+
+/// Parses `SEED[,FIELD=VALUE…]`: each value is read as in a TOML file of [`CitySpec`]'s fields.
+fn parse_procedural(text: &str) -> Result<CitySpec, MapError> {
+    let mut parts = text.split(',');
+    let seed_text = parts.next().unwrap_or_default().trim();
+    let seed: u64 = seed_text
+        .parse()
+        .map_err(|_| MapError::Spec(format!("procedural:{text}: the seed {seed_text:?} is not a whole number ≥ 0")))?;
+    let mut lines = vec![format!("seed = {seed}")];
+    for field in parts {
+        let Some((key, value)) = field.split_once('=') else {
+            return Err(MapError::Spec(format!("procedural:{text}: {field:?} is not FIELD=VALUE")));
+        };
+        let value = value.trim();
+        // Ranges may be written low..high (a comma would end the field).
+        let value = match value.split_once("..") {
+            Some((lo, hi)) => format!("[{lo}, {hi}]"),
+            None => value.to_owned(),
+        };
+        lines.push(format!("{} = {value}", key.trim()));
+    }
+    city_spec_from_toml(&lines.join("\n"), &format!("procedural:{text}"))
+}
+
+/// A [`CitySpec`] from TOML text, refused with the unknown or ill-typed field named.
+pub fn city_spec_from_toml(text: &str, source: &str) -> Result<CitySpec, MapError> {
+    let spec: CitySpec =
+        toml::from_str(text).map_err(|e| MapError::Spec(format!("{source}: {}", e.message().trim_end())))?;
+    spec.validate().map_err(|e| MapError::Spec(format!("{source}: {e}")))?;
+    Ok(spec)
+}
 
 impl FromStr for MapSpec {
     type Err = MapError;
 
     fn from_str(spec: &str) -> Result<Self, MapError> {
+        if let Some(rest) = spec.strip_prefix(PROCEDURAL) {
+            return Ok(MapSpec::Procedural(Box::new(parse_procedural(rest)?)));
+        }
         match spec.strip_prefix(BUILTIN) {
             Some("grid") => Ok(MapSpec::BuiltinGrid),
             Some(other) => {
@@ -39,6 +79,24 @@ impl fmt::Display for MapSpec {
         match self {
             MapSpec::File(path) => write!(f, "{}", path.display()),
             MapSpec::BuiltinGrid => write!(f, "{BUILTIN}grid"),
+            MapSpec::Procedural(spec) => {
+                write!(f, "{PROCEDURAL}{}", spec.seed)?;
+                // Only the fields that differ from the defaults, in alphabetical order.
+                let (Ok(toml::Value::Table(ours)), Ok(toml::Value::Table(defaults))) =
+                    (toml::Value::try_from(spec.as_ref()), toml::Value::try_from(CitySpec::default()))
+                else {
+                    return Ok(());
+                };
+                for (key, value) in ours.iter().filter(|(k, v)| *k != "seed" && defaults.get(*k) != Some(v)) {
+                    match value {
+                        toml::Value::Array(range) if range.len() == 2 => {
+                            write!(f, ",{key}={}..{}", range[0], range[1])?
+                        }
+                        _ => write!(f, ",{key}={value}")?,
+                    }
+                }
+                Ok(())
+            }
         }
     }
 }
@@ -47,8 +105,14 @@ impl MapSpec {
     /// Reads or generates the map.
     pub fn load(&self) -> Result<RoadMap, MapError> {
         match self {
+            MapSpec::File(path) if path.extension().is_some_and(|e| e == "toml") => {
+                let text =
+                    std::fs::read_to_string(path).map_err(|source| MapError::Io { path: path.clone(), source })?;
+                city(&city_spec_from_toml(&text, &path.display().to_string())?)
+            }
             MapSpec::File(path) => read_osm(Path::new(path), &MapOptions::default()),
             MapSpec::BuiltinGrid => Ok(grid_layout(&GridSpec::default())),
+            MapSpec::Procedural(spec) => city(spec),
         }
     }
 }
@@ -76,6 +140,40 @@ mod tests {
         let err = "builtin:ring".parse::<MapSpec>().unwrap_err().to_string();
         assert!(err.contains("\"ring\"") && err.contains("builtin:grid"), "{err}");
         assert!("".parse::<MapSpec>().is_err());
+    }
+
+    #[test]
+    fn procedural_names_carry_their_fields_and_print_back() {
+        let spec: MapSpec = "procedural:7".parse().unwrap();
+        assert_eq!(spec, MapSpec::Procedural(Box::new(CitySpec { seed: 7, ..CitySpec::default() })));
+        let name = "procedural:3,block_m=70.0,lane_width_m=3.0..3.4,roundabouts=5";
+        let MapSpec::Procedural(parsed) = name.parse::<MapSpec>().unwrap() else { panic!("not procedural") };
+        assert_eq!((parsed.seed, parsed.block_m, parsed.roundabouts), (3, 70.0, 5));
+        assert_eq!(parsed.lane_width_m, [3.0, 3.4]);
+        assert_eq!(MapSpec::Procedural(parsed).to_string(), name);
+    }
+
+    #[test]
+    fn a_procedural_name_or_spec_file_with_a_bad_field_is_refused_naming_it() {
+        for (name, field) in [
+            ("procedural:x", "seed"),
+            ("procedural:1,no_such_field=2", "no_such_field"),
+            ("procedural:1,block_m", "block_m"),
+            ("procedural:1,lane_width_m=-3..3", "lane_width_m"),
+            ("procedural:1,roundabout_radius_m=2..12", "roundabout_radius_m"),
+            ("procedural:1,roundabouts=many", "many"),
+        ] {
+            let err = name.parse::<MapSpec>().unwrap_err().to_string();
+            assert!(err.contains(field), "{name}: {err}");
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("city.toml");
+        std::fs::write(&path, "seed = 4\nblock_m = 80.0\nlanes_per_road = 3\n").unwrap();
+        let err = load_map(path.to_str().unwrap()).unwrap_err().to_string();
+        assert!(err.contains("city.toml") && err.contains("lanes_per_road"), "{err}");
+        std::fs::write(&path, "seed = 4\nblock_m = 80.0\n").unwrap();
+        let from_file = load_map(path.to_str().unwrap()).unwrap();
+        assert_eq!(from_file, load_map("procedural:4,block_m=80").unwrap());
     }
 
     #[test]

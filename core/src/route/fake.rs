@@ -302,7 +302,15 @@ mod tests {
     use crate::map::{GeoOrigin, Oneway, RoadClass, Way};
 
     fn way(id: i64, nodes: Vec<usize>) -> Way {
-        Way { osm_id: id, class: RoadClass::Residential, oneway: Oneway::No, lanes: 2, width_m: 7.0, nodes }
+        Way {
+            osm_id: id,
+            class: RoadClass::Residential,
+            oneway: Oneway::No,
+            lanes: 2,
+            width_m: 7.0,
+            nodes,
+            roundabout: false,
+        }
     }
 
     /// A T junction at (50, 0): the road from the west ends there at a road running north
