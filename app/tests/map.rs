@@ -59,7 +59,8 @@ fn a_city_spec_with_an_unknown_field_or_an_impossible_value_is_refused_naming_it
         ("seed = 1\nroundabout_radius_m = [3.0, 12.0]\n", "roundabout_radius_m"),
     ] {
         std::fs::write(&spec, text).unwrap();
-        let err = fails(&["simulate", "--map", spec.to_str().unwrap(), "--frames", "5", "--out", out.to_str().unwrap()]);
+        let err =
+            fails(&["simulate", "--map", spec.to_str().unwrap(), "--frames", "5", "--out", out.to_str().unwrap()]);
         assert!(err.contains(field) && err.contains("city.toml"), "{err}");
         assert!(!out.exists(), "nothing is written");
     }
