@@ -8,6 +8,7 @@
 //! Takes loaded networks and drives ([`EvalDrive`]), gives a [`Report`].
 
 pub mod markdown;
+pub mod worlds;
 
 use std::collections::BTreeSet;
 use std::path::Path;

@@ -1,0 +1,160 @@
+//! Generalization across worlds: per world (a map, or a district of one), whether the models
+//! were trained on it or it was held out, each generator's intention metrics and
+//! branch-following with dropout off and on, beside the demonstration's own ceiling.
+
+use std::fmt::Write;
+
+use super::{EvalDrive, table_one};
+use crate::eval::EvalError;
+use crate::eval::branches::{BranchTrial, branch_trials, demonstration_trials, summary};
+use crate::label::branch::find_junctions;
+use crate::map::RoadMap;
+use crate::net::{Generator, ModelKind};
+use crate::route::fake::FakeRouteConfig;
+use crate::route::local::RoadLayer;
+
+/// One row of the worlds table.
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorldRow {
+    /// The world's name.
+    pub world: String,
+    /// Held out of training (else trained on).
+    pub held_out: bool,
+    /// The model; `None` for the demonstration's own labels (the ceiling).
+    pub model: Option<ModelKind>,
+    /// Dropout on at inference (the paper's sampling).
+    pub dropout: bool,
+    /// Mean IoU, cover_rate and Δyaw (degrees) over the evaluated frames (`None` for the
+    /// demonstration, whose labels are the reference).
+    pub intention: Option<(f64, f64, f64)>,
+    /// Branch-following share, chance, and the number of trials.
+    pub branches: (f64, f64, usize),
+}
+
+/// The rows of one world: the demonstration, then each generator with dropout off and on.
+pub fn evaluate_world(
+    world: &str,
+    held_out: bool,
+    tests: &[EvalDrive],
+    generators: &[&Generator],
+    map: &RoadMap,
+    roads: &RoadLayer,
+    seed: u64,
+) -> Result<Vec<WorldRow>, EvalError> {
+    let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..Default::default() };
+    let found: Vec<_> = tests.iter().map(|t| find_junctions(&t.drive, &t.alignment, map, &fake, 2)).collect();
+    let demonstrated: Vec<BranchTrial> = found.iter().flat_map(|junctions| demonstration_trials(junctions)).collect();
+    let row = |model, dropout, intention, trials: &[BranchTrial]| {
+        let (followed, chance) = summary(trials);
+        WorldRow {
+            world: world.to_owned(),
+            held_out,
+            model,
+            dropout,
+            intention,
+            branches: (followed, chance, trials.len()),
+        }
+    };
+    let mut rows = vec![row(None, false, None, &demonstrated)];
+    let (intention, _) = table_one(tests, generators, roads, seed)?;
+    for generator in generators {
+        for dropout in [false, true] {
+            let mut trials = Vec::new();
+            for (test, junctions) in tests.iter().zip(&found) {
+                trials.extend(branch_trials(generator, &test.drive, &test.alignment, roads, junctions, dropout, None)?);
+            }
+            let scores = intention
+                .iter()
+                .find(|r| r.model == generator.kind() && r.dropout == dropout)
+                .map(|r| (r.iou, r.cover, r.dyaw_deg));
+            rows.push(row(Some(generator.kind()), dropout, scores, &trials));
+        }
+    }
+    Ok(rows)
+}
+
+/// The header of [`csv_rows`].
+pub const CSV_HEADER: &str = "world,held_out,model,dropout,iou,cover_rate,dyaw_deg,branch_following,chance,trials";
+
+/// The rows as CSV lines (no header).
+pub fn csv_rows(rows: &[WorldRow]) -> String {
+    let mut out = String::new();
+    for r in rows {
+        let model = r.model.map_or("demonstration", |m| super::paper_name(m));
+        let (iou, cover, dyaw) = r.intention.map_or((String::new(), String::new(), String::new()), |(a, b, c)| {
+            (format!("{a:.4}"), format!("{b:.4}"), format!("{c:.3}"))
+        });
+        let (followed, chance, trials) = r.branches;
+        let _ = writeln!(
+            out,
+            "{},{},{model},{},{iou},{cover},{dyaw},{followed:.4},{chance:.4},{trials}",
+            r.world, r.held_out, r.dropout
+        );
+    }
+    out
+}
+
+/// The rows as a Markdown table: per world, trained on or held out, each model's IoU, cover,
+/// Δyaw and branch-following, the demonstration's ceiling first.
+pub fn markdown_table(rows: &[WorldRow]) -> String {
+    let mut out = String::from(
+        "| world | | model | dropout | IoU | cover | Δyaw | branch-following (chance, trials) |\n|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let role = if r.held_out { "held out" } else { "trained on" };
+        let model = r.model.map_or("demonstration (ceiling)", |m| super::paper_name(m));
+        let dropout = match r.model {
+            None => "",
+            Some(_) if r.dropout => "on",
+            Some(_) => "off",
+        };
+        let intention = match r.intention {
+            Some((iou, cover, dyaw)) => format!("{:.1} % | {:.1} % | {dyaw:.1}° |", iou * 100.0, cover * 100.0),
+            None => "– | – | – |".to_owned(),
+        };
+        let (followed, chance, trials) = r.branches;
+        let _ = writeln!(
+            out,
+            "| {} | {role} | {model} | {dropout} | {intention} {:.1} % ({:.1} %, {trials}) |",
+            r.world,
+            followed * 100.0,
+            chance * 100.0
+        );
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(model: Option<ModelKind>, dropout: bool) -> WorldRow {
+        WorldRow {
+            world: "procedural:1001".into(),
+            held_out: true,
+            model,
+            dropout,
+            intention: model.map(|_| (0.8, 0.95, 3.5)),
+            branches: (0.9, 0.5, 40),
+        }
+    }
+
+    #[test]
+    fn the_table_names_each_world_role_and_model_with_its_figures() {
+        let rows = [row(None, false), row(Some(ModelKind::Lstm), false), row(Some(ModelKind::Lstm), true)];
+        let md = markdown_table(&rows);
+        assert_eq!(md.lines().count(), 2 + 3);
+        assert!(
+            md.contains(
+                "| procedural:1001 | held out | demonstration (ceiling) |  | – | – | – | 90.0 % (50.0 %, 40) |"
+            ),
+            "{md}"
+        );
+        assert!(md.contains("| off | 80.0 % | 95.0 % | 3.5° | 90.0 %"), "{md}");
+        assert!(md.contains("| on | 80.0 %"), "{md}");
+        let csv = csv_rows(&rows);
+        assert_eq!(csv.lines().count(), 3);
+        assert_eq!(csv.lines().next(), Some("procedural:1001,true,demonstration,false,,,,0.9000,0.5000,40"));
+        assert_eq!(CSV_HEADER.split(',').count(), csv.lines().nth(1).map_or(0, |l| l.split(',').count()));
+    }
+}
