@@ -44,12 +44,18 @@ pub struct EvalArgs {
 /// The weight files to evaluate: the shipped ones named by `--models`, each replaced by a
 /// `--weights` file of its kind; each with where it came from.
 fn models(args: &EvalArgs) -> anyhow::Result<ReportModels> {
+    load_models(&args.models, &args.weights)
+}
+
+/// The shipped weights named in `names`, each replaced by a file of `files` of its kind; each
+/// with where it came from.
+pub(crate) fn load_models(names: &[String], files: &[PathBuf]) -> anyhow::Result<ReportModels> {
     let mut weights: Vec<(String, Weights)> = Vec::new();
-    for name in &args.models {
+    for name in names {
         let w = crate::demo::shipped_weights(name).with_context(|| format!("no shipped weights named {name}"))??;
         weights.push((format!("assets/weights/{name}.safetensors"), w));
     }
-    for path in &args.weights {
+    for path in files {
         let w = Weights::read(path)?;
         weights.retain(|(_, v)| v.kind != w.kind);
         weights.push((path.display().to_string(), w));

@@ -5,6 +5,7 @@ mod contact_sheet;
 mod eval;
 mod eval_branches;
 mod eval_intention;
+mod eval_worlds;
 mod map;
 mod pack;
 mod predict;
@@ -93,6 +94,8 @@ pub enum Subcommand {
     EvalIntention(eval_intention::EvalIntentionArgs),
     /// The paper's experiments in one report: tables, figures and sample panels.
     Eval(eval::EvalArgs),
+    /// Generalization: each world of a split (trained on or held out) with every generator.
+    EvalWorlds(eval_worlds::EvalWorldsArgs),
     /// Write a drive (or a clip of its frames) as a zip: what the web app opens.
     ZipDrive(pack::ZipDriveArgs),
     /// Rewrite a weight file in another precision (f16 for the web demo's download).
@@ -172,6 +175,7 @@ pub fn run(command: Subcommand) -> anyhow::Result<()> {
         Subcommand::EvalBranches(args) => eval_branches::run(&args),
         Subcommand::EvalIntention(args) => eval_intention::run(&args),
         Subcommand::Eval(args) => eval::run(&args),
+        Subcommand::EvalWorlds(args) => eval_worlds::run(&args),
         Subcommand::ZipDrive(args) => pack::zip_drive(&args),
         Subcommand::ConvertWeights(args) => pack::convert_weights(&args),
         Subcommand::Keys => {

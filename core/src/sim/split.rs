@@ -1,0 +1,241 @@
+//! The benchmark split of worlds (`recipes/worlds.toml`): which worlds (a map, or the part of
+//! one inside or outside a region) the models train on and which are held out to measure
+//! generalization, and the drives every world is evaluated on.
+//!
+//! ```toml
+//! [eval]                       # the evaluation drives of every world
+//! scenario = "random"
+//! drives = 3
+//! frames = 200
+//! seed = 5
+//!
+//! [[world]]
+//! name = "helsinki-rest"
+//! map = "../assets/maps/helsinki.osm.pbf"   # relative to this file; or procedural:SEED,…
+//! exclude_region = "bbox:24.93,60.16,24.94,60.17"
+//! role = "train"                           # or "held-out"
+//! ```
+
+use std::collections::HashSet;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use thiserror::Error;
+
+use super::Scenario;
+use crate::map::{Keep, MapSpec, Region, RoadMap};
+
+/// Why a split file was refused.
+#[derive(Debug, Error)]
+#[error("{}: {message}", path.display())]
+pub struct SplitError {
+    /// The split file.
+    pub path: PathBuf,
+    /// What is wrong.
+    pub message: String,
+}
+
+/// Whether the models train on a world or it is held out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Role {
+    /// Training drives come from it.
+    Train,
+    /// Never trained on: a test of generalization.
+    HeldOut,
+}
+
+/// The drives every world is evaluated on.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct EvalDrives {
+    /// The scenario (`random`, `balanced`, …).
+    pub scenario: String,
+    /// Drives per world.
+    pub drives: usize,
+    /// Frames per drive.
+    pub frames: usize,
+    /// Seed of the drives (the world's own seed comes from its map).
+    pub seed: u64,
+}
+
+/// One world of the split.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldEntry {
+    /// A name of its own (a folder name: letters, digits, `-`, `_`).
+    pub name: String,
+    /// The map: a file relative to the split file, or `procedural:…` / `builtin:grid`.
+    pub map: String,
+    /// Routes only inside this region (see [`Region`]).
+    #[serde(default)]
+    pub region: Option<String>,
+    /// Routes only outside this region.
+    #[serde(default)]
+    pub exclude_region: Option<String>,
+    /// Trained on or held out.
+    pub role: Role,
+}
+
+/// A world's maps: the whole map (what the camera sees) and the part routes are planned on.
+pub struct WorldMaps {
+    /// The whole map.
+    pub full: RoadMap,
+    /// The roads routes may use (the whole map when the world has no region).
+    pub routes: RoadMap,
+}
+
+/// The split file's contents.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct WorldSplit {
+    /// The evaluation drives.
+    pub eval: EvalDrives,
+    /// The worlds.
+    #[serde(rename = "world")]
+    pub worlds: Vec<WorldEntry>,
+    /// The folder the split file is in (map and polygon paths are relative to it).
+    #[serde(skip)]
+    pub base: PathBuf,
+}
+
+impl WorldSplit {
+    /// Reads and checks a split file.
+    pub fn read(path: &Path) -> Result<WorldSplit, SplitError> {
+        let error = |message: String| SplitError { path: path.to_path_buf(), message };
+        let text = std::fs::read_to_string(path).map_err(|e| error(e.to_string()))?;
+        let mut split: WorldSplit = toml::from_str(&text).map_err(|e| error(e.message().trim_end().to_owned()))?;
+        split.base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        split.check().map_err(error)?;
+        Ok(split)
+    }
+
+    fn check(&self) -> Result<(), String> {
+        self.eval.scenario.parse::<Scenario>().map_err(|e| format!("eval.scenario: {e}"))?;
+        if self.eval.drives == 0 || self.eval.frames == 0 {
+            return Err("eval: drives and frames must be at least 1".into());
+        }
+        if self.worlds.is_empty() {
+            return Err("no [[world]]".into());
+        }
+        let mut names = HashSet::new();
+        for w in &self.worlds {
+            let valid = !w.name.is_empty() && w.name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+            if !valid {
+                return Err(format!("world name {:?}: use letters, digits, - and _", w.name));
+            }
+            if !names.insert(w.name.as_str()) {
+                return Err(format!("world {:?} is named twice", w.name));
+            }
+            self.map_spec(w).map_err(|e| format!("world {}: {e}", w.name))?;
+            self.regions(w).map_err(|e| format!("world {}: {e}", w.name))?;
+        }
+        // A district held out of a map that is also trained on must be cut out of every
+        // training world of that map.
+        for held in self.worlds.iter().filter(|w| w.role == Role::HeldOut) {
+            for train in self.worlds.iter().filter(|w| w.role == Role::Train && w.map == held.map) {
+                let Some(region) = &held.region else {
+                    return Err(format!(
+                        "world {} is held out but its map is trained on in world {}: hold out a region of it",
+                        held.name, train.name
+                    ));
+                };
+                if train.exclude_region.as_ref() != Some(region) {
+                    return Err(format!(
+                        "world {} trains on {} without exclude_region = {region:?}, the district world {} holds out",
+                        train.name, train.map, held.name
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The worlds of a role.
+    pub fn of_role(&self, role: Role) -> impl Iterator<Item = &WorldEntry> {
+        self.worlds.iter().filter(move |w| w.role == role)
+    }
+
+    /// The map a world names, file paths taken relative to the split file.
+    pub fn map_spec(&self, world: &WorldEntry) -> Result<MapSpec, crate::map::MapError> {
+        Ok(match world.map.parse::<MapSpec>()? {
+            MapSpec::File(path) if path.is_relative() => MapSpec::File(self.base.join(path)),
+            other => other,
+        })
+    }
+
+    fn region(&self, spec: &str) -> Result<Region, crate::map::RegionError> {
+        let is_file = !spec.starts_with("bbox:") && !spec.starts_with("bbox-m:");
+        if is_file && Path::new(spec).is_relative() {
+            return self.base.join(spec).to_string_lossy().parse();
+        }
+        spec.parse()
+    }
+
+    /// A world's regions with the side of each that its routes keep.
+    pub fn regions(&self, world: &WorldEntry) -> Result<Vec<(Region, Keep)>, crate::map::RegionError> {
+        let inside = world.region.iter().map(|r| Ok((self.region(r)?, Keep::Inside)));
+        let outside = world.exclude_region.iter().map(|r| Ok((self.region(r)?, Keep::Outside)));
+        inside.chain(outside).collect()
+    }
+
+    /// Loads a world's maps.
+    pub fn load(&self, world: &WorldEntry) -> Result<WorldMaps, String> {
+        let full = self.map_spec(world).and_then(|m| m.load()).map_err(|e| format!("world {}: {e}", world.name))?;
+        let regions = self.regions(world).map_err(|e| format!("world {}: {e}", world.name))?;
+        let routes = if regions.is_empty() {
+            full.clone()
+        } else {
+            full.restricted(&regions).map_err(|e| format!("world {}: {e}", world.name))?
+        };
+        Ok(WorldMaps { full, routes })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn write(dir: &Path, text: &str) -> PathBuf {
+        let path = dir.join("worlds.toml");
+        std::fs::write(&path, text).unwrap();
+        path
+    }
+
+    const EVAL: &str = "[eval]\nscenario = \"random\"\ndrives = 2\nframes = 50\nseed = 5\n";
+
+    #[test]
+    fn the_repository_split_reads_and_holds_worlds_of_both_roles() {
+        let split = WorldSplit::read(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../recipes/worlds.toml"))).unwrap();
+        assert!(split.of_role(Role::Train).count() >= 4);
+        assert!(split.of_role(Role::HeldOut).count() >= 3);
+        let maps = split.load(&split.worlds[0]).unwrap();
+        assert!(maps.routes.total_road_length_m() <= maps.full.total_road_length_m());
+    }
+
+    #[test]
+    fn a_split_with_a_bad_field_or_world_is_refused_saying_which() {
+        let dir = tempfile::tempdir().unwrap();
+        for (worlds, expected) in [
+            ("[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\ncolour = 3\n", "colour"),
+            ("[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"test\"\n", "test"),
+            ("[[world]]\nname = \"a b\"\nmap = \"procedural:1\"\nrole = \"train\"\n", "a b"),
+            ("[[world]]\nname = \"a\"\nmap = \"procedural:1,block_m=-2\"\nrole = \"train\"\n", "block_m"),
+            ("[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nregion = \"bbox:1,2\"\nrole = \"train\"\n", "bbox:1,2"),
+            (
+                "[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\n[[world]]\nname = \"a\"\nmap = \"procedural:2\"\nrole = \"held-out\"\n",
+                "named twice",
+            ),
+            (
+                "[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\n[[world]]\nname = \"b\"\nmap = \"procedural:1\"\nregion = \"bbox-m:0,0,100,100\"\nrole = \"held-out\"\n",
+                "without exclude_region",
+            ),
+        ] {
+            let path = write(dir.path(), &format!("{EVAL}{worlds}"));
+            let err = WorldSplit::read(&path).unwrap_err().to_string();
+            assert!(err.contains("worlds.toml") && err.contains(expected), "{err}");
+        }
+        let path = write(dir.path(), "[eval]\nscenario = \"random\"\ndrives = 0\nframes = 5\nseed = 1\n[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\n");
+        assert!(WorldSplit::read(&path).unwrap_err().to_string().contains("at least 1"));
+    }
+}
