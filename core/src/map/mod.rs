@@ -2,11 +2,12 @@
 //!
 //! Sources: a real OpenStreetMap extract (`osm`, .osm XML or .osm.pbf) or a generated layout
 //! (`layout`), named on the command line by a [`MapSpec`] (`spec`). Routing and route
-//! discretization live in `routing`.
+//! discretization live in `routing`; `region` cuts a map down to a district or its complement.
 
 pub mod enu;
 pub mod layout;
 pub mod osm;
+pub mod region;
 pub mod routing;
 pub mod spec;
 
@@ -18,6 +19,7 @@ use thiserror::Error;
 pub use enu::GeoOrigin;
 pub use layout::{GridSpec, grid_layout};
 pub use osm::{MapOptions, read_osm, read_osm_pbf, read_osm_xml};
+pub use region::{Keep, Region, RegionError};
 pub use routing::{Route, discretize};
 pub use spec::{MapSpec, load_map};
 
@@ -332,10 +334,17 @@ impl RoadMap {
         let Some(largest) = (0..count).max_by_key(|&c| (sizes[c], std::cmp::Reverse(c))) else {
             return self;
         };
+        let keep: Vec<bool> = component.iter().map(|&c| c == largest).collect();
+        self.retaining_nodes(&keep)
+    }
+
+    /// The map with only the nodes whose `keep` is true: ways are split where they leave them,
+    /// everything is re-indexed; buildings are kept.
+    fn retaining_nodes(self, keep: &[bool]) -> RoadMap {
         let mut new_index = vec![usize::MAX; self.nodes.len()];
-        let mut nodes = Vec::with_capacity(sizes[largest]);
+        let mut nodes = Vec::new();
         for (old, p) in self.nodes.iter().enumerate() {
-            if component[old] == largest {
+            if keep.get(old).copied().unwrap_or(false) {
                 new_index[old] = nodes.len();
                 nodes.push(*p);
             }
