@@ -538,4 +538,25 @@ mod tests {
             "{err}"
         );
     }
+
+    #[test]
+    fn helsinkis_held_out_south_west_district_has_a_quarter_of_the_road_and_leaves_the_rest_connected() {
+        // The district docs/cli.md proposes for the shipped extract, measured: 27.90 km of road
+        // and 238 junctions in all.
+        let path = concat!(env!("CARGO_MANIFEST_DIR"), "/../assets/maps/helsinki.osm.pbf");
+        let map = crate::map::read_osm(Path::new(path), &crate::map::MapOptions::default()).unwrap();
+        let district = region("bbox:24.9350,60.16400,24.9480,60.16850");
+        let inside = map.restricted(&[(district.clone(), Keep::Inside)]).unwrap();
+        let rest = map.restricted(&[(district.clone(), Keep::Outside)]).unwrap();
+        for (what, part, km, junctions) in [("district", &inside, 6.72, 43), ("rest", &rest, 20.19, 187)] {
+            part.validate().unwrap();
+            assert_eq!(part.strongly_connected_components().1, 1, "{what}");
+            let measured_km = part.total_road_length_m() / 1000.0;
+            assert!((measured_km - km).abs() < 0.2, "{what}: {measured_km} km, expected {km}");
+            assert!(part.junctions().len().abs_diff(junctions) <= 5, "{what}: {} junctions", part.junctions().len());
+        }
+        assert!(inside.nodes.iter().all(|&p| district.contains(&map.origin, p)));
+        assert!(!rest.nodes.iter().any(|&p| district.contains(&map.origin, p)));
+        assert_eq!(rest.buildings.len(), map.buildings.len());
+    }
 }
