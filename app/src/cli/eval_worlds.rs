@@ -105,7 +105,9 @@ pub fn run(args: &EvalWorldsArgs) -> anyhow::Result<()> {
         let folders = world_drives(&split, entry, &args.out.join("drives").join(&entry.name))?;
         let drives = folders
             .iter()
-            .map(|p| Ok((format!("{}/{}", entry.name, p.file_name().unwrap_or_default().to_string_lossy()), Drive::open(p)?)))
+            .map(|p| {
+                Ok((format!("{}/{}", entry.name, p.file_name().unwrap_or_default().to_string_lossy()), Drive::open(p)?))
+            })
             .collect::<anyhow::Result<Vec<_>>>()?;
         let tests = load_drives(drives, args.every, &config, &bars)?;
         let maps = split.load(entry).map_err(anyhow::Error::msg)?;
@@ -118,11 +120,8 @@ pub fn run(args: &EvalWorldsArgs) -> anyhow::Result<()> {
     }
     let command: String = std::env::args().skip(1).map(|a| format!(" {a}")).collect();
     let sources: Vec<String> = models.generators.iter().map(|(g, s)| format!("{}: {s}", g.kind())).collect();
-    let md = format!(
-        "# Worlds\n\n`deepgoal{command}`\n\nWeights: {}.\n\n{}",
-        sources.join(", "),
-        markdown_table(&rows)
-    );
+    let md =
+        format!("# Worlds\n\n`deepgoal{command}`\n\nWeights: {}.\n\n{}", sources.join(", "), markdown_table(&rows));
     let path = args.out.join("worlds.md");
     write_atomic(&path, md.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     let csv = format!("{CSV_HEADER}\n{}", csv_rows(&rows));

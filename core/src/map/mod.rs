@@ -1,14 +1,16 @@
 //! The road map: drivable ways, buildings and a routable road graph in a local metric frame.
 //!
-//! Sources: a real OpenStreetMap extract (`osm`, .osm XML or .osm.pbf) or a generated layout
-//! (`layout`), named on the command line by a [`MapSpec`] (`spec`). Routing and route
-//! discretization live in `routing`.
+//! Sources: a real OpenStreetMap extract (`osm`, .osm XML or .osm.pbf), a procedural city
+//! (`procedural`) or a generated grid (`layout`), named on the command line by a [`MapSpec`]
+//! (`spec`); `export` writes any of them as OSM XML and `stats` reads off what a map holds. Routing and route
+//! discretization live in `routing`; `region` cuts a map down to a district or its complement.
 
 pub mod enu;
 pub mod export;
 pub mod layout;
 pub mod osm;
 pub mod procedural;
+pub mod region;
 pub mod routing;
 pub mod spec;
 pub mod stats;
@@ -23,6 +25,7 @@ pub use export::write_osm_xml;
 pub use layout::{GridSpec, grid_layout};
 pub use osm::{MapOptions, read_osm, read_osm_pbf, read_osm_xml};
 pub use procedural::{CitySpec, city};
+pub use region::{Keep, Region, RegionError};
 pub use routing::{Route, discretize};
 pub use spec::{MapSpec, load_map};
 pub use stats::{MapStats, map_stats};
@@ -342,10 +345,17 @@ impl RoadMap {
         let Some(largest) = (0..count).max_by_key(|&c| (sizes[c], std::cmp::Reverse(c))) else {
             return self;
         };
+        let keep: Vec<bool> = component.iter().map(|&c| c == largest).collect();
+        self.retaining_nodes(&keep)
+    }
+
+    /// The map with only the nodes whose `keep` is true: ways are split where they leave them,
+    /// everything is re-indexed; buildings are kept.
+    fn retaining_nodes(self, keep: &[bool]) -> RoadMap {
         let mut new_index = vec![usize::MAX; self.nodes.len()];
-        let mut nodes = Vec::with_capacity(sizes[largest]);
+        let mut nodes = Vec::new();
         for (old, p) in self.nodes.iter().enumerate() {
-            if component[old] == largest {
+            if keep.get(old).copied().unwrap_or(false) {
                 new_index[old] = nodes.len();
                 nodes.push(*p);
             }

@@ -8,6 +8,7 @@ pub mod laser;
 pub mod noise;
 pub mod render;
 pub mod scenario;
+pub mod split;
 pub mod world;
 
 use crate::drive::{

@@ -206,7 +206,8 @@ mod tests {
 
     #[test]
     fn the_repository_split_reads_and_holds_worlds_of_both_roles() {
-        let split = WorldSplit::read(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../recipes/worlds.toml"))).unwrap();
+        let split =
+            WorldSplit::read(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../recipes/worlds.toml"))).unwrap();
         assert!(split.of_role(Role::Train).count() >= 4);
         assert!(split.of_role(Role::HeldOut).count() >= 3);
         let maps = split.load(&split.worlds[0]).unwrap();
@@ -235,7 +236,10 @@ mod tests {
             let err = WorldSplit::read(&path).unwrap_err().to_string();
             assert!(err.contains("worlds.toml") && err.contains(expected), "{err}");
         }
-        let path = write(dir.path(), "[eval]\nscenario = \"random\"\ndrives = 0\nframes = 5\nseed = 1\n[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\n");
+        let path = write(
+            dir.path(),
+            "[eval]\nscenario = \"random\"\ndrives = 0\nframes = 5\nseed = 1\n[[world]]\nname = \"a\"\nmap = \"procedural:1\"\nrole = \"train\"\n",
+        );
         assert!(WorldSplit::read(&path).unwrap_err().to_string().contains("at least 1"));
     }
 }
