@@ -2,6 +2,7 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
+use deepgoal_core::map::{Keep, Region};
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::World;
 use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive};
@@ -14,6 +15,15 @@ pub struct SimulateArgs {
     /// Road map: an OSM extract (.osm, .osm.pbf) or `builtin:grid`.
     #[arg(long, default_value = "builtin:grid")]
     pub map: String,
+    /// Plan routes only on the roads inside this region: `bbox:MINLON,MINLAT,MAXLON,MAXLAT`
+    /// (degrees), `bbox-m:MINX,MINY,MAXX,MAXY` (metres, the map's frame) or a .geojson polygon
+    /// file. The world the camera sees is still the whole map.
+    #[arg(long, value_name = "SPEC")]
+    pub region: Option<Region>,
+    /// Plan routes only on the roads outside this region (forms as for --region): a district
+    /// held out of training.
+    #[arg(long, value_name = "SPEC")]
+    pub exclude_region: Option<Region>,
     /// Number of drives: scenario `random` (1 when 0) and the training drives of `balanced`
     /// (21 when 0); the other scenarios have fixed drives.
     #[arg(long, default_value_t = 0)]
@@ -56,7 +66,24 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
     config.sensors().context("simulator configuration")?;
     let map = deepgoal_core::map::load_map(&args.map)?;
-    let mut drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
+    let regions: Vec<(Region, Keep)> = (args.region.iter().map(|r| (r.clone(), Keep::Inside)))
+        .chain(args.exclude_region.iter().map(|r| (r.clone(), Keep::Outside)))
+        .collect();
+    // Routes are planned and driven on the restricted map (a route's nodes index the map it was
+    // planned on, and the restricted map keeps the whole map's positions and ways, so the lane
+    // path is the same); the world is built from the whole map, so the surroundings are there.
+    let restricted = if regions.is_empty() { None } else { Some(map.restricted(&regions)?) };
+    let route_map = restricted.as_ref().unwrap_or(&map);
+    if let Some(cut) = &restricted {
+        eprintln!(
+            "routes on {:.1} of {:.1} km of road, {} of {} junctions",
+            cut.total_road_length_m() / 1000.0,
+            map.total_road_length_m() / 1000.0,
+            cut.junctions().len(),
+            map.junctions().len()
+        );
+    }
+    let mut drives = plan_drives(route_map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
     if !args.only.is_empty() {
         if let Some(missing) = args.only.iter().find(|name| !drives.iter().any(|d| &d.name == *name)) {
             let names: Vec<&str> = drives.iter().map(|d| d.name.as_str()).collect();
@@ -88,7 +115,7 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         );
         bar.set_message(spec.name.clone());
         let dir = args.out.join(&spec.name);
-        let written = simulate_drive(&world, &map, &config, spec, &dir, &mut |done, total| {
+        let written = simulate_drive(&world, route_map, &config, spec, &dir, &mut |done, total| {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         })?;
