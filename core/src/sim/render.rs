@@ -32,6 +32,69 @@ const NEAR_M: f64 = 0.05;
 
 type TileKey = (i32, i32, u8);
 
+/// The ground's colours (linear RGB) and texture scales.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GroundPalette {
+    /// Mean asphalt albedo, before patches and grain.
+    pub asphalt_tone: f32,
+    /// Amplitude of the asphalt's fine grain.
+    pub asphalt_grain: f32,
+    /// Asphalt grain cells per metre.
+    pub grain_per_m: f32,
+    /// Patches (asphalt repairs, grass tufts) per metre.
+    pub patch_per_m: f32,
+    /// Paving slabs, before their joints.
+    pub pavement_rgb: [f32; 3],
+    /// Kerb stone.
+    pub kerb_rgb: [f32; 3],
+    /// Grass, before its noise.
+    pub grass_rgb: [f32; 3],
+    /// Lane marking paint, before its wear.
+    pub marking_rgb: [f32; 3],
+}
+
+impl Default for GroundPalette {
+    fn default() -> Self {
+        Self {
+            asphalt_tone: 0.17,
+            asphalt_grain: 0.125,
+            grain_per_m: 25.0,
+            patch_per_m: 0.08,
+            pavement_rgb: [0.42, 0.41, 0.39],
+            kerb_rgb: [0.55, 0.55, 0.53],
+            grass_rgb: [0.16, 0.27, 0.09],
+            marking_rgb: [0.78, 0.78, 0.74],
+        }
+    }
+}
+
+/// How the camera turns light into pixel values, after the illumination's own exposure.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ImageResponse {
+    /// Gain on the illumination's exposure.
+    pub exposure_gain: f32,
+    /// Per-channel gain (white balance).
+    pub white_balance_rgb: [f32; 3],
+    /// Half-width of the uniform per-pixel sensor noise, linear intensity.
+    pub noise_amplitude: f32,
+}
+
+impl Default for ImageResponse {
+    fn default() -> Self {
+        Self { exposure_gain: 1.0, white_balance_rgb: [1.0; 3], noise_amplitude: 0.006 }
+    }
+}
+
+/// What a renderer paints beyond the world's geometry and the light: the ground's palette and
+/// the camera's response.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Look {
+    /// Ground colours and texture.
+    pub ground: GroundPalette,
+    /// Exposure, white balance and sensor noise.
+    pub image: ImageResponse,
+}
+
 /// One ground tile: albedo RGB and a wettability channel (asphalt/paving), all 0…255.
 struct Tile {
     texels: Vec<[u8; 4]>,
@@ -75,6 +138,7 @@ impl From<Arc<World>> for WorldRef<'_> {
 pub struct Renderer<'w> {
     world: WorldRef<'w>,
     camera: Camera,
+    look: Look,
     tiles: RefCell<HashMap<TileKey, (Arc<Tile>, u64)>>,
     frame_counter: u64,
     vignette: Vec<f32>,
@@ -106,6 +170,7 @@ impl<'w> Renderer<'w> {
         Self {
             world,
             camera,
+            look: Look::default(),
             tiles: RefCell::new(HashMap::new()),
             frame_counter: 0,
             vignette,
@@ -113,6 +178,13 @@ impl<'w> Renderer<'w> {
             colour: vec![[0.0; 3]; w * h],
             depth: vec![f32::INFINITY; w * h],
         }
+    }
+
+    /// Paints with `look` instead of the default one.
+    pub fn with_look(mut self, look: Look) -> Self {
+        self.look = look;
+        self.tiles.get_mut().clear();
+        self
     }
 
     /// The camera this renderer draws for.
@@ -515,7 +587,7 @@ impl<'w> Renderer<'w> {
             *stamp = self.frame_counter;
             return tile.clone();
         }
-        let tile = Arc::new(rasterise_tile(&self.world, key, tile_m, texel_m));
+        let tile = Arc::new(rasterise_tile(&self.world, &self.look.ground, key, tile_m, texel_m));
         tiles.insert(key, (tile.clone(), self.frame_counter));
         tile
     }
@@ -538,17 +610,21 @@ impl<'w> Renderer<'w> {
         let seed = hash32(frame_seed.wrapping_add(0x51ed));
         let lut: &[u8; 4096] = self.srgb_lut.as_slice().try_into().expect("the sRGB table has 4096 entries");
         let mut state = seed | 1;
+        let response = &self.look.image;
+        let exposure = ill.exposure * response.exposure_gain;
+        let balance = response.white_balance_rgb;
+        let noise_step = 2.0 * response.noise_amplitude / 255.0;
         for ((px, c), vignette) in bytes.chunks_exact_mut(3).zip(&self.colour).zip(&self.vignette) {
-            let g = ill.exposure * vignette;
+            let g = exposure * vignette;
             // Sensor noise: a xorshift stream seeded per frame (a pure function of the seed).
             state ^= state << 13;
             state ^= state >> 17;
             state ^= state << 5;
-            let noise = (state >> 24) as f32 * (0.012 / 255.0) - 0.006;
-            let encode = |v: f32| lut[((v * g + noise).clamp(0.0, 1.0) * 4095.0) as usize & 4095];
-            px[0] = encode(c[0]);
-            px[1] = encode(c[1]);
-            px[2] = encode(c[2]);
+            let noise = (state >> 24) as f32 * noise_step - response.noise_amplitude;
+            let encode = |k: usize| lut[((c[k] * balance[k] * g + noise).clamp(0.0, 1.0) * 4095.0) as usize & 4095];
+            px[0] = encode(0);
+            px[1] = encode(1);
+            px[2] = encode(2);
         }
         RgbImage::from_raw(w, h, bytes).expect("the buffer has the image's size")
     }
@@ -646,9 +722,10 @@ fn sky_colour(ill: &Illumination, sun: [f32; 3], dx: f32, dy: f32, dz: f32) -> [
     c
 }
 
-/// Rasterises one ground tile: grass, sidewalk, kerb, asphalt and markings with analytic
-/// coverage over the texel, plus material grain. Layers a texel does not show are skipped.
-fn rasterise_tile(world: &World, key: TileKey, tile_m: f64, texel_m: f64) -> Tile {
+/// Rasterises one ground tile: grass, sidewalk, kerb, asphalt and markings in the colours of
+/// `palette` with analytic coverage over the texel, plus material grain. Layers a texel does
+/// not show are skipped.
+fn rasterise_tile(world: &World, palette: &GroundPalette, key: TileKey, tile_m: f64, texel_m: f64) -> Tile {
     let (kx, ky, _) = key;
     let x0 = f64::from(kx) * tile_m;
     let y0 = f64::from(ky) * tile_m;
@@ -666,10 +743,11 @@ fn rasterise_tile(world: &World, key: TileKey, tile_m: f64, texel_m: f64) -> Til
             let p = Point2::new(x0 + (i as f64 + 0.5) * texel_m, y0 + (j as f64 + 0.5) * texel_m);
             let s = world.ground_sample(p, texel_m);
             let (px, py) = (p.x as f32, p.y as f32);
-            let patches = fractal_noise(px * 0.08, py * 0.08, 2);
+            let patches = fractal_noise(px * palette.patch_per_m, py * palette.patch_per_m, 2);
             let mut c = if s.sidewalk < 1.0 {
                 let grass_n = fractal_noise(px * 0.5, py * 0.5, 3);
-                [0.16 + 0.1 * grass_n, 0.27 + 0.12 * grass_n + 0.1 * patches, 0.09 + 0.04 * grass_n]
+                let g = palette.grass_rgb;
+                [g[0] + 0.1 * grass_n, g[1] + 0.12 * grass_n + 0.1 * patches, g[2] + 0.04 * grass_n]
             } else {
                 [0.0; 3]
             };
@@ -679,17 +757,18 @@ fn rasterise_tile(world: &World, key: TileKey, tile_m: f64, texel_m: f64) -> Til
                 let (u, v) = ((u - u as i32 as f32).abs(), (v - v as i32 as f32).abs());
                 let joint =
                     if (u < 0.05 || v < 0.05) && joint_edge > 0.3 { 0.8 } else { 1.0 - 0.02 * (1.0 - joint_edge) };
-                c = mix(c, [0.42 * joint, 0.41 * joint, 0.39 * joint], s.sidewalk);
+                c = mix(c, palette.pavement_rgb.map(|k| k * joint), s.sidewalk);
             }
-            c = mix(c, [0.55, 0.55, 0.53], s.kerb - s.asphalt.min(s.kerb));
+            c = mix(c, palette.kerb_rgb, s.kerb - s.asphalt.min(s.kerb));
             if s.asphalt > 0.0 {
-                let grain = fine * (lattice((px * 25.0) as i32, (py * 25.0) as i32, 1) - 0.5);
-                let tar = 0.17 + 0.05 * patches + 0.125 * grain;
+                let cell = |v: f32| (v * palette.grain_per_m) as i32;
+                let grain = fine * (lattice(cell(px), cell(py), 1) - 0.5);
+                let tar = palette.asphalt_tone + 0.05 * patches + palette.asphalt_grain * grain;
                 c = mix(c, [tar, tar, tar * 1.04], s.asphalt);
             }
             if s.marking > 0.0 {
                 let wear = 0.8 + 0.2 * value_noise(px * 1.5, py * 1.5, 4);
-                c = mix(c, [0.78 * wear, 0.78 * wear, 0.74 * wear], s.marking);
+                c = mix(c, palette.marking_rgb.map(|k| k * wear), s.marking);
             }
             let wet = (s.asphalt + 0.5 * (s.sidewalk - s.asphalt).max(0.0)).min(1.0);
             texels.push([q(c[0]), q(c[1]), q(c[2]), q(wet)]);
@@ -732,5 +811,28 @@ mod tests {
         let bottom = a.get_pixel(324, 310).0;
         assert!(top[2] > top[0], "sky is bluish: {top:?}");
         assert_ne!(top, bottom);
+    }
+
+    #[test]
+    fn the_look_paints_the_ground_and_sets_the_images_response() {
+        let map = grid_layout(&GridSpec::default());
+        let world = World::build(&map, &WorldConfig::bare(), 5);
+        let seg = &world.segments[0];
+        let heading = (seg.b - seg.a).y.atan2((seg.b - seg.a).x);
+        let pose = Pose3::planar(crate::geometry::Pose2::new(seg.a.x, seg.a.y, heading));
+        let ill = super::super::illumination::Preset::Overcast.illumination();
+        let render =
+            |look: Look| Renderer::new(&world, Camera::default_front()).with_look(look).render(&pose, 0.0, &ill, 1);
+        let plain = render(Look::default());
+        assert_eq!(plain, Renderer::new(&world, Camera::default_front()).render(&pose, 0.0, &ill, 1));
+        let dark_road =
+            Look { ground: GroundPalette { asphalt_tone: 0.1, ..GroundPalette::default() }, ..Look::default() };
+        let (dark, before) = (render(dark_road).get_pixel(324, 300).0, plain.get_pixel(324, 300).0);
+        assert!(dark[1] + 10 < before[1], "darker asphalt: {dark:?} against {before:?}");
+        let warm =
+            ImageResponse { white_balance_rgb: [1.2, 1.0, 0.8], noise_amplitude: 0.0, ..ImageResponse::default() };
+        let [r, g, b] = render(Look { image: warm, ..Look::default() }).get_pixel(324, 5).0.map(i32::from);
+        let [r0, g0, b0] = plain.get_pixel(324, 5).0.map(i32::from);
+        assert!(r > r0 && b < b0 && (g - g0).abs() <= 2, "warmer sky: {:?} against {:?}", (r, g, b), (r0, g0, b0));
     }
 }
