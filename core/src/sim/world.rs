@@ -46,6 +46,10 @@ pub struct WorldConfig {
     pub cyclists_per_km: f64,
     /// Place procedural buildings along roads when the map has no footprints.
     pub procedural_buildings: bool,
+    /// Gain on each channel of the facade palette.
+    pub facade_tint_rgb: [f32; 3],
+    /// Factor on building heights (map footprints' and procedural ones').
+    pub building_height_scale: f64,
 }
 
 impl WorldConfig {
@@ -80,6 +84,8 @@ impl Default for WorldConfig {
             pedestrians_per_km: 12.0,
             cyclists_per_km: 2.0,
             procedural_buildings: true,
+            facade_tint_rgb: [1.0; 3],
+            building_height_scale: 1.0,
         }
     }
 }
@@ -429,14 +435,15 @@ impl World {
         };
         for b in &map.buildings {
             if b.footprint_m.len() >= 3 {
-                let rgb = facade_colour(&mut rng);
+                let rgb = facade_colour(&mut rng, config.facade_tint_rgb);
                 // A drivable way through a footprint is a passage or a courtyard gate the
                 // flat-ground world cannot arch over; leave the gap instead of a wall.
                 if world.road_crosses(&b.footprint_m) {
                     world.passage_buildings += 1;
                     continue;
                 }
-                world.prisms.push(Prism::new(b.footprint_m.clone(), 0.0, b.height_m, rgb, ObjectKind::Building));
+                let height_m = b.height_m * config.building_height_scale;
+                world.prisms.push(Prism::new(b.footprint_m.clone(), 0.0, height_m, rgb, ObjectKind::Building));
             }
         }
         world.map_buildings = world.prisms.len();
@@ -658,8 +665,8 @@ impl World {
                         frontage,
                         depth,
                         0.0,
-                        rng.random_range(6.0..24.0),
-                        facade_colour(rng),
+                        rng.random_range(6.0..24.0) * self.config.building_height_scale,
+                        facade_colour(rng, self.config.facade_tint_rgb),
                         ObjectKind::Building,
                     );
                     let clear_of_roads = candidate
@@ -996,7 +1003,8 @@ fn circle(c: Point2<f64>, r: f64, n: usize) -> Vec<Point2<f64>> {
         .collect()
 }
 
-fn facade_colour(rng: &mut ChaCha8Rng) -> [f32; 3] {
+/// A colour of the facade palette, each channel scaled by `tint`.
+fn facade_colour(rng: &mut ChaCha8Rng, tint: [f32; 3]) -> [f32; 3] {
     const PALETTE: [[f32; 3]; 7] = [
         [0.72, 0.66, 0.55],
         [0.62, 0.38, 0.3],
@@ -1008,7 +1016,7 @@ fn facade_colour(rng: &mut ChaCha8Rng) -> [f32; 3] {
     ];
     let base = PALETTE[rng.random_range(0..PALETTE.len())];
     let k = rng.random_range(0.85..1.1f32);
-    base.map(|c| (c * k).min(1.0))
+    std::array::from_fn(|i| (base[i] * tint[i] * k).min(1.0))
 }
 
 fn car_colour(rng: &mut ChaCha8Rng) -> [f32; 3] {
@@ -1075,6 +1083,29 @@ mod tests {
         let (p0, p1) = (car.pose_at(0.0), car.pose_at(1.0));
         let moved = (p1.position() - p0.position()).norm();
         assert!((moved - car.speed_mps).abs() < 0.5 * car.speed_mps, "moved {moved} at {}", car.speed_mps);
+    }
+
+    #[test]
+    fn building_heights_and_facade_colours_follow_the_configured_scale_and_tint() {
+        let map = grid_layout(&GridSpec::default());
+        let plain = World::build(&map, &WorldConfig::default(), 7);
+        let config =
+            WorldConfig { building_height_scale: 1.5, facade_tint_rgb: [0.5, 1.0, 1.0], ..WorldConfig::default() };
+        let scaled = World::build(&map, &config, 7);
+        let buildings =
+            |w: &World| w.prisms.iter().filter(|p| p.kind == ObjectKind::Building).cloned().collect::<Vec<_>>();
+        let (a, b) = (buildings(&plain), buildings(&scaled));
+        assert!(!a.is_empty() && a.len() == b.len(), "the same buildings: {} and {}", a.len(), b.len());
+        for (a, b) in a.iter().zip(&b) {
+            assert_eq!(a.footprint, b.footprint);
+            assert!((b.z1_m - 1.5 * a.z1_m).abs() < 1e-9, "{} m against {} m", b.z1_m, a.z1_m);
+            assert!(
+                (b.rgb[0] - 0.5 * a.rgb[0]).abs() < 1e-6 && b.rgb[1..] == a.rgb[1..],
+                "{:?} against {:?}",
+                b.rgb,
+                a.rgb
+            );
+        }
     }
 
     #[test]
