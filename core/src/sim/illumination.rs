@@ -171,6 +171,26 @@ impl Illumination {
         [ce * ca, ce * sa, se]
     }
 
+    /// `self` moved a share `t` (0 … 1) of the way towards `other`, every parameter alike: the
+    /// continuum between presets.
+    pub fn blended(&self, other: &Illumination, t: f32) -> Illumination {
+        let mix = |a: f32, b: f32| a * (1.0 - t) + b * t;
+        let mix3 = |a: [f32; 3], b: [f32; 3]| [mix(a[0], b[0]), mix(a[1], b[1]), mix(a[2], b[2])];
+        Illumination {
+            sun_azimuth_rad: mix(self.sun_azimuth_rad, other.sun_azimuth_rad),
+            sun_elevation_rad: mix(self.sun_elevation_rad, other.sun_elevation_rad),
+            sun_rgb: mix3(self.sun_rgb, other.sun_rgb),
+            ambient_rgb: mix3(self.ambient_rgb, other.ambient_rgb),
+            sky_zenith_rgb: mix3(self.sky_zenith_rgb, other.sky_zenith_rgb),
+            sky_horizon_rgb: mix3(self.sky_horizon_rgb, other.sky_horizon_rgb),
+            fog_rgb: mix3(self.fog_rgb, other.fog_rgb),
+            visibility_m: mix(self.visibility_m, other.visibility_m),
+            exposure: mix(self.exposure, other.exposure),
+            wetness: mix(self.wetness, other.wetness),
+            clouds: mix(self.clouds, other.clouds),
+        }
+    }
+
     /// Light falling on a surface with unit normal `n` (map frame), per channel.
     pub fn irradiance(&self, n: [f32; 3]) -> [f32; 3] {
         let s = self.sun_direction();
@@ -196,6 +216,16 @@ mod tests {
         }
         let err = "dusk".parse::<Preset>().unwrap_err();
         assert!(err.contains("dusk") && err.contains("overcast"));
+    }
+
+    #[test]
+    fn blending_runs_from_one_preset_to_the_other() {
+        let (noon, fog) = (Preset::Noon.illumination(), Preset::Fog.illumination());
+        assert_eq!(noon.blended(&fog, 0.0), noon);
+        assert_eq!(noon.blended(&fog, 1.0), fog);
+        let half = noon.blended(&fog, 0.5);
+        assert!(half.visibility_m < noon.visibility_m && half.visibility_m > fog.visibility_m);
+        assert!(half.sun_rgb[0] < noon.sun_rgb[0] && half.sun_rgb[0] > fog.sun_rgb[0]);
     }
 
     #[test]
