@@ -31,6 +31,15 @@ pub struct CameraMeta {
     pub rotation_wxyz: [f64; 4],
 }
 
+impl CameraMeta {
+    /// The validated camera.
+    pub fn to_camera(&self) -> Result<Camera, GeometryError> {
+        let mount = Extrinsic { translation_m: self.translation_m, rotation_wxyz: self.rotation_wxyz }.to_isometry()?;
+        let (fx, fy, cx, cy, width, height) = (self.fx, self.fy, self.cx, self.cy, self.width, self.height);
+        Camera::new(Intrinsics { fx, fy, cx, cy, width, height }, mount)
+    }
+}
+
 impl From<&Camera> for CameraMeta {
     fn from(camera: &Camera) -> Self {
         let i = camera.intrinsics();
@@ -111,6 +120,10 @@ pub struct DriveMeta {
     /// Simulator preset that generated the drive, if simulated.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub preset: Option<String>,
+    /// The look the simulator drew for the drive, if it drew one (`sim::appearance::Appearance`
+    /// reads it); kept as a table so that reading a drive needs nothing of the simulator.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub appearance: Option<toml::Table>,
 }
 
 impl DriveMeta {
@@ -133,14 +146,13 @@ impl DriveMeta {
             map_origin,
             seed: None,
             preset: None,
+            appearance: None,
         }
     }
 
     /// The validated camera.
     pub fn camera(&self) -> Result<Camera, GeometryError> {
-        let c = &self.camera;
-        let mount = Extrinsic { translation_m: c.translation_m, rotation_wxyz: c.rotation_wxyz }.to_isometry()?;
-        Camera::new(Intrinsics { fx: c.fx, fy: c.fy, cx: c.cx, cy: c.cy, width: c.width, height: c.height }, mount)
+        self.camera.to_camera()
     }
 
     /// The validated laser.
@@ -333,6 +345,23 @@ mod tests {
             let (camera, laser) = back.validate(Path::new("drive.toml")).unwrap();
             assert!(camera.width() == 648 && laser.azimuth_bins() == 1800);
         }
+    }
+
+    #[test]
+    fn an_appearance_table_round_trips_and_a_drive_toml_without_one_still_reads() {
+        let old = meta().to_toml().unwrap();
+        assert!(!old.contains("appearance"), "no table is written when there is none");
+        let back = DriveMeta::parse(old.as_bytes(), Path::new("drive.toml")).unwrap();
+        assert_eq!(back.appearance, None);
+
+        let mut m = meta();
+        let table: toml::Table =
+            toml::from_str("asphalt_tone = 0.2\nkerb_rgb = [0.5, 0.5, 0.48]\njpeg_quality = 70").unwrap();
+        m.appearance = Some(table);
+        let text = m.to_toml().unwrap();
+        assert!(text.contains("[appearance]"), "{text}");
+        let back = DriveMeta::parse(text.as_bytes(), Path::new("drive.toml")).unwrap();
+        assert_eq!(back, m);
     }
 
     #[test]

@@ -99,6 +99,7 @@ impl SimConfig {
             map_origin: *origin,
             seed: None,
             preset: None,
+            appearance: None,
         }
     }
 }
