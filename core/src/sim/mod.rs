@@ -2,6 +2,7 @@
 //! a human-like driver along a planned route, the front camera rendered on the CPU, a
 //! VLP-16-like laser, accurate poses and a noisy GPS track, written as native drive folders.
 
+pub mod appearance;
 pub mod driver;
 pub mod illumination;
 pub mod laser;
@@ -16,11 +17,13 @@ use crate::drive::{
 use crate::driver::DriverConfig;
 use crate::geometry::{Camera, GeometryError, Laser, Pose3};
 use crate::map::{MapError, RoadMap};
+use appearance::{Appearance, AppearanceConfig};
 use driver::{GpsConfig, Trajectory};
 use illumination::Illumination;
 use image::RgbImage;
-use render::{Renderer, WorldRef};
+use render::{Look, Renderer, WorldRef};
 use serde::{Deserialize, Serialize};
+use std::borrow::Cow;
 use std::path::{Path, PathBuf};
 use thiserror::Error;
 use world::{World, WorldConfig};
@@ -64,6 +67,8 @@ pub struct SimConfig {
     pub gps: GpsConfig,
     /// JPEG quality of the frames, 1–100.
     pub jpeg_quality: u8,
+    /// Whether each drive draws its own look (off by default).
+    pub appearance: AppearanceConfig,
 }
 
 impl Default for SimConfig {
@@ -77,6 +82,7 @@ impl Default for SimConfig {
             driver: DriverConfig::default(),
             gps: GpsConfig::default(),
             jpeg_quality: 90,
+            appearance: AppearanceConfig::default(),
         }
     }
 }
@@ -102,6 +108,40 @@ impl SimConfig {
             appearance: None,
         }
     }
+
+    /// What drive `spec` is made with beyond its route: the configuration's camera, world,
+    /// light and JPEG quality, or, with appearances on, those of the drive's own appearance.
+    fn drive_setup(&self, spec: &DriveSpec) -> DriveSetup {
+        match self.appearance.for_drive(spec.seed) {
+            None => DriveSetup {
+                camera: self.camera.clone(),
+                world: self.world.clone(),
+                illumination: spec.preset.illumination(),
+                look: Look::default(),
+                jpeg_quality: self.jpeg_quality,
+                appearance: None,
+            },
+            Some(appearance) => DriveSetup {
+                camera: appearance.camera(&self.camera),
+                world: appearance.world_config(&self.world),
+                illumination: appearance.illumination(spec.preset),
+                look: appearance.look(),
+                jpeg_quality: appearance.jpeg_quality,
+                appearance: Some(appearance),
+            },
+        }
+    }
+}
+
+/// One drive's camera, world contents, light, look and JPEG quality, and the appearance they
+/// came from.
+struct DriveSetup {
+    camera: CameraMeta,
+    world: WorldConfig,
+    illumination: Illumination,
+    look: Look,
+    jpeg_quality: u8,
+    appearance: Option<Appearance>,
 }
 
 /// A camera frame and its laser scan, rendered from one pose.
@@ -123,6 +163,12 @@ impl<'w> FrameRenderer<'w> {
     /// A renderer for the given sensors.
     pub fn new(world: impl Into<WorldRef<'w>>, camera: Camera, laser: Laser) -> Self {
         Self { renderer: Renderer::new(world, camera), laser, ego: None }
+    }
+
+    /// Paints the camera image with `look` instead of the default one.
+    pub fn with_look(mut self, look: Look) -> Self {
+        self.renderer = self.renderer.with_look(look);
+        self
     }
 
     /// The world it draws.
@@ -170,8 +216,25 @@ fn overlaps_ego(prism: &world::Prism, pose: &crate::geometry::Pose2, ego: &Vehic
     prism.footprint.iter().any(|&p| inside_box(p)) || corners.iter().any(|&c| prism.contains(c))
 }
 
+/// The world drive `spec` is simulated in: `shared` (built from `config.world` and
+/// `world_seed`), or, when the drive's appearance changes the world's contents, a world of its
+/// own built from the same seed, so that a drive comes out the same whichever drives are made
+/// beside it.
+pub fn world_for_drive<'w>(
+    shared: &'w World,
+    map: &RoadMap,
+    config: &SimConfig,
+    spec: &DriveSpec,
+    world_seed: u64,
+) -> Cow<'w, World> {
+    let wanted = config.drive_setup(spec).world;
+    if shared.config == wanted { Cow::Borrowed(shared) } else { Cow::Owned(World::build(map, &wanted, world_seed)) }
+}
+
 /// Drives `spec.route` in `world` and writes the drive folder `out_dir` atomically.
-/// `progress(done, total)` is called after every frame.
+/// With appearances on, `world` must be the drive's own ([`world_for_drive`]), and the drive
+/// is rendered with the camera, light and look of its appearance, which its `drive.toml`
+/// records. `progress(done, total)` is called after every frame.
 pub fn simulate_drive(
     world: &World,
     map: &RoadMap,
@@ -180,20 +243,30 @@ pub fn simulate_drive(
     out_dir: &Path,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<PathBuf, SimError> {
-    let (camera, laser) = config.sensors()?;
-    let trajectory = plan_trajectory(world, map, config, spec);
-    if trajectory.poses.len() < 2 {
-        return Err(SimError::Scenario(format!("drive {} is shorter than two frames", spec.name)));
+    let setup = config.drive_setup(spec);
+    if setup.appearance.is_some() && world.config != setup.world {
+        return Err(SimError::Scenario(format!(
+            "drive {}: the world was built with other contents than the drive's appearance asks for",
+            spec.name
+        )));
     }
     let mut meta = config.meta_template(&map.origin);
     meta.name = spec.name.clone();
     meta.seed = Some(spec.seed);
     meta.preset = Some(spec.preset.name().to_string());
+    meta.camera = setup.camera.clone();
+    meta.appearance = setup.appearance.as_ref().map(Appearance::to_table);
+    let (camera, laser) = (meta.camera()?, meta.laser()?);
+    let trajectory = plan_trajectory(world, map, config, spec);
+    if trajectory.poses.len() < 2 {
+        return Err(SimError::Scenario(format!("drive {} is shorter than two frames", spec.name)));
+    }
     let mut writer = DriveWriter::create(out_dir, &meta)?;
-    writer.set_jpeg_quality(config.jpeg_quality);
-    let illumination = spec.preset.illumination();
+    writer.set_jpeg_quality(setup.jpeg_quality);
     let total = trajectory.poses.len();
-    let frames = render_frames(world, &camera, &laser, &trajectory, spec, &illumination, config.vehicle);
+    let make_renderer =
+        || FrameRenderer::new(world, camera.clone(), laser.clone()).with_ego(config.vehicle).with_look(setup.look);
+    let frames = render_frames(make_renderer, &trajectory, spec, &setup.illumination);
     let mut done = 0;
     for batch in frames {
         for (i, frame) in batch {
@@ -242,15 +315,13 @@ fn frame_seed(seed: u64, frame: usize) -> u32 {
 }
 
 /// Renders all frames in batches, in parallel where the `parallel` feature allows. Frames come
-/// out in order; each worker keeps its own tile cache over a contiguous run of frames.
+/// out in order; each worker keeps its own renderer (from `make_renderer`), and so its own
+/// tile cache, over a contiguous run of frames.
 fn render_frames<'a>(
-    world: &'a World,
-    camera: &'a Camera,
-    laser: &'a Laser,
+    make_renderer: impl Fn() -> FrameRenderer<'a>,
     trajectory: &'a Trajectory,
     spec: &'a DriveSpec,
     illumination: &'a Illumination,
-    vehicle: VehicleMeta,
 ) -> impl Iterator<Item = Vec<(usize, SensorFrame)>> + 'a {
     const BATCH: usize = 24;
     let total = trajectory.poses.len();
@@ -258,8 +329,7 @@ fn render_frames<'a>(
     let workers = rayon::current_num_threads().max(1);
     #[cfg(not(feature = "parallel"))]
     let workers = 1;
-    let mut renderers: Vec<FrameRenderer<'a>> =
-        (0..workers).map(|_| FrameRenderer::new(world, camera.clone(), laser.clone()).with_ego(vehicle)).collect();
+    let mut renderers: Vec<FrameRenderer<'a>> = (0..workers).map(|_| make_renderer()).collect();
     (0..total.div_ceil(BATCH)).map(move |b| {
         let start = b * BATCH;
         let end = (start + BATCH).min(total);
@@ -278,4 +348,127 @@ fn render_frames<'a>(
         let runs: Vec<Vec<(usize, SensorFrame)>> = renderers.iter_mut().enumerate().map(render_run).collect();
         runs.into_iter().flatten().collect()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::drive::Drive;
+    use crate::map::layout::{GridSpec, grid_layout};
+    use std::collections::BTreeMap;
+
+    const WORLD_SEED: u64 = 4;
+
+    fn randomized() -> SimConfig {
+        SimConfig { appearance: AppearanceConfig { randomize: true }, ..SimConfig::default() }
+    }
+
+    /// Every file of a drive folder, by name.
+    fn files(dir: &Path) -> BTreeMap<String, Vec<u8>> {
+        let mut out = BTreeMap::new();
+        let mut stack = vec![dir.to_path_buf()];
+        while let Some(folder) = stack.pop() {
+            for entry in std::fs::read_dir(&folder).unwrap() {
+                let path = entry.unwrap().path();
+                if path.is_dir() {
+                    stack.push(path);
+                } else {
+                    out.insert(path.strip_prefix(dir).unwrap().display().to_string(), std::fs::read(&path).unwrap());
+                }
+            }
+        }
+        out
+    }
+
+    /// Simulates `spec` as `deepgoal simulate` does, in a world shared from `WORLD_SEED`.
+    fn simulate(map: &RoadMap, config: &SimConfig, shared: &World, spec: &DriveSpec, out: &Path) -> Drive {
+        let world = world_for_drive(shared, map, config, spec, WORLD_SEED);
+        let dir = simulate_drive(&world, map, config, spec, &out.join(&spec.name), &mut |_, _| {}).unwrap();
+        Drive::open(&dir).unwrap()
+    }
+
+    #[test]
+    fn appearances_are_off_by_default_and_turned_on_by_randomize_in_the_configuration() {
+        assert!(!SimConfig::default().appearance.randomize);
+        let config: SimConfig = toml::from_str("jpeg_quality = 80\n[appearance]\nrandomize = true\n").unwrap();
+        assert_eq!(config, SimConfig { jpeg_quality: 80, ..randomized() });
+    }
+
+    #[test]
+    fn with_appearances_off_a_drive_has_the_configured_camera_and_records_no_appearance() {
+        let map = grid_layout(&GridSpec::default());
+        let config = SimConfig::default();
+        let shared = World::build(&map, &config.world, WORLD_SEED);
+        let spec = plan_drives(&map, Scenario::Random, 1, 2, Some(2), None).unwrap().remove(0);
+        assert!(matches!(world_for_drive(&shared, &map, &config, &spec, WORLD_SEED), Cow::Borrowed(_)));
+        let out = tempfile::tempdir().unwrap();
+        let drive = simulate(&map, &config, &shared, &spec, out.path());
+        assert_eq!(drive.meta().appearance, None);
+        assert_eq!(drive.meta().camera, config.camera);
+    }
+
+    #[test]
+    fn with_appearances_on_a_drive_records_the_appearance_of_its_seed_and_the_camera_it_was_rendered_with() {
+        let map = grid_layout(&GridSpec::default());
+        let config = randomized();
+        let shared = World::build(&map, &config.world, WORLD_SEED);
+        let spec = plan_drives(&map, Scenario::Random, 1, 2, Some(2), None).unwrap().remove(0);
+        let out = tempfile::tempdir().unwrap();
+        let drive = simulate(&map, &config, &shared, &spec, out.path());
+        let table = drive.meta().appearance.as_ref().expect("an [appearance] table");
+        let appearance = Appearance::from_table(table).unwrap();
+        assert_eq!(appearance, Appearance::draw(spec.seed));
+        assert_eq!(drive.meta().camera, appearance.camera(&config.camera));
+        assert_ne!(drive.meta().camera, config.camera);
+        assert_eq!(drive.camera(), &appearance.camera(&config.camera).to_camera().unwrap());
+
+        let world = world_for_drive(&shared, &map, &config, &spec, WORLD_SEED);
+        let trajectory = plan_trajectory(&world, &map, &config, &spec);
+        let render = |look: Look, illumination: &Illumination| {
+            let mut renderer = FrameRenderer::new(&*world, drive.camera().clone(), drive.laser().clone())
+                .with_ego(config.vehicle)
+                .with_look(look);
+            render_trajectory_frame(&mut renderer, &trajectory, &spec, illumination, 0).image
+        };
+        let stored = drive.frame_image(0).unwrap();
+        let mean_difference = |image: &RgbImage| {
+            let sum: f64 = image.as_raw().iter().zip(stored.as_raw()).map(|(a, b)| f64::from(a.abs_diff(*b))).sum();
+            sum / image.as_raw().len() as f64
+        };
+        let drawn = mean_difference(&render(appearance.look(), &appearance.illumination(spec.preset)));
+        let plain = mean_difference(&render(Look::default(), &spec.preset.illumination()));
+        assert!(drawn < 4.0, "the stored frame is the drawn look through JPEG: mean |Δ| {drawn:.2}");
+        assert!(plain > 2.0 * drawn, "the default look differs more: mean |Δ| {plain:.2} against {drawn:.2}");
+    }
+
+    #[test]
+    fn with_appearances_on_a_drive_comes_out_the_same_alone_as_after_another() {
+        let map = grid_layout(&GridSpec::default());
+        let config = randomized();
+        let specs = plan_drives(&map, Scenario::Random, 2, 3, Some(2), None).unwrap();
+        let (whole, alone) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+        let shared = World::build(&map, &config.world, WORLD_SEED);
+        for spec in &specs {
+            simulate(&map, &config, &shared, spec, whole.path());
+        }
+        let fresh = World::build(&map, &config.world, WORLD_SEED);
+        simulate(&map, &config, &fresh, &specs[1], alone.path());
+        let (a, b) = (files(&whole.path().join(&specs[1].name)), files(&alone.path().join(&specs[1].name)));
+        assert!(a.len() > 3 && a == b, "drive {} differs between the whole set and alone", specs[1].name);
+        let worlds = specs.iter().map(|s| world_for_drive(&shared, &map, &config, s, WORLD_SEED).into_owned());
+        let [w0, w1]: [World; 2] = worlds.collect::<Vec<_>>().try_into().unwrap();
+        assert_ne!(w0.crowns, w1.crowns, "each drive has trees of its own");
+    }
+
+    #[test]
+    fn a_world_built_without_the_drives_appearance_is_refused() {
+        let map = grid_layout(&GridSpec::default());
+        let config = randomized();
+        let shared = World::build(&map, &config.world, WORLD_SEED);
+        let spec = plan_drives(&map, Scenario::Random, 1, 2, Some(2), None).unwrap().remove(0);
+        let out = tempfile::tempdir().unwrap();
+        let err = simulate_drive(&shared, &map, &config, &spec, &out.path().join("d"), &mut |_, _| {}).unwrap_err();
+        assert!(err.to_string().contains("appearance"), "{err}");
+        assert!(!out.path().join("d").exists());
+    }
 }
