@@ -4,7 +4,7 @@ use anyhow::{Context, bail};
 use clap::Args;
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::World;
-use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive};
+use deepgoal_core::sim::{Scenario, SimConfig, plan_drives, simulate_drive, world_for_drive};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 
@@ -43,6 +43,11 @@ pub struct SimulateArgs {
     /// drive comes out the same as in the whole set.
     #[arg(long = "only", value_name = "NAME")]
     pub only: Vec<String>,
+    /// Give each drive a look of its own drawn from its seed (ground, markings, trees, parked
+    /// cars, buildings, light and weather, camera height and pitch, exposure, noise, JPEG
+    /// quality), as `[appearance] randomize = true` in `--config` does.
+    #[arg(long)]
+    pub randomize_appearance: bool,
 }
 
 fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
@@ -53,7 +58,8 @@ fn load_config(path: Option<&Path>) -> anyhow::Result<SimConfig> {
 
 /// Runs `deepgoal simulate`.
 pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
-    let config = load_config(args.config.as_deref())?;
+    let mut config = load_config(args.config.as_deref())?;
+    config.appearance.randomize |= args.randomize_appearance;
     config.sensors().context("simulator configuration")?;
     let map = deepgoal_core::map::load_map(&args.map)?;
     let mut drives = plan_drives(&map, args.scenario, args.drives, args.seed, args.frames, args.preset)?;
@@ -88,7 +94,8 @@ pub fn run(args: &SimulateArgs) -> anyhow::Result<()> {
         );
         bar.set_message(spec.name.clone());
         let dir = args.out.join(&spec.name);
-        let written = simulate_drive(&world, &map, &config, spec, &dir, &mut |done, total| {
+        let drive_world = world_for_drive(&world, &map, &config, spec, args.seed);
+        let written = simulate_drive(&drive_world, &map, &config, spec, &dir, &mut |done, total| {
             bar.set_length(total as u64);
             bar.set_position(done as u64);
         })?;
