@@ -15,7 +15,7 @@
 //!    only where every node still reaches every other), roundabouts replacing junctions
 //!    (a one-way ring, counter-clockwise for right-hand traffic), dual carriageways (an
 //!    arterial between junctions split into two one-way carriageways around a median).
-//! 4. **Ways and buildings.** Each street becomes a [`Way`] with a class, lane count and lane
+//! 4. **Ways and buildings.** Each street becomes a [`Way`](super::Way) with a class, lane count and lane
 //!    width; buildings line the streets, dense and tall in the centre, sparse and low in the
 //!    suburbs, never on a carriageway or its sidewalk.
 //!
