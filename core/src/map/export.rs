@@ -1,22 +1,8 @@
 //! Writing a [`RoadMap`] as an OpenStreetMap XML extract, so a generated city opens in other
 //! tools (JOSM, osmium, QGIS) and reads back through [`super::read_osm_xml`] as the same map.
 
-use super::{Oneway, RoadClass, RoadMap};
+use super::{Oneway, RoadMap};
 use std::fmt::Write;
-
-/// The `highway=*` value of a road class.
-fn highway(class: RoadClass) -> &'static str {
-    match class {
-        RoadClass::Motorway => "motorway",
-        RoadClass::Trunk => "trunk",
-        RoadClass::Primary => "primary",
-        RoadClass::Secondary => "secondary",
-        RoadClass::Tertiary => "tertiary",
-        RoadClass::Residential => "residential",
-        RoadClass::Unclassified => "unclassified",
-        RoadClass::Service => "service",
-    }
-}
 
 /// The map as OSM XML (version 0.6): a node per map node and building corner, a way per
 /// road (`highway`, `oneway`, `lanes`, `width`, `junction=roundabout`) and per building
@@ -52,7 +38,7 @@ pub fn write_osm_xml(map: &RoadMap) -> String {
         for &n in &way.nodes {
             let _ = writeln!(out, r#"    <nd ref="{}"/>"#, n + 1);
         }
-        let _ = writeln!(out, r#"    <tag k="highway" v="{}"/>"#, highway(way.class));
+        let _ = writeln!(out, r#"    <tag k="highway" v="{}"/>"#, way.class.osm_name());
         match way.oneway {
             Oneway::No => {
                 let _ = writeln!(out, r#"    <tag k="oneway" v="no"/>"#);

@@ -87,6 +87,22 @@ pub enum RoadClass {
     Service,
 }
 
+impl RoadClass {
+    /// The OSM `highway=*` value of the class.
+    pub fn osm_name(self) -> &'static str {
+        match self {
+            RoadClass::Motorway => "motorway",
+            RoadClass::Trunk => "trunk",
+            RoadClass::Primary => "primary",
+            RoadClass::Secondary => "secondary",
+            RoadClass::Tertiary => "tertiary",
+            RoadClass::Residential => "residential",
+            RoadClass::Unclassified => "unclassified",
+            RoadClass::Service => "service",
+        }
+    }
+}
+
 /// Direction(s) a way may be driven in, relative to its node order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Oneway {

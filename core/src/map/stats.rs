@@ -1,7 +1,8 @@
 //! What a map holds: road length by class, junctions by number of arms and shape, roundabouts,
 //! dead ends, buildings (`deepgoal map-stats`), so users and tests can see that worlds differ.
 
-use super::{Oneway, RoadClass, RoadMap};
+use super::{Oneway, RoadMap};
+use crate::geometry::wrap_angle;
 use nalgebra::Point2;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -61,28 +62,9 @@ pub struct MapStats {
     pub extent_m: [f64; 2],
 }
 
-fn class_name(class: RoadClass) -> &'static str {
-    match class {
-        RoadClass::Motorway => "motorway",
-        RoadClass::Trunk => "trunk",
-        RoadClass::Primary => "primary",
-        RoadClass::Secondary => "secondary",
-        RoadClass::Tertiary => "tertiary",
-        RoadClass::Residential => "residential",
-        RoadClass::Unclassified => "unclassified",
-        RoadClass::Service => "service",
-    }
-}
-
-/// Absolute difference of two directions, in [0, π].
-fn angle_between(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(std::f64::consts::TAU);
-    d.min(std::f64::consts::TAU - d)
-}
-
 /// The shape of a junction from the directions of its arms.
 fn shape(directions: &[f64], shapes: &mut JunctionShapes) {
-    let straight = |i: usize, j: usize| angle_between(directions[i], directions[j]) > PI - STRAIGHT_TOLERANCE_RAD;
+    let straight = |i: usize, j: usize| wrap_angle(directions[i] - directions[j]).abs() > PI - STRAIGHT_TOLERANCE_RAD;
     match directions.len() {
         3 => {
             if (0..3).any(|i| (i + 1..3).any(|j| straight(i, j))) {
@@ -111,7 +93,7 @@ pub fn map_stats(map: &RoadMap) -> MapStats {
     let mut oneway_km = 0.0;
     for (w, way) in map.ways.iter().enumerate() {
         let km = map.way_polyline(w).windows(2).map(|p| (p[1] - p[0]).norm()).sum::<f64>() / 1000.0;
-        *km_by_class.entry(class_name(way.class).to_owned()).or_insert(0.0) += km;
+        *km_by_class.entry(way.class.osm_name().to_owned()).or_insert(0.0) += km;
         *km_by_lanes.entry(way.lanes).or_insert(0.0) += km;
         if way.oneway != Oneway::No && !way.roundabout {
             oneway_km += km;

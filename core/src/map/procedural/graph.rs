@@ -3,7 +3,7 @@
 
 use crate::map::Oneway;
 use nalgebra::{Point2, Vector2};
-use std::f64::consts::{PI, TAU};
+use std::f64::consts::PI;
 
 /// Largest spacing of the points of a curve (arcs, rings, carriageways), metres.
 pub(super) const CURVE_STEP_M: f64 = 8.0;
@@ -126,8 +126,7 @@ impl Graph {
 
 /// Absolute difference of two directions, in [0, π].
 pub(super) fn angle_between(a: f64, b: f64) -> f64 {
-    let d = (a - b).rem_euclid(TAU);
-    d.min(TAU - d)
+    crate::geometry::wrap_angle(a - b).abs()
 }
 
 /// Whether segments p1–p2 and q1–q2 cross at a point interior to both (touching ends do not).
