@@ -191,8 +191,10 @@ pub struct DatasetWriter<'m> {
     out: PathBuf,
     staging: PathBuf,
     options: PrepareOptions,
-    map: Option<&'m RoadMap>,
-    roads: RoadLayer,
+    /// Each map drives are added on, with its roads; the first is `create`'s.
+    maps: Vec<(Option<&'m RoadMap>, RoadLayer)>,
+    /// The index into `maps` of each drive's map.
+    drive_maps: Vec<usize>,
     drives: Vec<DatasetDrive>,
     opened: Vec<(Drive, DriveAlignment)>,
     samples: Vec<Sample>,
@@ -233,8 +235,8 @@ impl<'m> DatasetWriter<'m> {
             out: out.to_path_buf(),
             staging,
             options,
-            roads: map.map_or_else(RoadLayer::empty, RoadLayer::new),
-            map,
+            maps: vec![(map, map.map_or_else(RoadLayer::empty, RoadLayer::new))],
+            drive_maps: Vec::new(),
             drives: Vec::new(),
             opened: Vec::new(),
             samples: Vec::new(),
@@ -245,6 +247,29 @@ impl<'m> DatasetWriter<'m> {
 
     /// Opens and aligns the drive in `folder` and chooses its samples; returns its summary line.
     pub fn add_drive(&mut self, folder: &Path) -> Result<&str, DatasetError> {
+        self.add_opened(folder, 0)
+    }
+
+    /// As [`Self::add_drive`], for a drive of another world than `create`'s map: its route images
+    /// show `map`'s roads and its branch samples come from `map`'s junctions.
+    pub fn add_drive_on(&mut self, folder: &Path, map: &'m RoadMap) -> Result<&str, DatasetError> {
+        let index = match self.maps.iter().position(|(m, _)| m.is_some_and(|m| std::ptr::eq(m, map))) {
+            Some(index) => index,
+            None => {
+                self.maps.push((Some(map), RoadLayer::new(map)));
+                self.maps.len() - 1
+            }
+        };
+        self.add_opened(folder, index)
+    }
+
+    /// The map and roads of drive `d`.
+    fn map_of(&self, d: usize) -> (Option<&'m RoadMap>, &RoadLayer) {
+        let (map, roads) = &self.maps[self.drive_maps[d]];
+        (*map, roads)
+    }
+
+    fn add_opened(&mut self, folder: &Path, map_index: usize) -> Result<&str, DatasetError> {
         let d = self.drives.len();
         let drive = Drive::open(folder)?;
         let alignment = align_drive(&drive, self.options.source, self.options.window, 1.0)
@@ -264,6 +289,7 @@ impl<'m> DatasetWriter<'m> {
         ));
         // Absolute, so the dataset loads from any folder, not only the one prepare ran in.
         let path = std::path::absolute(folder).map_err(|source| DatasetError::Io { path: folder.into(), source })?;
+        self.drive_maps.push(map_index);
         self.drives.push(DatasetDrive {
             name: drive.meta().name.clone(),
             path: path.display().to_string(),
@@ -293,8 +319,8 @@ impl<'m> DatasetWriter<'m> {
         for (&(d, _), &c) in needed.iter().zip(&corrected) {
             self.drives[d].corrected_labels += usize::from(c);
         }
-        if let Some(map) = self.map.filter(|_| self.options.branches) {
-            let branch_samples = self.write_branch_samples(map, progress)?;
+        if self.options.branches {
+            let branch_samples = self.write_branch_samples(progress)?;
             self.lines
                 .push(format!("{} branch samples (routes the drives did not take at junctions)", branch_samples.len()));
             self.samples.extend(branch_samples);
@@ -321,7 +347,7 @@ impl<'m> DatasetWriter<'m> {
     fn write_frame(&self, d: usize, f: usize) -> Result<bool, DatasetError> {
         let (drive, alignment) = &self.opened[d];
         let offset = frame_offset(&self.options, d, f);
-        let route_image = frame_route_image(&self.roads, alignment, drive, f, &offset, &self.options.route)?;
+        let route_image = frame_route_image(self.map_of(d).1, alignment, drive, f, &offset, &self.options.route)?;
         let (label, was_corrected) = frame_label(drive, f, &self.options.label)?;
         let route_png = png_bytes(&route_image)?;
         let label_png = png_bytes(label.ids())?;
@@ -331,15 +357,15 @@ impl<'m> DatasetWriter<'m> {
     }
 
     /// The branch samples of the training drives, their route images and labels written.
-    fn write_branch_samples(&self, map: &RoadMap, progress: &dyn Progress) -> Result<Vec<Sample>, DatasetError> {
+    fn write_branch_samples(&self, progress: &dyn Progress) -> Result<Vec<Sample>, DatasetError> {
         let config = &self.options.dataset;
         let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..FakeRouteConfig::default() };
         let span = (config.k - 1) * config.stride;
         let mut out = Vec::new();
         for (d, (drive, alignment)) in self.opened.iter().enumerate() {
-            if self.drives[d].split != Split::Train {
+            let Some(map) = self.map_of(d).0.filter(|_| self.drives[d].split == Split::Train) else {
                 continue;
-            }
+            };
             let finder = JunctionFinder::new(drive, alignment, map, &fake);
             let frames: Vec<usize> = (span..drive.len()).collect();
             let found: Vec<(Junction, usize)> = crate::parallel::map(&frames, |&t| {
@@ -382,7 +408,7 @@ impl<'m> DatasetWriter<'m> {
             for &f in &frames {
                 let offset = frame_offset(&self.options, d, f);
                 let pose = drive.poses()[f].pose.to_pose2();
-                let route_image = render_local_route(&self.roads, &points, &pose, &offset, route_config)?;
+                let route_image = render_local_route(self.map_of(d).1, &points, &pose, &offset, route_config)?;
                 let label = label_track(drive, f, &finder.replay_from(f, &j.lanes[b]), &self.options.label)?.map;
                 let route_png = png_bytes(&route_image)?;
                 let label_png = png_bytes(label.ids())?;
