@@ -5,18 +5,13 @@
 //! beside the demonstration's ceiling (`core::eval::report::worlds`), into `worlds.md` and
 //! `worlds.csv`.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use deepgoal_core::drive::Drive;
-use deepgoal_core::eval::report::load_drives;
-use deepgoal_core::eval::report::worlds::{CSV_HEADER, WorldRow, csv_rows, evaluate_world, markdown_table};
+use deepgoal_core::eval::report::worlds::{CSV_HEADER, WorldsEval, csv_rows, markdown_table};
 use deepgoal_core::fsio::write_atomic;
-use deepgoal_core::route::local::RoadLayer;
 use deepgoal_core::sim::split::{Role, WorldEntry, WorldSplit};
-use deepgoal_core::sim::world::World;
-use deepgoal_core::sim::{Scenario, SimConfig};
 
 /// Arguments of `deepgoal eval-worlds`.
 #[derive(Debug, Args)]
@@ -61,63 +56,21 @@ fn chosen<'a>(split: &'a WorldSplit, args: &EvalWorldsArgs) -> anyhow::Result<Ve
         .collect())
 }
 
-/// The world's evaluation drives under `dir`, simulating the ones not there yet (each drive
-/// folder is written whole or not at all, so a killed run resumes at the drive it was on).
-fn world_drives(split: &WorldSplit, entry: &WorldEntry, dir: &Path) -> anyhow::Result<Vec<PathBuf>> {
-    let maps = split.load(entry).map_err(anyhow::Error::msg)?;
-    let scenario: Scenario = split.eval.scenario.parse().map_err(anyhow::Error::msg)?;
-    let config = SimConfig::default();
-    let plan = deepgoal_core::sim::plan_drives(
-        &maps.routes,
-        scenario,
-        split.eval.drives,
-        split.eval.seed,
-        Some(split.eval.frames),
-        None,
-    )?;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut world = None;
-    let mut folders = Vec::new();
-    for spec in &plan {
-        let folder = dir.join(&spec.name);
-        if !folder.join("drive.toml").is_file() {
-            let world = world.get_or_insert_with(|| World::build(&maps.full, &config.world, split.eval.seed));
-            eprintln!("{}: simulating {} ({} frames)", entry.name, spec.name, split.eval.frames);
-            deepgoal_core::sim::simulate_drive(world, &maps.routes, &config, spec, &folder, &mut |_, _| {})?;
-        }
-        folders.push(folder);
-    }
-    Ok(folders)
-}
-
 /// Runs `deepgoal eval-worlds`.
 pub fn run(args: &EvalWorldsArgs) -> anyhow::Result<()> {
     let split = WorldSplit::read(&args.split)?;
     let worlds = chosen(&split, args)?;
     let models = super::eval::load_models(&args.models, &args.weights)?;
-    let config = models.config()?;
     let generators: Vec<_> = models.generators.iter().map(|(g, _)| g).collect();
     std::fs::create_dir_all(&args.out).with_context(|| format!("creating {}", args.out.display()))?;
     let bars = super::Bars::default();
-    let mut rows: Vec<WorldRow> = Vec::new();
-    for entry in worlds {
-        let started = std::time::Instant::now();
-        let folders = world_drives(&split, entry, &args.out.join("drives").join(&entry.name))?;
-        let drives = folders
-            .iter()
-            .map(|p| {
-                Ok((format!("{}/{}", entry.name, p.file_name().unwrap_or_default().to_string_lossy()), Drive::open(p)?))
-            })
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let tests = load_drives(drives, args.every, &config, &bars)?;
-        let maps = split.load(entry).map_err(anyhow::Error::msg)?;
-        let roads = RoadLayer::new(&maps.full);
-        let held_out = entry.role == Role::HeldOut;
-        let world_rows = evaluate_world(&entry.name, held_out, &tests, &generators, &maps.full, &roads, args.seed)?;
-        print!("{}", markdown_table(&world_rows).lines().skip(2).map(|l| format!("{l}\n")).collect::<String>());
-        eprintln!("{}: {:.0} s", entry.name, started.elapsed().as_secs_f64());
-        rows.extend(world_rows);
-    }
+    let drives_dir = args.out.join("drives");
+    let eval =
+        WorldsEval { split: &split, drives: &split.eval, drives_dir: &drives_dir, every: args.every, seed: args.seed };
+    let rows = eval.evaluate(&worlds, &generators, &bars, &mut |name, world_rows, seconds| {
+        print!("{}", markdown_table(world_rows).lines().skip(2).map(|l| format!("{l}\n")).collect::<String>());
+        eprintln!("{name}: {seconds:.0} s");
+    })?;
     let command: String = std::env::args().skip(1).map(|a| format!(" {a}")).collect();
     let sources: Vec<String> = models.generators.iter().map(|(g, s)| format!("{}: {s}", g.kind())).collect();
     let md =

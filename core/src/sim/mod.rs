@@ -43,6 +43,9 @@ pub enum SimError {
     /// The scenario cannot be made on this map.
     #[error("scenario: {0}")]
     Scenario(String),
+    /// A world of a split could not be loaded (the message names it), or its drives' folder made.
+    #[error("{0}")]
+    World(String),
 }
 
 /// Everything that shapes a simulated drive except the route and seed.

@@ -192,6 +192,39 @@ impl WorldSplit {
     }
 }
 
+impl WorldSplit {
+    /// The drives of `entry` that `drives` plans, as folders under `dir`, simulating the ones
+    /// not there yet (each drive folder is written whole or not at all, so a killed run resumes
+    /// at the drive it was on); `on_drive` hears the name of each drive simulated. The world is
+    /// built from the whole map, the routes planned on the world's part of it.
+    pub fn world_drives(
+        &self,
+        entry: &WorldEntry,
+        drives: &EvalDrives,
+        dir: &Path,
+        on_drive: &mut dyn FnMut(&str),
+    ) -> Result<Vec<PathBuf>, super::SimError> {
+        let maps = self.load(entry).map_err(super::SimError::World)?;
+        let scenario: Scenario = drives.scenario.parse().map_err(super::SimError::Scenario)?;
+        let config = super::SimConfig::default();
+        let plan = super::plan_drives(&maps.routes, scenario, drives.drives, drives.seed, Some(drives.frames), None)?;
+        std::fs::create_dir_all(dir).map_err(|e| super::SimError::World(format!("creating {}: {e}", dir.display())))?;
+        let mut world = None;
+        let mut folders = Vec::new();
+        for spec in &plan {
+            let folder = dir.join(&spec.name);
+            if !folder.join("drive.toml").is_file() {
+                let world =
+                    world.get_or_insert_with(|| super::world::World::build(&maps.full, &config.world, drives.seed));
+                on_drive(&spec.name);
+                super::simulate_drive(world, &maps.routes, &config, spec, &folder, &mut |_, _| {})?;
+            }
+            folders.push(folder);
+        }
+        Ok(folders)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,15 +3,19 @@
 //! branch-following with dropout off and on, beside the demonstration's own ceiling.
 
 use std::fmt::Write;
+use std::path::Path;
 
-use super::{EvalDrive, table_one};
+use super::{EvalDrive, load_drives, table_one};
+use crate::drive::Drive;
 use crate::eval::EvalError;
 use crate::eval::branches::{BranchTrial, branch_trials, demonstration_trials, summary};
 use crate::label::branch::find_junctions;
 use crate::map::RoadMap;
 use crate::net::{Generator, ModelKind};
+use crate::progress::Progress;
 use crate::route::fake::FakeRouteConfig;
 use crate::route::local::RoadLayer;
+use crate::sim::split::{EvalDrives, Role, WorldEntry, WorldSplit};
 
 /// One row of the worlds table.
 #[derive(Debug, Clone, PartialEq)]
@@ -71,6 +75,61 @@ pub fn evaluate_world(
         }
     }
     Ok(rows)
+}
+
+/// Where the worlds' evaluation drives are kept and how they are judged.
+pub struct WorldsEval<'a> {
+    /// The split the worlds are from.
+    pub split: &'a WorldSplit,
+    /// The drives of every world (usually the split's own `[eval]`).
+    pub drives: &'a EvalDrives,
+    /// Each world's drives go into `drives_dir/WORLD/` (simulated once, reused after).
+    pub drives_dir: &'a Path,
+    /// Every N-th frame for the intention metrics.
+    pub every: usize,
+    /// Seed of inference dropout.
+    pub seed: u64,
+}
+
+impl WorldsEval<'_> {
+    /// The rows of each of `worlds` in turn (see [`evaluate_world`]), their drives simulated
+    /// first where missing; `on_world` hears each world's rows and seconds as it finishes.
+    pub fn evaluate(
+        &self,
+        worlds: &[&WorldEntry],
+        generators: &[&Generator],
+        progress: &dyn Progress,
+        on_world: &mut dyn FnMut(&str, &[WorldRow], f64),
+    ) -> Result<Vec<WorldRow>, EvalError> {
+        let config = generators
+            .first()
+            .map(|g| g.config().clone())
+            .ok_or_else(|| EvalError::Input("no generators to evaluate".into()))?;
+        let mut rows = Vec::new();
+        for entry in worlds {
+            let started = std::time::Instant::now();
+            let sim = |e: crate::sim::SimError| EvalError::Input(e.to_string());
+            let folders = self
+                .split
+                .world_drives(entry, self.drives, &self.drives_dir.join(&entry.name), &mut |_| {})
+                .map_err(sim)?;
+            let drives = folders
+                .iter()
+                .map(|p| {
+                    let name = p.file_name().unwrap_or_default().to_string_lossy();
+                    Ok((format!("{}/{name}", entry.name), Drive::open(p)?))
+                })
+                .collect::<Result<Vec<_>, EvalError>>()?;
+            let tests = load_drives(drives, self.every, &config, progress)?;
+            let maps = self.split.load(entry).map_err(EvalError::Input)?;
+            let roads = RoadLayer::new(&maps.full);
+            let held_out = entry.role == Role::HeldOut;
+            let world_rows = evaluate_world(&entry.name, held_out, &tests, generators, &maps.full, &roads, self.seed)?;
+            on_world(&entry.name, &world_rows, started.elapsed().as_secs_f64());
+            rows.extend(world_rows);
+        }
+        Ok(rows)
+    }
 }
 
 /// The header of [`csv_rows`].
