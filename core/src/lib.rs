@@ -17,6 +17,7 @@
 //! | [`net`] | weights and a camera frame with its route image | the intention probability (the portable engine; `train`: tch) |
 //! | [`motion`] | an intention mask and a laser scan | the navigation score map, candidate curves and the chosen curve |
 //! | [`eval`] | predictions against demonstrations | intention and motion metrics, branch-following, the report |
+//! | [`recipe`] | a training recipe (TOML) | every stage above in a run folder, resumable (`train`: the training too) |
 //!
 //! Support: [`fsio`] (atomic writes), [`progress`] (how long stages report progress),
 //! [`parallel`] (items on every core, or one after another in the web build).
@@ -33,5 +34,6 @@ pub mod motion;
 pub mod net;
 pub mod parallel;
 pub mod progress;
+pub mod recipe;
 pub mod route;
 pub mod sim;

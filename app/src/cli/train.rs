@@ -8,16 +8,12 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use deepgoal_core::dataset::Split;
-use deepgoal_core::net::data::{Subset, TrainingSet};
-use deepgoal_core::net::torch::run_log::{
-    SAMPLE_FRAMES, append_log, loss_text, plot_losses, portable, read_steps, write_samples, write_steps,
-};
-use deepgoal_core::net::torch::train::{GanLoss, TrainConfig, Trainer};
+use deepgoal_core::net::torch::run::{self, RunEvent};
+use deepgoal_core::net::torch::run_log::{loss_text, portable};
+use deepgoal_core::net::torch::train::{GanLoss, TrainConfig, TrainDevice, Trainer};
 use deepgoal_core::net::{ModelKind, NetConfig, Weights};
 use indicatif::{ProgressBar, ProgressStyle};
 
@@ -84,9 +80,6 @@ pub struct TrainArgs {
     pub mirror: bool,
 }
 
-const CHECKPOINT: &str = "checkpoint.safetensors";
-const WEIGHTS: &str = "weights.safetensors";
-
 fn net_config(spec: &str) -> anyhow::Result<NetConfig> {
     if Path::new(spec).is_file() {
         let text = std::fs::read_to_string(spec).with_context(|| format!("reading {spec}"))?;
@@ -116,19 +109,15 @@ fn train_config(args: &TrainArgs, model: ModelKind) -> anyhow::Result<TrainConfi
 
 /// Runs `deepgoal train`.
 pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
-    let checkpoint_path = args.out.join(CHECKPOINT);
     let (mut trainer, mut steps) = if args.resume {
-        // A run killed while writing its checkpoint or logs leaves their temporary files.
-        let _ = deepgoal_core::fsio::remove_stale_temps(&args.out);
-        let checkpoint = Weights::read(&checkpoint_path).context("--resume needs the run's checkpoint")?;
-        let mut trainer = Trainer::resume(&checkpoint)?;
+        let (mut trainer, steps) =
+            run::resume(&args.out, TrainDevice::Cpu).context("--resume needs the run's checkpoint")?;
         if let Some(epochs) = args.epochs {
             trainer.set_epochs(epochs);
         }
         if let Some(threads) = args.threads {
             trainer.set_threads(threads);
         }
-        let steps = read_steps(&args.out.join("steps.csv"), trainer.batches_done)?;
         println!(
             "resuming {} after epoch {} ({} batches)",
             args.out.display(),
@@ -137,7 +126,7 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         );
         (trainer, steps)
     } else {
-        if checkpoint_path.exists() {
+        if args.out.join(run::CHECKPOINT).exists() {
             bail!("{} already holds a run; pass --resume to continue it", args.out.display());
         }
         let model = args.model.context("--model is required for a new run")?;
@@ -148,85 +137,46 @@ pub fn run(args: &TrainArgs) -> anyhow::Result<()> {
         }
         (trainer, Vec::new())
     };
-    let config = trainer.config().clone();
-    let net = trainer.net_config().clone();
-
-    let started = Instant::now();
-    let windows = config.model.is_sequential();
-    let train = TrainingSet::load(&args.dataset, &net, Split::Train, config.subset(), windows)?;
-    if config.junction_share.is_some() && !train.samples.iter().any(|s| s.branch.is_some()) {
-        bail!(
-            "{}: --junctions found no junction frame with branch samples (prepare the dataset with --branches)",
-            args.dataset.display()
-        );
-    }
-    let test = TrainingSet::load(&args.dataset, &net, Split::Test, Subset::limit(Some(SAMPLE_FRAMES)), windows)?;
-    // The run folder appears only once its data has loaded: a refused run leaves nothing.
-    std::fs::create_dir_all(args.out.join("samples")).with_context(|| format!("creating {}", args.out.display()))?;
-    println!(
-        "{}: {} training samples ({} frames), {} sample frames, loaded in {:.1} s",
-        config.model,
-        train.samples.len(),
-        train.frame_count(),
-        test.samples.len(),
-        started.elapsed().as_secs_f64()
-    );
-    let batches = trainer.batches_per_epoch(&train);
-    while trainer.epochs_done < config.epochs {
-        let epoch = trainer.epochs_done + 1;
-        let bar = ProgressBar::new(batches as u64);
-        bar.set_style(
-            ProgressStyle::with_template(&format!(
-                "   epoch {epoch}/{} [{{bar:30}}] {{pos}}/{{len}} {{msg}} eta {{eta}}",
-                config.epochs
-            ))
-            .unwrap_or_else(|_| ProgressStyle::default_bar()),
-        );
-        let epoch_start = Instant::now();
-        let mean = trainer.train_epoch(&train, |l| {
-            steps.push(*l);
-            bar.set_message(loss_text(config.model, l));
-            bar.inc(1);
-        })?;
-        bar.finish();
-        let seconds = epoch_start.elapsed().as_secs_f64();
-        let extra = provenance(args, &config, trainer.batches_done);
-        trainer.weights(extra).write(&args.out.join(WEIGHTS))?;
-        write_steps(&args.out.join("steps.csv"), &steps)?;
-        append_log(&args.out.join("log.csv"), epoch, trainer.batches_done, &mean, seconds)?;
-        plot_losses(&args.out.join("losses.png"), config.model, &steps)?;
-        if config.model != ModelKind::E2e {
-            let shown = if test.samples.is_empty() { &train } else { &test };
-            write_samples(&args.out.join(format!("samples/epoch_{epoch:03}.png")), &trainer, shown)?;
+    let model = trainer.config().model;
+    let mut bar = ProgressBar::hidden();
+    let mut on_event = |event: RunEvent<'_>| match event {
+        RunEvent::Loaded { samples, frames, shown, seconds } => {
+            println!(
+                "{model}: {samples} training samples ({frames} frames), {shown} sample frames, loaded in {seconds:.1} s"
+            );
         }
-        // Last: a crash before this line repeats the epoch on resume, never skips it.
-        trainer.checkpoint().write(&checkpoint_path)?;
-        println!("epoch {epoch}: {} ({seconds:.0} s)", loss_text(config.model, &mean));
-    }
-    println!("weights: {}", args.out.join(WEIGHTS).display());
+        RunEvent::EpochStart { epoch, epochs, batches } => {
+            bar = ProgressBar::new(batches as u64);
+            bar.set_style(
+                ProgressStyle::with_template(&format!(
+                    "   epoch {epoch}/{epochs} [{{bar:30}}] {{pos}}/{{len}} {{msg}} eta {{eta}}"
+                ))
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            );
+        }
+        RunEvent::Batch(l) => {
+            bar.set_message(loss_text(model, l));
+            bar.inc(1);
+        }
+        RunEvent::EpochDone { epoch, mean, seconds } => {
+            bar.finish();
+            println!("epoch {epoch}: {} ({seconds:.0} s)", loss_text(model, mean));
+        }
+    };
+    let provenance = provenance(args);
+    run::train_run(&mut trainer, &mut steps, &args.dataset, &args.out, None, &provenance, &mut on_event)?;
+    println!("weights: {}", args.out.join(run::WEIGHTS).display());
     Ok(())
 }
 
 /// What a weight file records about how it was made (no paths of the machine it ran on).
-fn provenance(args: &TrainArgs, config: &TrainConfig, batches: usize) -> BTreeMap<String, String> {
+fn provenance(args: &TrainArgs) -> BTreeMap<String, String> {
     let command: Vec<String> =
         std::iter::once("deepgoal".to_string()).chain(std::env::args().skip(1).map(|a| portable(&a))).collect();
     BTreeMap::from([
         ("deepgoal.command".into(), command.join(" ")),
         ("deepgoal.dataset".into(), portable(&args.dataset.to_string_lossy())),
-        ("deepgoal.train_config".into(), toml::to_string(config).unwrap_or_default()),
-        ("deepgoal.batches".into(), batches.to_string()),
         ("deepgoal.version".into(), env!("CARGO_PKG_VERSION").into()),
-        ("deepgoal.commit".into(), commit()),
+        ("deepgoal.commit".into(), deepgoal_core::recipe::commit()),
     ])
-}
-
-/// The commit of the working directory's repository, or `unknown` outside one.
-fn commit() -> String {
-    std::process::Command::new("git")
-        .args(["rev-parse", "--short", "HEAD"])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())
-        .map_or_else(|| "unknown".into(), |o| String::from_utf8_lossy(&o.stdout).trim().to_string())
 }

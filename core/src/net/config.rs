@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::NetError;
 
 /// Which network a weight file holds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ModelKind {
     /// cGAN generator on camera + route (6 channels), one frame at a time.

@@ -3,6 +3,7 @@
 
 pub mod adam;
 pub mod models;
+pub mod run;
 pub mod run_log;
 pub mod train;
 

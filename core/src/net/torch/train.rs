@@ -29,6 +29,25 @@ pub enum GanLoss {
     Vanilla,
 }
 
+/// Where a run trains (a setting of the machine, not of the run: not kept in its checkpoint).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum TrainDevice {
+    /// The CPU.
+    #[default]
+    Cpu,
+    /// The first CUDA device.
+    Cuda,
+}
+
+impl TrainDevice {
+    fn tch(self) -> Device {
+        match self {
+            TrainDevice::Cpu => Device::Cpu,
+            TrainDevice::Cuda => Device::Cuda(0),
+        }
+    }
+}
+
 /// How one run trains.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -152,6 +171,7 @@ pub struct Trainer {
     critic: Option<(nn::VarStore, Discriminator, Adam)>,
     optimizer: Adam,
     frozen_encoder: bool,
+    device: Device,
     /// Epochs completed.
     pub epochs_done: usize,
     /// Batches completed over all epochs.
@@ -168,12 +188,23 @@ impl Trainer {
     /// A fresh run. cgan_lstm needs `init`: a basic run's weights or checkpoint, whose encoder
     /// it freezes (the discriminator too, when the file has one).
     pub fn new(config: TrainConfig, net_config: NetConfig, init: Option<&Weights>) -> Result<Self, NetError> {
+        Self::new_on(config, net_config, init, TrainDevice::Cpu)
+    }
+
+    /// As [`Self::new`], training on `device`.
+    pub fn new_on(
+        config: TrainConfig,
+        net_config: NetConfig,
+        init: Option<&Weights>,
+        device: TrainDevice,
+    ) -> Result<Self, NetError> {
         config.validate()?;
         tch::set_num_threads(config.threads as i32);
         tch::manual_seed(config.seed as i64);
-        let net_vs = nn::VarStore::new(Device::Cpu);
+        let device = device.tch();
+        let net_vs = nn::VarStore::new(device);
         let net = TorchNet::new(&net_vs, config.model, &net_config)?;
-        let critic_vs = nn::VarStore::new(Device::Cpu);
+        let critic_vs = nn::VarStore::new(device);
         let critic = match config.model {
             ModelKind::E2e => None,
             kind => Some(Discriminator::new(&(critic_vs.root() / "d"), 1 + kind.input_channels(), &net_config)),
@@ -208,7 +239,18 @@ impl Trainer {
             let opt = adam(&critic_vs);
             (critic_vs, d, opt)
         });
-        Ok(Self { config, net_config, net_vs, net, critic, optimizer, frozen_encoder, epochs_done: 0, batches_done: 0 })
+        Ok(Self {
+            config,
+            net_config,
+            net_vs,
+            net,
+            critic,
+            optimizer,
+            frozen_encoder,
+            device,
+            epochs_done: 0,
+            batches_done: 0,
+        })
     }
 
     /// cgan_lstm only: replaces the frozen encoder with `weights`' (a basic run's), e.g. to
@@ -225,6 +267,11 @@ impl Trainer {
 
     /// Continues the run a checkpoint describes.
     pub fn resume(checkpoint: &Weights) -> Result<Self, NetError> {
+        Self::resume_on(checkpoint, TrainDevice::Cpu)
+    }
+
+    /// As [`Self::resume`], training on `device`.
+    pub fn resume_on(checkpoint: &Weights, device: TrainDevice) -> Result<Self, NetError> {
         let fail = |message: String| NetError::Weights { origin: checkpoint.origin.clone(), message };
         let text =
             checkpoint.extra.get(CONFIG_KEY).ok_or_else(|| fail(format!("no '{CONFIG_KEY}': not a checkpoint")))?;
@@ -234,7 +281,7 @@ impl Trainer {
         };
         let (epochs, batches) = (number(EPOCH_KEY)?, number(STEP_KEY)?);
         let init = if config.model == ModelKind::Lstm { Some(checkpoint) } else { None };
-        let mut trainer = Self::new(config, checkpoint.config.clone(), init)?;
+        let mut trainer = Self::new_on(config, checkpoint.config.clone(), init, device)?;
         import(&trainer.net_vs, checkpoint, prefix_of(trainer.config.model), &[])?;
         trainer.optimizer.restore(checkpoint, "adam.net.", batches as i64)?;
         if let Some((vs, _, opt)) = &mut trainer.critic {
@@ -244,6 +291,32 @@ impl Trainer {
         trainer.epochs_done = epochs;
         trainer.batches_done = batches;
         Ok(trainer)
+    }
+
+    /// Sets a fresh run's epochs from a budget of `batches` in all: epochs of at most
+    /// `checkpoint_batches` (fewer when one pass over `data` is shorter), as many as reach the
+    /// budget. Returns the batches the run will train.
+    pub fn plan_budget(
+        &mut self,
+        data: &TrainingSet,
+        batches: usize,
+        checkpoint_batches: usize,
+    ) -> Result<usize, NetError> {
+        let whole = self.usable(data).len() / self.config.batch_size;
+        if whole == 0 || batches == 0 || checkpoint_batches == 0 {
+            return Err(NetError::Dataset {
+                path: data.dir.clone(),
+                message: format!(
+                    "{} usable samples: not one batch of {} for a budget of {batches} batches",
+                    self.usable(data).len(),
+                    self.config.batch_size
+                ),
+            });
+        }
+        let per_epoch = whole.min(checkpoint_batches);
+        self.config.max_batches_per_epoch = Some(per_epoch);
+        self.config.epochs = batches.div_ceil(per_epoch);
+        Ok(self.config.epochs * per_epoch)
     }
 
     /// Raises (or lowers) the number of epochs of a resumed run.
@@ -319,10 +392,12 @@ impl Trainer {
     #[allow(clippy::expect_used, reason = "usable samples have a command")]
     fn train_batch(&mut self, data: &TrainingSet, batch: &[&Sample]) -> StepLosses {
         let sequential = self.config.model.is_sequential();
-        let camera = batch_planes(data, batch, sequential, Plane::Camera);
+        let device = self.device;
+        let planes = |plane| batch_planes(data, batch, sequential, plane).to_device(device);
+        let camera = planes(Plane::Camera);
         match (&self.net, &mut self.critic) {
             (TorchNet::E2e(net), _) => {
-                let route = batch_planes(data, batch, sequential, Plane::Route);
+                let route = planes(Plane::Route);
                 let targets: Vec<f32> = batch
                     .iter()
                     .flat_map(|s| {
@@ -330,7 +405,7 @@ impl Trainer {
                         [v / SPEED_SCALE_MPS, omega / YAW_RATE_SCALE_RAD_S]
                     })
                     .collect();
-                let target = Tensor::from_slice(&targets).view([batch.len() as i64, 2]);
+                let target = Tensor::from_slice(&targets).view([batch.len() as i64, 2]).to_device(device);
                 let loss = net.forward(&camera, &route).mse_loss(&target, Reduction::Mean);
                 self.optimizer.zero_grad();
                 loss.backward();
@@ -339,11 +414,11 @@ impl Trainer {
             }
             (TorchNet::Generator(generator), Some((_, critic, critic_opt))) => {
                 let input = if generator.kind.input_channels() == 6 {
-                    Tensor::cat(&[camera, batch_planes(data, batch, sequential, Plane::Route)], 2)
+                    Tensor::cat(&[camera, planes(Plane::Route)], 2)
                 } else {
                     camera
                 };
-                let real = batch_planes(data, batch, sequential, Plane::Target);
+                let real = planes(Plane::Target);
                 let (input, real) = if self.config.mirror { mirror_half(&input, &real) } else { (input, real) };
                 gan_step(
                     generator,
@@ -383,10 +458,13 @@ impl Trainer {
     }
 
     /// The generator's output probability in [0, 1] for `[b, t, c, H, W]` inputs, dropout off
-    /// (sample predictions during training).
+    /// (sample predictions during training), on the CPU.
     pub fn predict(&self, input: &Tensor) -> Option<Tensor> {
         match &self.net {
-            TorchNet::Generator(g) => Some(tch::no_grad(|| (g.forward_sequence(input, false, false) + 1.0) * 0.5)),
+            TorchNet::Generator(g) => Some(tch::no_grad(|| {
+                let probability = (g.forward_sequence(&input.to_device(self.device), false, false) + 1.0) * 0.5;
+                probability.to_device(Device::Cpu)
+            })),
             TorchNet::E2e(_) => None,
         }
     }
@@ -428,7 +506,8 @@ pub fn batch_planes(data: &TrainingSet, batch: &[&Sample], sequential: bool, pla
 /// `input` and `target` (`[b, t, c, H, W]`) with the same samples, each with probability ½
 /// (libtorch's generator, seeded per batch), mirrored left ↔ right.
 pub fn mirror_half(input: &Tensor, target: &Tensor) -> (Tensor, Tensor) {
-    let flip = Tensor::rand([input.size()[0], 1, 1, 1, 1], (Kind::Float, Device::Cpu)).lt(0.5);
+    let flip =
+        Tensor::rand([input.size()[0], 1, 1, 1, 1], (Kind::Float, Device::Cpu)).lt(0.5).to_device(input.device());
     let mirrored = |x: &Tensor| x.flip([4]).where_self(&flip, x);
     (mirrored(input), mirrored(target))
 }

@@ -1,0 +1,211 @@
+//! The stages of a recipe that need no libtorch: simulating the training worlds' drives,
+//! preparing each arm's dataset, and evaluating each arm's generators on the recipe's worlds
+//! (the code of `deepgoal eval-worlds`) into `report.md`. Where each stage keeps its outputs
+//! in the run folder, and the section of the recipe each depends on.
+
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+use super::run::remove_partials;
+use super::{Arm, Recipe, RecipeError};
+use crate::dataset::{DatasetConfig, DatasetWriter, PrepareOptions, drive_folders};
+use crate::eval::report::paper_name;
+use crate::eval::report::worlds::{CSV_HEADER, WorldRow, WorldsEval, csv_rows, markdown_table};
+use crate::fsio::write_atomic;
+use crate::net::{Generator, ModelKind, Weights};
+use crate::progress::Progress;
+use crate::route::align::Window;
+use crate::route::local::LocalRouteConfig;
+use crate::sim::split::{EvalDrives, WorldEntry};
+
+/// The name of the simulate stage.
+pub const SIMULATE: &str = "simulate";
+
+/// The name of the eval stage.
+pub const EVAL: &str = "eval";
+
+/// The name of an arm's prepare stage.
+pub fn prepare_stage(arm: &Arm) -> String {
+    format!("prepare-{}", arm.name)
+}
+
+/// The name of a model's training stage: per arm, but e2e once (see [`Recipe::e2e_arm`]).
+pub fn train_stage(kind: ModelKind, arm: &Arm) -> String {
+    if kind == ModelKind::E2e { kind.to_string() } else { format!("{kind}-{}", arm.name) }
+}
+
+/// `RUN/drives/WORLD`: a training world's drives.
+pub fn drives_dir(run: &Path, world: &str) -> PathBuf {
+    run.join("drives").join(world)
+}
+
+/// `RUN/datasets/ARM`: an arm's dataset.
+pub fn dataset_dir(run: &Path, arm: &Arm) -> PathBuf {
+    run.join("datasets").join(&arm.name)
+}
+
+/// `RUN/models/ARM/KIND` (`RUN/models/e2e`): a model's training run folder.
+pub fn model_dir(run: &Path, kind: ModelKind, arm: &Arm) -> PathBuf {
+    if kind == ModelKind::E2e {
+        run.join("models").join("e2e")
+    } else {
+        run.join("models").join(&arm.name).join(kind.name())
+    }
+}
+
+fn toml_text<T: serde::Serialize>(value: &T) -> String {
+    toml::to_string(value).unwrap_or_default()
+}
+
+impl Recipe {
+    fn entry(&self, name: &str) -> Result<&WorldEntry, RecipeError> {
+        self.split
+            .worlds
+            .iter()
+            .find(|w| w.name == name)
+            .ok_or_else(|| RecipeError::new(&self.path, format!("world {name:?} is not in the split")))
+    }
+
+    fn training_drives(&self) -> EvalDrives {
+        let s = &self.file.simulate;
+        EvalDrives { scenario: s.scenario.clone(), drives: s.drives, frames: s.frames, seed: s.seed }
+    }
+
+    /// What the simulate stage depends on: `[simulate]` and the split.
+    pub fn simulate_section(&self) -> String {
+        format!("{}\n{}", toml_text(&self.file.simulate), self.split_text)
+    }
+
+    /// What an arm's prepare stage depends on: `[prepare]`, whether the arm has branch samples
+    /// and the networks' input size.
+    pub fn prepare_section(&self, arm: &Arm) -> String {
+        format!("{}\nbranches = {}\ninput = {:?}", toml_text(&self.file.prepare), arm.branches, self.input_size())
+    }
+
+    /// What `[eval]` depends on: its section, the split and the models evaluated.
+    pub fn eval_section(&self) -> String {
+        format!("{}\n{}", toml_text(&self.file.eval), self.split_text)
+    }
+}
+
+/// Simulates the training worlds' drives into `RUN/drives/WORLD/` (drives already there are
+/// kept: each is written whole, so a killed run resumes at the next one).
+pub fn simulate(recipe: &Recipe, run: &Path, on_line: &mut dyn FnMut(&str)) -> Result<(), RecipeError> {
+    let drives = recipe.training_drives();
+    for name in &recipe.file.simulate.worlds {
+        let entry = recipe.entry(name)?;
+        let dir = drives_dir(run, name);
+        remove_partials(&dir)?;
+        recipe
+            .split
+            .world_drives(entry, &drives, &dir, &mut |drive| on_line(&format!("{name}: simulating {drive}")))
+            .map_err(|e| RecipeError::new(&dir, e))?;
+    }
+    Ok(())
+}
+
+/// Prepares an arm's dataset at `RUN/datasets/ARM` from every training world's drives, each
+/// drive's route images over its own world's roads (written whole or not at all).
+pub fn prepare(recipe: &Recipe, arm: &Arm, run: &Path, progress: &dyn Progress) -> Result<String, RecipeError> {
+    let p = &recipe.file.prepare;
+    let fail = |e: String| RecipeError::new(&recipe.path, e);
+    let (height, width) = recipe.input_size();
+    let options = PrepareOptions {
+        dataset: DatasetConfig { seed: p.seed, ..DatasetConfig::default() },
+        route: LocalRouteConfig { height, width, ..LocalRouteConfig::default() },
+        offset_level: p.offset_level.parse().map_err(|e| fail(format!("prepare.offset_level: {e}")))?,
+        yaw_sigma_deg: p.yaw_sigma_deg,
+        source: p.source.parse().map_err(|e| fail(format!("prepare.source: {e}")))?,
+        window: if p.window == 0 { Window::Full } else { Window::Band(p.window) },
+        test_drives: Vec::new(),
+        branches: arm.branches,
+        preview: 0,
+        ..PrepareOptions::default()
+    };
+    let mut worlds = Vec::new();
+    for name in &recipe.file.simulate.worlds {
+        let maps = recipe.split.load(recipe.entry(name)?).map_err(fail)?;
+        worlds.push((drives_dir(run, name), maps.full));
+    }
+    let out = dataset_dir(run, arm);
+    remove_partials(&run.join("datasets"))?;
+    let dataset_error = |e: crate::dataset::DatasetError| RecipeError::new(&out, e);
+    let first = worlds.first().map(|(_, map)| map);
+    let mut writer = DatasetWriter::create(&out, options, first).map_err(dataset_error)?;
+    for (dir, map) in &worlds {
+        for folder in drive_folders(std::slice::from_ref(dir)).map_err(dataset_error)? {
+            writer.add_drive_on(&folder, map).map_err(dataset_error)?;
+        }
+    }
+    let summary = writer.finish(progress).map_err(dataset_error)?;
+    Ok(summary.to_string())
+}
+
+/// How many training samples a weight file's run saw: batches × batch size (× k for a model
+/// of sequences), from its metadata.
+fn samples_seen(weights: &Weights) -> Option<usize> {
+    let batches: usize = weights.extra.get("deepgoal.batches")?.parse().ok()?;
+    let config: toml::Table = weights.extra.get("deepgoal.train_config")?.parse().ok()?;
+    let batch_size = usize::try_from(config.get("batch_size")?.as_integer()?).ok()?;
+    let frames = if weights.kind.is_sequential() { weights.config.frames } else { 1 };
+    Some(batches * batch_size * frames)
+}
+
+/// Evaluates each arm's generators on `[eval]`'s worlds (their drives simulated once into
+/// `RUN/eval/drives/WORLD/`) and writes `RUN/report.md` (and `RUN/eval/ARM.csv`): per arm its
+/// models' budgets and the worlds table.
+pub fn eval(
+    recipe: &Recipe,
+    run: &Path,
+    progress: &dyn Progress,
+    on_line: &mut dyn FnMut(&str),
+) -> Result<(), RecipeError> {
+    let (Some(section), Some(drives)) = (&recipe.file.eval, recipe.eval_drives()) else { return Ok(()) };
+    let worlds = section.worlds.iter().map(|n| recipe.entry(n)).collect::<Result<Vec<_>, _>>()?;
+    let drives_dir = run.join("eval").join("drives");
+    for world in &section.worlds {
+        remove_partials(&drives_dir.join(world))?;
+    }
+    let eval = WorldsEval {
+        split: &recipe.split,
+        drives: &drives,
+        drives_dir: &drives_dir,
+        every: section.every,
+        seed: section.seed,
+    };
+    let mut md = format!(
+        "# Reproduced: {}\n\nEvaluated on {} ({} drives of {} frames each, every {}th frame).\n",
+        recipe.path.file_name().unwrap_or_default().to_string_lossy(),
+        section.worlds.join(", "),
+        drives.drives,
+        drives.frames,
+        section.every
+    );
+    for arm in &recipe.file.arms {
+        let mut generators = Vec::new();
+        let mut budgets = String::from("| model | budget (samples) | seen (samples) |\n|---|---|---|\n");
+        for (kind, model) in recipe.file.models.given() {
+            let path = model_dir(run, kind, arm).join("weights.safetensors");
+            let weights = Weights::read(&path).map_err(|e| RecipeError::new(&path, e))?;
+            let seen = samples_seen(&weights).map_or_else(|| "?".to_string(), |n| n.to_string());
+            let _ = writeln!(budgets, "| {} | {} | {seen} |", paper_name(kind), model.budget);
+            if kind != ModelKind::E2e {
+                generators.push(Generator::from_weights(&weights).map_err(|e| RecipeError::new(&path, e))?);
+            }
+        }
+        let refs: Vec<&Generator> = generators.iter().collect();
+        let rows: Vec<WorldRow> = eval
+            .evaluate(&worlds, &refs, progress, &mut |world, _, seconds| {
+                on_line(&format!("eval {}: {world} ({seconds:.0} s)", arm.name));
+            })
+            .map_err(|e| RecipeError::new(&drives_dir, e))?;
+        let share = arm.junction_share.map_or(String::new(), |s| format!(", junction share {s}"));
+        let kind = if arm.branches { "with branch samples" } else { "demonstrations only" };
+        let _ = write!(md, "\n## Arm {} ({kind}{share})\n\n{budgets}\n{}", arm.name, markdown_table(&rows));
+        let csv_path = run.join("eval").join(format!("{}.csv", arm.name));
+        let csv = format!("{CSV_HEADER}\n{}", csv_rows(&rows));
+        write_atomic(&csv_path, csv.as_bytes()).map_err(|e| RecipeError::new(&csv_path, e))?;
+    }
+    let path = run.join("report.md");
+    write_atomic(&path, md.as_bytes()).map_err(|e| RecipeError::new(&path, e))
+}
