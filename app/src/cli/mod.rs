@@ -13,6 +13,8 @@ mod prepare;
 mod simulate;
 
 #[cfg(feature = "train")]
+mod reproduce;
+#[cfg(feature = "train")]
 mod train;
 
 use clap::Parser;
@@ -86,6 +88,9 @@ pub enum Subcommand {
     /// Train a network on a prepared dataset (built with --features train).
     #[cfg(feature = "train")]
     Train(train::TrainArgs),
+    /// Run a training recipe's whole chain in a run folder, resumably (built with --features train).
+    #[cfg(feature = "train")]
+    Reproduce(reproduce::ReproduceArgs),
     /// Run a weight file along a drive: intention masks, or e2e commands.
     Predict(predict::PredictArgs),
     /// Branch-following at junctions: does the intention follow the route it is shown?
@@ -171,6 +176,8 @@ pub fn run(command: Subcommand) -> anyhow::Result<()> {
         Subcommand::Prepare(args) => prepare::run(&args),
         #[cfg(feature = "train")]
         Subcommand::Train(args) => train::run(&args),
+        #[cfg(feature = "train")]
+        Subcommand::Reproduce(args) => reproduce::run(&args),
         Subcommand::Predict(args) => predict::run(&args),
         Subcommand::EvalBranches(args) => eval_branches::run(&args),
         Subcommand::EvalIntention(args) => eval_intention::run(&args),

@@ -1,0 +1,157 @@
+//! `deepgoal reproduce` end to end (feature `train`): the smoke recipe's whole chain, a rerun
+//! that skips every stage, a changed section that re-runs only what is downstream of it, a run
+//! killed at random points that resumes to the weights of an uninterrupted one, and the inputs
+//! refused before any work.
+#![allow(clippy::unwrap_used, clippy::expect_used, reason = "test code: a failed unwrap is a failed test")]
+
+mod common;
+
+use std::path::{Path, PathBuf};
+
+use common::{fails, ok};
+
+/// The smoke recipe and the files it names, copied into `dir` (so a test may edit them).
+fn smoke_recipe(dir: &Path) -> PathBuf {
+    let recipes = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recipes");
+    for file in ["smoke.toml", "smoke-net.toml", "worlds.toml"] {
+        std::fs::copy(recipes.join(file), dir.join(file)).unwrap();
+    }
+    dir.join("smoke.toml")
+}
+
+fn s(p: &Path) -> String {
+    p.to_str().unwrap().to_string()
+}
+
+fn reproduce_args(recipe: &Path, out: &Path) -> Vec<String> {
+    ["reproduce", "--recipe", &s(recipe), "--out", &s(out), "--threads", "1"].map(String::from).to_vec()
+}
+
+fn reproduce(recipe: &Path, out: &Path) -> String {
+    ok(&reproduce_args(recipe, out).iter().map(String::as_str).collect::<Vec<_>>())
+}
+
+/// Every weight file under `run/models`, by its path there.
+fn all_weights(run: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut out = Vec::new();
+    let mut stack = vec![run.join("models")];
+    while let Some(dir) = stack.pop() {
+        for entry in std::fs::read_dir(&dir).unwrap().map(Result::unwrap) {
+            let path = entry.path();
+            if path.is_dir() {
+                stack.push(path);
+            } else if path.file_name().is_some_and(|n| n == "weights.safetensors") {
+                out.push((path.strip_prefix(run).unwrap().display().to_string(), std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = smoke_recipe(tmp.path());
+    let straight = tmp.path().join("straight");
+    let started = std::time::Instant::now();
+    let log = reproduce(&recipe, &straight);
+    let wall_ms = started.elapsed().as_millis() as u64;
+    eprintln!("smoke run: {:.0} s", wall_ms as f64 / 1000.0);
+    let report = std::fs::read_to_string(straight.join("report.md")).unwrap();
+    for expected in ["## Arm demonstrations", "## Arm branches", "procedural-1001", "cgan_lstm", "| end-to-end | 32 |"]
+    {
+        assert!(report.contains(expected), "{expected} in\n{report}\n{log}");
+    }
+    let weights = all_weights(&straight);
+    assert_eq!(
+        weights.len(),
+        3 * 2 + 1,
+        "basic, lstm, pix2pix per arm and one e2e: {:?}",
+        weights.iter().map(|w| &w.0).collect::<Vec<_>>()
+    );
+    let run_log = std::fs::read_to_string(straight.join("run.log")).unwrap();
+    assert_eq!(run_log.lines().count(), 1 + 2 + 6 + 1 + 1, "{run_log}");
+    assert!(straight.join("stages/basic-branches.toml").is_file());
+    assert!(!straight.join("lock").exists(), "the lock is released");
+
+    // Again: every stage is up to date.
+    let log = reproduce(&recipe, &straight);
+    assert!(!log.contains("starting"), "{log}");
+    assert_eq!(log.matches("up to date").count(), 11, "{log}");
+
+    // Killed at random moments, restarted with the same command: the same weights.
+    use rand::{Rng, SeedableRng};
+    let killed = tmp.path().join("killed");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+    let mut kills = 0;
+    for _ in 0..3 {
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_deepgoal"))
+            .args(reproduce_args(&recipe, &killed))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(std::time::Duration::from_millis(rng.random_range(wall_ms / 10..wall_ms * 6 / 10)));
+        if child.try_wait().unwrap().is_none() {
+            child.kill().unwrap();
+            kills += 1;
+        }
+        child.wait().unwrap();
+    }
+    let log = reproduce(&recipe, &killed);
+    assert!(kills >= 1, "no attempt was killed");
+    assert!(all_weights(&killed) == weights, "resumed after {kills} kills ≠ the uninterrupted run\n{log}");
+
+    // A changed pix2pix budget re-runs the pix2pix stages and the evaluation only.
+    let text = std::fs::read_to_string(&recipe).unwrap();
+    let changed = text.replacen(
+        "[models.pix2pix]\nconfig = \"smoke-net.toml\"\nbudget = 16",
+        "[models.pix2pix]\nconfig = \"smoke-net.toml\"\nbudget = 24",
+        1,
+    );
+    assert_ne!(changed, text);
+    std::fs::write(&recipe, changed).unwrap();
+    let log = reproduce(&recipe, &straight);
+    let started: Vec<&str> = log.lines().filter(|l| l.ends_with(": starting")).collect();
+    assert_eq!(started, ["pix2pix-demonstrations: starting", "pix2pix-branches: starting", "eval: starting"], "{log}");
+}
+
+#[test]
+fn bad_recipes_and_a_busy_run_folder_are_refused_before_any_work() {
+    let tmp = tempfile::tempdir().unwrap();
+    let recipe = smoke_recipe(tmp.path());
+    let text = std::fs::read_to_string(&recipe).unwrap();
+    let out = tmp.path().join("run");
+    let refused = |from: &str, to: &str| {
+        assert!(text.contains(from), "{from}");
+        std::fs::write(&recipe, text.replacen(from, to, 1)).unwrap();
+        let err = fails(&["reproduce", "--recipe", &s(&recipe), "--out", &s(&out)]);
+        assert!(!out.exists(), "a refused recipe leaves no run folder");
+        err
+    };
+    let err = refused("seed = 1\n\n[prepare]", "seed = 1\ncolour = 2\n\n[prepare]");
+    assert!(err.contains("smoke.toml") && err.contains("colour"), "{err}");
+    let err = refused("\"procedural-2\"]", "\"procedural-1001\"]");
+    assert!(err.contains("smoke.toml") && err.contains("procedural-1001") && err.contains("held out"), "{err}");
+    let err = refused("\"procedural-2\"]", "\"atlantis\"]");
+    assert!(err.contains("atlantis") && err.contains("not in the split"), "{err}");
+    let err = refused("budget = 32", "budget = 0");
+    assert!(err.contains("models.basic.budget"), "{err}");
+    let err = refused("[models.basic]", "[models.unused]");
+    assert!(err.contains("unused"), "{err}");
+    std::fs::write(&recipe, &text).unwrap();
+
+    if !tch::Cuda::is_available() {
+        let err = fails(&["reproduce", "--recipe", &s(&recipe), "--out", &s(&out), "--device", "cuda"]);
+        assert!(err.contains("cuda") && err.contains("CUDA"), "{err}");
+        assert!(!out.exists(), "refused before any work");
+    }
+
+    // A run folder locked by a live process (this test's) is refused naming it.
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("lock"), std::process::id().to_string()).unwrap();
+    let err = fails(&["reproduce", "--recipe", &s(&recipe), "--out", &s(&out)]);
+    assert!(err.contains(&format!("process {}", std::process::id())), "{err}");
+    assert!(!out.join("stages").exists(), "nothing ran");
+}
