@@ -9,6 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 
 use common::{fails, ok};
+use deepgoal_core::net::Weights;
 
 /// The smoke recipe and the files it names, copied into `dir` (so a test may edit them).
 fn smoke_recipe(dir: &Path) -> PathBuf {
@@ -31,8 +32,9 @@ fn reproduce(recipe: &Path, out: &Path) -> String {
     ok(&reproduce_args(recipe, out).iter().map(String::as_str).collect::<Vec<_>>())
 }
 
-/// Every weight file under `run/models`, by its path there.
-fn all_weights(run: &Path) -> Vec<(String, Vec<u8>)> {
+/// Every weight file under `run/models`, by its path there, as its tensors (a file's metadata
+/// may list its keys in another order).
+fn all_weights(run: &Path) -> Vec<(String, Vec<(String, Vec<f32>)>)> {
     let mut out = Vec::new();
     let mut stack = vec![run.join("models")];
     while let Some(dir) = stack.pop() {
@@ -41,11 +43,13 @@ fn all_weights(run: &Path) -> Vec<(String, Vec<u8>)> {
             if path.is_dir() {
                 stack.push(path);
             } else if path.file_name().is_some_and(|n| n == "weights.safetensors") {
-                out.push((path.strip_prefix(run).unwrap().display().to_string(), std::fs::read(&path).unwrap()));
+                let weights = Weights::read(&path).unwrap();
+                let tensors = weights.sorted().into_iter().map(|t| (t.name.clone(), t.values.clone())).collect();
+                out.push((path.strip_prefix(run).unwrap().display().to_string(), tensors));
             }
         }
     }
-    out.sort();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
     out
 }
 
@@ -136,7 +140,7 @@ fn bad_recipes_and_a_busy_run_folder_are_refused_before_any_work() {
     assert!(err.contains("smoke.toml") && err.contains("procedural-1001") && err.contains("held out"), "{err}");
     let err = refused("\"procedural-2\"]", "\"atlantis\"]");
     assert!(err.contains("atlantis") && err.contains("not in the split"), "{err}");
-    let err = refused("budget = 32", "budget = 0");
+    let err = refused("budget = 96", "budget = 0");
     assert!(err.contains("models.basic.budget"), "{err}");
     let err = refused("[models.basic]", "[models.unused]");
     assert!(err.contains("unused"), "{err}");

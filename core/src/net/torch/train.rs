@@ -294,8 +294,8 @@ impl Trainer {
     }
 
     /// Sets a fresh run's epochs from a budget of `batches` in all: epochs of at most
-    /// `checkpoint_batches` (fewer when one pass over `data` is shorter), as many as reach the
-    /// budget. Returns the batches the run will train.
+    /// `checkpoint_batches` (and at most one pass over `data`), as few as reach the budget.
+    /// Returns the batches the run will train.
     pub fn plan_budget(
         &mut self,
         data: &TrainingSet,
@@ -313,10 +313,13 @@ impl Trainer {
                 ),
             });
         }
-        let per_epoch = whole.min(checkpoint_batches);
+        // As few epochs as the checkpoint interval and the dataset allow, their batches spread
+        // evenly, so the run overshoots the budget by less than one batch an epoch.
+        let epochs = batches.div_ceil(whole.min(checkpoint_batches));
+        let per_epoch = batches.div_ceil(epochs);
         self.config.max_batches_per_epoch = Some(per_epoch);
-        self.config.epochs = batches.div_ceil(per_epoch);
-        Ok(self.config.epochs * per_epoch)
+        self.config.epochs = epochs;
+        Ok(epochs * per_epoch)
     }
 
     /// Raises (or lowers) the number of epochs of a resumed run.
