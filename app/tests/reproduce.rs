@@ -32,9 +32,12 @@ fn reproduce(recipe: &Path, out: &Path) -> String {
     ok(&reproduce_args(recipe, out).iter().map(String::as_str).collect::<Vec<_>>())
 }
 
+/// A weight file's tensors by name.
+type Tensors = Vec<(String, Vec<f32>)>;
+
 /// Every weight file under `run/models`, by its path there, as its tensors (a file's metadata
 /// may list its keys in another order).
-fn all_weights(run: &Path) -> Vec<(String, Vec<(String, Vec<f32>)>)> {
+fn all_weights(run: &Path) -> Vec<(String, Tensors)> {
     let mut out = Vec::new();
     let mut stack = vec![run.join("models")];
     while let Some(dir) = stack.pop() {
