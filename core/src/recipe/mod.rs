@@ -2,7 +2,7 @@
 //! datasets are prepared, the arms (demonstrations only, or with branch samples), each model's
 //! network and budget, and the worlds to evaluate on. [`Recipe::read`] checks it all before any
 //! work starts; [`run`] keeps the run folder (lock, stage records, log); [`stages`] runs the
-//! stages that need no libtorch, [`reproduce`] (feature `train`) the whole chain.
+//! stages that need no libtorch, `reproduce` (feature `train`) the whole chain.
 //!
 //! ```toml
 //! split = "worlds.toml"           # relative to the recipe
