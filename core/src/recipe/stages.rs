@@ -152,7 +152,7 @@ fn samples_seen(weights: &Weights) -> Option<usize> {
 }
 
 /// Evaluates each arm's generators on `[eval]`'s worlds (their drives simulated once into
-/// `RUN/eval/drives/WORLD/`) and writes `RUN/report.md` (and `RUN/eval/ARM.csv`): per arm its
+/// `RUN/eval/drives-HASH/WORLD/`, HASH of the drives' settings) and writes `RUN/report.md` (and `RUN/eval/ARM.csv`): per arm its
 /// models' budgets and the worlds table.
 pub fn eval(
     recipe: &Recipe,
@@ -162,7 +162,8 @@ pub fn eval(
 ) -> Result<(), RecipeError> {
     let (Some(section), Some(drives)) = (&recipe.file.eval, recipe.eval_drives()) else { return Ok(()) };
     let worlds = section.worlds.iter().map(|n| recipe.entry(n)).collect::<Result<Vec<_>, _>>()?;
-    let drives_dir = run.join("eval").join("drives");
+    // Keyed by the drives' settings: drives of other settings under the same names are not reused.
+    let drives_dir = run.join("eval").join(format!("drives-{}", super::run::text_hash(&format!("{drives:?}"))));
     for world in &section.worlds {
         remove_partials(&drives_dir.join(world))?;
     }
