@@ -152,8 +152,8 @@ fn samples_seen(weights: &Weights) -> Option<usize> {
 }
 
 /// Evaluates each arm's generators on `[eval]`'s worlds (their drives simulated once into
-/// `RUN/eval/drives-HASH/WORLD/`, HASH of the drives' settings) and writes `RUN/report.md` (and `RUN/eval/ARM.csv`): per arm its
-/// models' budgets and the worlds table.
+/// `RUN/eval/drives-HASH/WORLD/`, HASH of the drives' settings) and writes `RUN/report.md`
+/// (and `RUN/eval/ARM.csv`): per arm its models' budgets and the worlds table.
 pub fn eval(
     recipe: &Recipe,
     run: &Path,
