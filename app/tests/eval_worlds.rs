@@ -18,8 +18,9 @@ fn each_held_out_world_gets_its_rows_and_its_drives_are_reused() {
     let out = tmp.path().join("out");
     let args = ["eval-worlds", "--split", split.to_str().unwrap(), "--out", out.to_str().unwrap(), "--held-out"];
     let args = [&args[..], &["--models", "lstm", "--every", "10"]].concat();
-    let first = ok(&args);
-    assert!(first.contains("city-b: simulating drive_00"), "{first}");
+    ok(&args);
+    let drive = out.join("drives/city-b/drive_00/drive.toml");
+    let written = std::fs::metadata(&drive).unwrap().modified().unwrap();
     assert!(!out.join("drives/city-a").exists(), "only held-out worlds with --held-out");
     let md = std::fs::read_to_string(out.join("worlds.md")).unwrap();
     let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| city-b |")).collect();
@@ -27,8 +28,8 @@ fn each_held_out_world_gets_its_rows_and_its_drives_are_reused() {
     assert!(rows.iter().all(|r| r.contains("held out")), "{md}");
     let csv = std::fs::read_to_string(out.join("worlds.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
-    let again = ok(&args);
-    assert!(!again.contains("simulating"), "the drives are reused: {again}");
+    ok(&args);
+    assert_eq!(std::fs::metadata(&drive).unwrap().modified().unwrap(), written, "the drives are reused");
 }
 
 #[test]
