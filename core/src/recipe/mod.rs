@@ -85,6 +85,9 @@ pub struct SimulateSection {
     pub frames: usize,
     /// Seed of the drives and of each world's objects.
     pub seed: u64,
+    /// Each drive with a look drawn from its own seed (`simulate --randomize-appearance`).
+    #[serde(default)]
+    pub randomize_appearance: bool,
 }
 
 /// `[prepare]`: the dataset options of `deepgoal prepare` (the route image size is the

@@ -68,7 +68,13 @@ impl Recipe {
 
     fn training_drives(&self) -> EvalDrives {
         let s = &self.file.simulate;
-        EvalDrives { scenario: s.scenario.clone(), drives: s.drives, frames: s.frames, seed: s.seed }
+        EvalDrives {
+            scenario: s.scenario.clone(),
+            drives: s.drives,
+            frames: s.frames,
+            seed: s.seed,
+            randomize_appearance: s.randomize_appearance,
+        }
     }
 
     /// What the simulate stage depends on: `[simulate]` and the split.

@@ -57,6 +57,9 @@ pub struct EvalDrives {
     pub frames: usize,
     /// Seed of the drives (the world's own seed comes from its map).
     pub seed: u64,
+    /// Each drive with a look drawn from its own seed ([`super::appearance`]).
+    #[serde(default)]
+    pub randomize_appearance: bool,
 }
 
 /// One world of the split.
@@ -206,7 +209,8 @@ impl WorldSplit {
     ) -> Result<Vec<PathBuf>, super::SimError> {
         let maps = self.load(entry).map_err(super::SimError::World)?;
         let scenario: Scenario = drives.scenario.parse().map_err(super::SimError::Scenario)?;
-        let config = super::SimConfig::default();
+        let mut config = super::SimConfig::default();
+        config.appearance.randomize = drives.randomize_appearance;
         let plan = super::plan_drives(&maps.routes, scenario, drives.drives, drives.seed, Some(drives.frames), None)?;
         std::fs::create_dir_all(dir).map_err(|e| super::SimError::World(format!("creating {}: {e}", dir.display())))?;
         let mut world = None;
@@ -214,10 +218,11 @@ impl WorldSplit {
         for spec in &plan {
             let folder = dir.join(&spec.name);
             if !folder.join("drive.toml").is_file() {
-                let world =
+                let shared =
                     world.get_or_insert_with(|| super::world::World::build(&maps.full, &config.world, drives.seed));
+                let drive_world = super::world_for_drive(shared, &maps.full, &config, spec, drives.seed);
                 on_drive(&spec.name);
-                super::simulate_drive(world, &maps.routes, &config, spec, &folder, &mut |_, _| {})?;
+                super::simulate_drive(&drive_world, &maps.routes, &config, spec, &folder, &mut |_, _| {})?;
             }
             folders.push(folder);
         }
