@@ -16,7 +16,7 @@ use crate::net::{Generator, ModelKind, Weights};
 use crate::progress::Progress;
 use crate::route::align::Window;
 use crate::route::local::LocalRouteConfig;
-use crate::sim::split::{EvalDrives, WorldEntry};
+use crate::sim::split::{EvalDrives, WorldEntry, WorldSplit};
 
 /// The name of the simulate stage.
 pub const SIMULATE: &str = "simulate";
@@ -102,9 +102,8 @@ pub fn simulate(recipe: &Recipe, run: &Path, on_line: &mut dyn FnMut(&str)) -> R
         let entry = recipe.entry(name)?;
         let dir = drives_dir(run, name);
         remove_partials(&dir)?;
-        recipe
-            .split
-            .world_drives(entry, &drives, &dir, &mut |drive| on_line(&format!("{name}: simulating {drive}")))
+        let maps = recipe.split.load(entry).map_err(|e| RecipeError::new(&dir, e))?;
+        WorldSplit::world_drives(&maps, &drives, &dir, &mut |drive| on_line(&format!("{name}: simulating {drive}")))
             .map_err(|e| RecipeError::new(&dir, e))?;
     }
     Ok(())

@@ -196,18 +196,17 @@ impl WorldSplit {
 }
 
 impl WorldSplit {
-    /// The drives of `entry` that `drives` plans, as folders under `dir`, simulating the ones
-    /// not there yet (each drive folder is written whole or not at all, so a killed run resumes
-    /// at the drive it was on); `on_drive` hears the name of each drive simulated. The world is
-    /// built from the whole map, the routes planned on the world's part of it.
+    /// The drives that `drives` plans on a world's `maps` (see [`WorldSplit::load`]), as
+    /// folders under `dir`, simulating the ones not there yet (each drive folder is written
+    /// whole or not at all, so a killed run resumes at the drive it was on); `on_drive` hears
+    /// the name of each drive simulated. The world is built from the whole map, the routes
+    /// planned on the world's part of it.
     pub fn world_drives(
-        &self,
-        entry: &WorldEntry,
+        maps: &WorldMaps,
         drives: &EvalDrives,
         dir: &Path,
         on_drive: &mut dyn FnMut(&str),
     ) -> Result<Vec<PathBuf>, super::SimError> {
-        let maps = self.load(entry).map_err(super::SimError::World)?;
         let scenario: Scenario = drives.scenario.parse().map_err(super::SimError::Scenario)?;
         let mut config = super::SimConfig::default();
         config.appearance.randomize = drives.randomize_appearance;

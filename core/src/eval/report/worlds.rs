@@ -109,9 +109,8 @@ impl WorldsEval<'_> {
         for entry in worlds {
             let started = std::time::Instant::now();
             let sim = |e: crate::sim::SimError| EvalError::Input(e.to_string());
-            let folders = self
-                .split
-                .world_drives(entry, self.drives, &self.drives_dir.join(&entry.name), &mut |_| {})
+            let maps = self.split.load(entry).map_err(EvalError::Input)?;
+            let folders = WorldSplit::world_drives(&maps, self.drives, &self.drives_dir.join(&entry.name), &mut |_| {})
                 .map_err(sim)?;
             let drives = folders
                 .iter()
@@ -121,7 +120,6 @@ impl WorldsEval<'_> {
                 })
                 .collect::<Result<Vec<_>, EvalError>>()?;
             let tests = load_drives(drives, self.every, &config, progress)?;
-            let maps = self.split.load(entry).map_err(EvalError::Input)?;
             let roads = RoadLayer::new(&maps.full);
             let held_out = entry.role == Role::HeldOut;
             let world_rows = evaluate_world(&entry.name, held_out, &tests, generators, &maps.full, &roads, self.seed)?;
