@@ -39,6 +39,11 @@ pub fn offset_polyline(points: &[Point2<f64>], offsets_m: &[f64], step_m: f64) -
         .collect()
 }
 
+/// Length of a polyline, metres.
+pub fn length_m(points: &[Point2<f64>]) -> f64 {
+    points.windows(2).map(|p| (p[1] - p[0]).norm()).sum()
+}
+
 /// Arc length at each vertex of a polyline.
 pub fn cumulative_lengths(points: &[Point2<f64>]) -> Vec<f64> {
     let mut out = Vec::with_capacity(points.len());

@@ -267,7 +267,7 @@ impl RoadMap {
 
     /// Length of all ways, metres, each segment counted once whatever its direction(s).
     pub fn total_road_length_m(&self) -> f64 {
-        (0..self.ways.len()).map(|w| polyline_length_m(&self.way_polyline(w))).sum()
+        (0..self.ways.len()).map(|w| crate::geometry::polyline::length_m(&self.way_polyline(w))).sum()
     }
 
     /// Index of the node closest to `p`; `None` for a map without nodes or a non-finite `p`.
@@ -452,9 +452,4 @@ fn derive_edges(nodes: &[Point2<f64>], ways: &[Way]) -> (Vec<Edge>, Vec<Vec<usiz
         }
     }
     (edges, out_edges)
-}
-
-/// Length of a polyline, metres.
-fn polyline_length_m(points: &[Point2<f64>]) -> f64 {
-    points.windows(2).map(|p| (p[1] - p[0]).norm()).sum()
 }

@@ -1,5 +1,6 @@
 //! Shortest routes over the directed road graph (A*) and route discretization by arc length.
-use super::{MapError, RoadMap, polyline_length_m};
+use super::{MapError, RoadMap};
+use crate::geometry::polyline::length_m;
 use nalgebra::Point2;
 use serde::{Deserialize, Serialize};
 use std::cmp::Ordering;
@@ -187,7 +188,7 @@ pub fn discretize(polyline: &[Point2<f64>], spacing_m: f64) -> Result<Vec<Point2
     if points.len() < 2 {
         return Err(MapError::InvalidPolyline(format!("needs at least 2 distinct points, got {}", points.len())));
     }
-    let total_m = polyline_length_m(&points);
+    let total_m = length_m(&points);
     if total_m / spacing_m > MAX_DISCRETIZED_POINTS {
         return Err(MapError::InvalidPolyline(format!(
             "{total_m} m at {spacing_m} m spacing would give more than {MAX_DISCRETIZED_POINTS} points"
@@ -424,7 +425,7 @@ mod tests {
             spacing in 0.5f64..40.0,
         ) {
             let points = discretize(&line, spacing).unwrap();
-            let total = polyline_length_m(&line);
+            let total = length_m(&line);
             prop_assert_eq!(points[0], line[0]);
             prop_assert_eq!(*points.last().unwrap(), *line.last().unwrap());
             let intervals = (total / spacing - 1e-6).ceil().max(1.0) as usize;

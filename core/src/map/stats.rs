@@ -92,7 +92,7 @@ pub fn map_stats(map: &RoadMap) -> MapStats {
     let mut km_by_lanes = BTreeMap::new();
     let mut oneway_km = 0.0;
     for (w, way) in map.ways.iter().enumerate() {
-        let km = map.way_polyline(w).windows(2).map(|p| (p[1] - p[0]).norm()).sum::<f64>() / 1000.0;
+        let km = crate::geometry::polyline::length_m(&map.way_polyline(w)) / 1000.0;
         *km_by_class.entry(way.class.osm_name().to_owned()).or_insert(0.0) += km;
         *km_by_lanes.entry(way.lanes).or_insert(0.0) += km;
         if way.oneway != Oneway::No && !way.roundabout {

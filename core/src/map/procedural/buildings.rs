@@ -85,12 +85,7 @@ pub(super) fn buildings(spec: &CitySpec, nodes: &[Point2<f64>], ways: &[Way], rn
     let [h_lo, h_hi] = spec.building_height_m;
     for way in ways {
         let poly: Vec<Point2<f64>> = way.nodes.iter().map(|&n| nodes[n]).collect();
-        let cumulative: Vec<f64> = std::iter::once(0.0)
-            .chain(poly.windows(2).scan(0.0, |acc, w| {
-                *acc += (w[1] - w[0]).norm();
-                Some(*acc)
-            }))
-            .collect();
+        let cumulative = crate::geometry::polyline::cumulative_lengths(&poly);
         let total = cumulative[cumulative.len() - 1];
         for side in [-1.0, 1.0] {
             let mut s = rng.random_range(4.0..12.0);

@@ -2,6 +2,7 @@
 
 use super::graph::*;
 use super::*;
+use crate::geometry::polyline::length_m;
 use crate::map::Oneway;
 use nalgebra::{Point2, Vector2};
 use rand::Rng;
@@ -158,7 +159,7 @@ pub(super) fn add_roundabouts(spec: &CitySpec, graph: &mut Graph, rng: &mut ChaC
                 let dual_street = matches!(s.kind, Kind::Arterial(n) if dual.contains(&n));
                 matches!(s.kind, Kind::Minor | Kind::Arterial(_))
                     && !dual_street
-                    && polyline_length(&graph.polyline(s)) > radius + spec.block_m / 3.0
+                    && length_m(&graph.polyline(s)) > radius + spec.block_m / 3.0
                     && incidence[other].len() >= 2
             })
         });
@@ -260,7 +261,7 @@ pub(super) fn split_carriageways(graph: &mut Graph, dual: &[usize], lane_width_m
                 }
                 poly.extend_from_slice(&piece[1..]);
             }
-            let length = polyline_length(&poly);
+            let length = length_m(&poly);
             if length < 2.0 * TAPER_M + 20.0 {
                 continue;
             }

@@ -149,10 +149,6 @@ pub(super) fn segment_distance(p: Point2<f64>, a: Point2<f64>, b: Point2<f64>) -
     (p - (a + ab * t)).norm()
 }
 
-pub(super) fn polyline_length(points: &[Point2<f64>]) -> f64 {
-    points.windows(2).map(|p| (p[1] - p[0]).norm()).sum()
-}
-
 /// The polyline with points added so no piece is longer than `step_m`.
 pub(super) fn densify(points: &[Point2<f64>], step_m: f64) -> Vec<Point2<f64>> {
     let mut out = Vec::with_capacity(points.len());

@@ -3,6 +3,7 @@
 
 use super::graph::*;
 use super::*;
+use crate::geometry::polyline::length_m;
 use crate::map::Oneway;
 use nalgebra::{Point2, Vector2};
 use rand::Rng;
@@ -216,8 +217,7 @@ pub(super) fn streets(spec: &CitySpec, placed: &Points) -> Graph {
                     if angle >= min_angle {
                         continue;
                     }
-                    let length =
-                        |k: usize| graph.streets[k].as_ref().map_or(0.0, |s| polyline_length(&graph.polyline(s)));
+                    let length = |k: usize| graph.streets[k].as_ref().map_or(0.0, |s| length_m(&graph.polyline(s)));
                     let minor = |k: usize| graph.streets[k].as_ref().is_some_and(|s| s.kind == Kind::Minor);
                     let victim = match (minor(i), minor(j)) {
                         (true, true) => {
