@@ -66,26 +66,33 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     let wall_ms = started.elapsed().as_millis() as u64;
     eprintln!("smoke run: {:.0} s", wall_ms as f64 / 1000.0);
     let report = std::fs::read_to_string(straight.join("report.md")).unwrap();
-    for expected in ["## Arm demonstrations", "## Arm branches", "procedural-1001", "cgan_lstm", "| end-to-end | 32 |"]
-    {
+    for expected in [
+        "## Arm demonstrations",
+        "## Arm branches",
+        "## Variant vanilla: cgan_basic on arm demonstrations, with gan_loss vanilla",
+        "procedural-1001",
+        "cgan_lstm",
+        "| end-to-end | 32 |",
+    ] {
         assert!(report.contains(expected), "{expected} in\n{report}\n{log}");
     }
     let weights = all_weights(&straight);
     assert_eq!(
         weights.len(),
-        3 * 2 + 1,
-        "basic, lstm, pix2pix per arm and one e2e: {:?}",
+        3 * 2 + 1 + 1,
+        "basic, lstm, pix2pix per arm, one e2e and the vanilla basic: {:?}",
         weights.iter().map(|w| &w.0).collect::<Vec<_>>()
     );
     let run_log = std::fs::read_to_string(straight.join("run.log")).unwrap();
-    assert_eq!(run_log.lines().count(), 1 + 2 + 6 + 1 + 1, "{run_log}");
+    assert_eq!(run_log.lines().count(), 1 + 2 + 6 + 1 + 1 + 1, "{run_log}");
     assert!(straight.join("stages/basic-branches.toml").is_file());
+    assert!(straight.join("models/demonstrations/basic-vanilla/weights.safetensors").is_file());
     assert!(!straight.join("lock").exists(), "the lock is released");
 
     // Again: every stage is up to date.
     let log = reproduce(&recipe, &straight);
     assert!(!log.contains("starting"), "{log}");
-    assert_eq!(log.matches("up to date").count(), 11, "{log}");
+    assert_eq!(log.matches("up to date").count(), 12, "{log}");
 
     // Killed at random moments, restarted with the same command: the same weights.
     use rand::{Rng, SeedableRng};

@@ -147,6 +147,17 @@ pub struct ModelSection {
     /// Seed of the init, shuffling and dropout.
     #[serde(default)]
     pub seed: Option<u64>,
+    /// Mirror each sample left ↔ right with probability ½ (generators only: `train --mirror`).
+    #[serde(default, skip_serializing_if = "is_false")]
+    pub mirror: bool,
+    /// Train on at most this many of the arm's training samples, evenly spread (`train
+    /// --limit`: the windows of a sequence model over all of them may not fit in memory).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub limit: Option<usize>,
+}
+
+fn is_false(value: &bool) -> bool {
+    !*value
 }
 
 fn demo_preset() -> String {
@@ -210,6 +221,46 @@ fn seed_default() -> u64 {
     1
 }
 
+/// `[[variant]]`: one generator trained once more on an arm's data with some of its settings
+/// changed (the paper's vanilla GAN loss beside our least-squares one, say). It trains after
+/// the arms, and the report sets its figures beside the arm's own model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Variant {
+    /// A folder name, unique among the variants.
+    pub name: String,
+    /// The arm whose dataset and model section it starts from.
+    pub arm: String,
+    /// basic, lstm (from the arm's basic) or pix2pix.
+    pub model: String,
+    /// The GAN loss instead of the section's.
+    #[serde(default)]
+    pub gan_loss: Option<String>,
+    /// The learning rate instead of the section's.
+    #[serde(default)]
+    pub lr: Option<f64>,
+    /// Mirroring instead of the section's.
+    #[serde(default)]
+    pub mirror: Option<bool>,
+}
+
+impl Variant {
+    /// What it changes, in words: `gan_loss vanilla, lr 0.0001`.
+    pub fn changes(&self) -> String {
+        let mut changes = Vec::new();
+        if let Some(loss) = &self.gan_loss {
+            changes.push(format!("gan_loss {loss}"));
+        }
+        if let Some(lr) = self.lr {
+            changes.push(format!("lr {lr}"));
+        }
+        if let Some(mirror) = self.mirror {
+            changes.push(format!("mirror {mirror}"));
+        }
+        if changes.is_empty() { "nothing changed".into() } else { changes.join(", ") }
+    }
+}
+
 /// A recipe file's contents.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -227,6 +278,9 @@ pub struct RecipeFile {
     /// The networks.
     #[serde(default)]
     pub models: Models,
+    /// Generators trained once more with a setting changed.
+    #[serde(default, rename = "variant")]
+    pub variants: Vec<Variant>,
     /// The evaluation.
     #[serde(default)]
     pub eval: Option<EvalSection>,
@@ -321,8 +375,31 @@ impl Recipe {
             if section.batch_size == Some(0) {
                 return Err(format!("models.{kind}.batch_size: must be at least 1"));
             }
-            if let Some(loss) = section.gan_loss.as_deref().filter(|l| !["least-squares", "vanilla"].contains(l)) {
-                return Err(format!("models.{kind}.gan_loss: {loss:?}: expected least-squares or vanilla"));
+            check_gan_loss(&format!("models.{kind}"), section.gan_loss.as_deref())?;
+            if section.mirror && kind == ModelKind::E2e {
+                return Err(
+                    "models.e2e.mirror: only the generators mirror (e2e's ω would need its sign flipped)".into()
+                );
+            }
+            if section.limit == Some(0) {
+                return Err(format!("models.{kind}.limit: a limit of zero samples trains nothing"));
+            }
+        }
+        for (i, variant) in f.variants.iter().enumerate() {
+            let field = format!("variant {:?}", variant.name);
+            if !valid_name(&variant.name) {
+                return Err(format!("{field}: use letters, digits, - and _ in its name"));
+            }
+            if f.variants[..i].iter().any(|v| v.name == variant.name) {
+                return Err(format!("{field} is named twice"));
+            }
+            if !f.arms.iter().any(|a| a.name == variant.arm) {
+                return Err(format!("{field}: arm {:?} is not one of the recipe's arms", variant.arm));
+            }
+            self.variant_section(variant)?;
+            check_gan_loss(&field, variant.gan_loss.as_deref())?;
+            if variant.lr.is_some_and(|lr| !(lr > 0.0)) {
+                return Err(format!("{field}.lr: expected more than 0"));
             }
         }
         if f.models.lstm.is_some() && f.models.basic.is_none() {
@@ -356,6 +433,38 @@ impl Recipe {
         Ok(())
     }
 
+    /// A variant's model kind and its model section: the arm's section with the variant's
+    /// settings in place of its own.
+    pub fn variant_section(&self, variant: &Variant) -> Result<(ModelKind, ModelSection), String> {
+        let field = format!("variant {:?}.model", variant.name);
+        let kind: ModelKind = variant.model.parse().map_err(|e| format!("{field}: {e}"))?;
+        if kind == ModelKind::E2e {
+            return Err(format!("{field}: e2e is no GAN; variants are of basic, lstm or pix2pix"));
+        }
+        let mut section = self
+            .file
+            .models
+            .given()
+            .into_iter()
+            .find(|(k, _)| *k == kind)
+            .map(|(_, s)| s.clone())
+            .ok_or_else(|| format!("{field}: the recipe has no [models.{kind}] to vary"))?;
+        section.gan_loss = variant.gan_loss.clone().or(section.gan_loss);
+        section.lr = variant.lr.or(section.lr);
+        section.mirror = variant.mirror.unwrap_or(section.mirror);
+        Ok((kind, section))
+    }
+
+    /// The variants of an arm, with their kind and model section.
+    pub fn variants_of(&self, arm: &Arm) -> Vec<(&Variant, ModelKind, ModelSection)> {
+        self.file
+            .variants
+            .iter()
+            .filter(|v| v.arm == arm.name)
+            .filter_map(|v| self.variant_section(v).ok().map(|(kind, section)| (v, kind, section)))
+            .collect()
+    }
+
     /// The generators trained (what `[eval]` evaluates), in training order.
     pub fn generators(&self) -> Vec<ModelKind> {
         self.file.models.given().into_iter().map(|(k, _)| k).filter(|&k| k != ModelKind::E2e).collect()
@@ -381,6 +490,15 @@ impl Recipe {
     /// gives it the same samples), else the first.
     pub fn e2e_arm(&self) -> &Arm {
         self.file.arms.iter().find(|a| !a.branches).unwrap_or(&self.file.arms[0])
+    }
+}
+
+fn check_gan_loss(field: &str, loss: Option<&str>) -> Result<(), String> {
+    match loss {
+        Some(loss) if !["least-squares", "vanilla"].contains(&loss) => {
+            Err(format!("{field}.gan_loss: {loss:?}: expected least-squares or vanilla"))
+        }
+        _ => Ok(()),
     }
 }
 
@@ -426,6 +544,35 @@ mod tests {
     }
 
     #[test]
+    fn the_recipes_of_the_repo_read() {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../recipes");
+        for name in ["smoke.toml", "demo.toml", "paper.toml"] {
+            let recipe = Recipe::read(&dir.join(name)).unwrap_or_else(|e| panic!("{e}"));
+            assert!(!recipe.generators().is_empty(), "{name}");
+        }
+        let demo = Recipe::read(&dir.join("demo.toml")).unwrap();
+        let budgets: Vec<usize> = demo.file.models.given().iter().map(|(_, m)| m.budget).collect();
+        assert!(budgets.windows(2).all(|w| w[0] == w[1]), "the demo recipe's budgets are equal: {budgets:?}");
+        assert_eq!(demo.file.arms.iter().map(|a| a.branches).collect::<Vec<_>>(), [false, true]);
+    }
+
+    #[test]
+    fn a_variant_is_its_arms_model_section_with_its_own_settings() {
+        let text = RECIPE.replace(
+            "[eval]",
+            "[[variant]]\nname = \"vanilla\"\narm = \"demo\"\nmodel = \"basic\"\ngan_loss = \"vanilla\"\n[eval]",
+        );
+        let recipe = read(&text).unwrap();
+        let arm = &recipe.file.arms[0];
+        let variants = recipe.variants_of(arm);
+        assert_eq!(variants.len(), 1);
+        let (variant, kind, section) = &variants[0];
+        assert_eq!((variant.name.as_str(), *kind), ("vanilla", ModelKind::Basic));
+        assert_eq!(section.gan_loss.as_deref(), Some("vanilla"));
+        assert_eq!((section.budget, section.batch_size), (8, Some(2)));
+    }
+
+    #[test]
     fn a_bad_recipe_is_refused_naming_the_file_and_the_field() {
         for (from, to, expected) in [
             ("seed = 1\n", "seed = 1\ncolour = 3\n", "colour"),
@@ -438,6 +585,15 @@ mod tests {
             ("budget = 8", "budget = 8\nconfig = \"huge\"", "models.basic.config"),
             ("budget = 8", "budget = 8\ngan_loss = \"hinge\"", "models.basic.gan_loss"),
             ("split = \"worlds.toml\"", "split = \"none.toml\"", "split"),
+            ("budget = 8", "budget = 8\nlimit = 0", "models.basic.limit"),
+            ("[eval]", "[[variant]]\nname = \"v\"\narm = \"nope\"\nmodel = \"basic\"\n[eval]", "arm \"nope\""),
+            ("[eval]", "[[variant]]\nname = \"v\"\narm = \"demo\"\nmodel = \"lstm\"\n[eval]", "no [models.lstm]"),
+            ("[eval]", "[[variant]]\nname = \"v\"\narm = \"demo\"\nmodel = \"e2e\"\n[eval]", "e2e is no GAN"),
+            (
+                "[eval]",
+                "[[variant]]\nname = \"v\"\narm = \"demo\"\nmodel = \"basic\"\ngan_loss = \"hinge\"\n[eval]",
+                "variant \"v\".gan_loss",
+            ),
         ] {
             assert!(RECIPE.contains(from), "{from}");
             let err = read(&RECIPE.replacen(from, to, 1)).unwrap_err().to_string();

@@ -9,7 +9,9 @@ use std::str::FromStr;
 use std::time::Instant;
 
 use super::run::{RunFolder, RunLock, StageRecord, Start, remove};
-use super::stages::{self, EVAL, SIMULATE, dataset_dir, model_dir, prepare_stage, train_stage};
+use super::stages::{
+    self, EVAL, SIMULATE, dataset_dir, model_dir, prepare_stage, train_stage, variant_dir, variant_stage,
+};
 use super::{Arm, ModelSection, Recipe, RecipeError};
 use crate::net::torch::run::{self as train_run, Budget, CHECKPOINT, RunEvent};
 use crate::net::torch::run_log::{loss_text, portable};
@@ -108,11 +110,19 @@ pub fn reproduce(
     let mut generators = Vec::new();
     for arm in &f.arms {
         for (kind, section) in f.models.given().into_iter().filter(|(k, _)| *k != ModelKind::E2e) {
-            generators.push(train(recipe, &run, kind, section, arm, device, machine, progress, on_line)?);
+            let model = Model { kind, section, arm, variant: None };
+            generators.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
         }
     }
     if let Some(section) = &f.models.e2e {
-        train(recipe, &run, ModelKind::E2e, section, recipe.e2e_arm(), device, machine, progress, on_line)?;
+        let model = Model { kind: ModelKind::E2e, section, arm: recipe.e2e_arm(), variant: None };
+        train(recipe, &run, &model, device, machine, progress, on_line)?;
+    }
+    for arm in &f.arms {
+        for (variant, kind, section) in recipe.variants_of(arm) {
+            let model = Model { kind, section: &section, arm, variant: Some(&variant.name) };
+            generators.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
+        }
     }
 
     if f.eval.is_some() {
@@ -159,25 +169,34 @@ fn train_config(kind: ModelKind, section: &ModelSection, arm: &Arm, machine: &Ma
     c.seed = section.seed.unwrap_or(c.seed);
     c.threads = machine.threads.unwrap_or(c.threads);
     c.gan_loss = if section.gan_loss.as_deref() == Some("vanilla") { GanLoss::Vanilla } else { GanLoss::LeastSquares };
+    c.mirror = section.mirror;
+    c.limit = section.limit;
     // e2e skips branch samples, so a junction share would pick its samples by another rule.
     c.junction_share = if kind == ModelKind::E2e { None } else { arm.junction_share };
     c
 }
 
+/// One model a training stage trains: its kind and section, the arm whose data it learns, and
+/// the variant it is, if one.
+struct Model<'a> {
+    kind: ModelKind,
+    section: &'a ModelSection,
+    arm: &'a Arm,
+    variant: Option<&'a str>,
+}
+
 /// Trains one model (a stage); returns the stage's name.
-#[allow(clippy::too_many_arguments, reason = "one stage's whole context, passed down once")]
 fn train(
     recipe: &Recipe,
     run: &RunFolder,
-    kind: ModelKind,
-    section: &ModelSection,
-    arm: &Arm,
+    model: &Model<'_>,
     device: TrainDevice,
     machine: &Machine,
     progress: &dyn Progress,
     on_line: &mut dyn FnMut(&str),
 ) -> Result<String, RecipeError> {
-    let name = train_stage(kind, arm);
+    let Model { kind, section, arm, variant } = *model;
+    let name = variant_stage(kind, arm, variant);
     let net =
         recipe.nets.get(&kind).cloned().ok_or_else(|| RecipeError::new(&recipe.path, format!("models.{kind}")))?;
     let config = train_config(kind, section, arm, machine);
@@ -192,7 +211,7 @@ fn train(
         inputs.push(train_stage(ModelKind::Basic, arm));
     }
     let record = run.expected(&name, &section_text, &inputs)?;
-    let dir = model_dir(&run.dir, kind, arm);
+    let dir = variant_dir(&run.dir, kind, arm, variant);
     let dataset = dataset_dir(&run.dir, arm);
     let frames = if kind.is_sequential() { net.frames } else { 1 };
     let budget =

@@ -34,6 +34,22 @@ pub fn train_stage(kind: ModelKind, arm: &Arm) -> String {
     if kind == ModelKind::E2e { kind.to_string() } else { format!("{kind}-{}", arm.name) }
 }
 
+/// The name of a model's training stage, or of its variant's: `KIND-ARM-VARIANT`.
+pub fn variant_stage(kind: ModelKind, arm: &Arm, variant: Option<&str>) -> String {
+    match variant {
+        Some(variant) => format!("{}-{variant}", train_stage(kind, arm)),
+        None => train_stage(kind, arm),
+    }
+}
+
+/// A model's training run folder, or its variant's: `RUN/models/ARM/KIND-VARIANT`.
+pub fn variant_dir(run: &Path, kind: ModelKind, arm: &Arm, variant: Option<&str>) -> PathBuf {
+    match variant {
+        Some(variant) => run.join("models").join(&arm.name).join(format!("{kind}-{variant}")),
+        None => model_dir(run, kind, arm),
+    }
+}
+
 /// `RUN/drives/WORLD`: a training world's drives.
 pub fn drives_dir(run: &Path, world: &str) -> PathBuf {
     run.join("drives").join(world)
@@ -146,6 +162,47 @@ pub fn prepare(recipe: &Recipe, arm: &Arm, run: &Path, progress: &dyn Progress) 
     Ok(summary.to_string())
 }
 
+/// A table of the report: the models' budgets and their rows per world.
+struct Table {
+    markdown: String,
+    rows: Vec<WorldRow>,
+}
+
+/// Evaluates the generators among `models` (kind, section, run folder) on `worlds`; e2e's
+/// only line is its budget.
+fn evaluate_models(
+    eval: &WorldsEval<'_>,
+    worlds: &[&WorldEntry],
+    models: &[(ModelKind, super::ModelSection, PathBuf)],
+    label: &str,
+    progress: &dyn Progress,
+    on_line: &mut dyn FnMut(&str),
+) -> Result<Table, RecipeError> {
+    let mut generators = Vec::new();
+    let mut budgets = String::from("| model | budget (samples) | seen (samples) |\n|---|---|---|\n");
+    for (kind, model, dir) in models {
+        let path = dir.join("weights.safetensors");
+        let weights = Weights::read(&path).map_err(|e| RecipeError::new(&path, e))?;
+        let seen = samples_seen(&weights).map_or_else(|| "?".to_string(), |n| n.to_string());
+        let _ = writeln!(budgets, "| {} | {} | {seen} |", paper_name(*kind), model.budget);
+        if *kind != ModelKind::E2e {
+            generators.push(Generator::from_weights(&weights).map_err(|e| RecipeError::new(&path, e))?);
+        }
+    }
+    let refs: Vec<&Generator> = generators.iter().collect();
+    let rows: Vec<WorldRow> = eval
+        .evaluate(worlds, &refs, progress, &mut |world, _, seconds| {
+            on_line(&format!("eval {label}: {world} ({seconds:.0} s)"));
+        })
+        .map_err(|e| RecipeError::new(eval.drives_dir, e))?;
+    Ok(Table { markdown: format!("{budgets}\n{}", markdown_table(&rows)), rows })
+}
+
+fn write_csv(path: &Path, rows: &[WorldRow]) -> Result<(), RecipeError> {
+    let csv = format!("{CSV_HEADER}\n{}", csv_rows(rows));
+    write_atomic(path, csv.as_bytes()).map_err(|e| RecipeError::new(path, e))
+}
+
 /// How many training samples a weight file's run saw: batches × batch size (× k for a model
 /// of sequences), from its metadata.
 fn samples_seen(weights: &Weights) -> Option<usize> {
@@ -188,29 +245,34 @@ pub fn eval(
         section.every
     );
     for arm in &recipe.file.arms {
-        let mut generators = Vec::new();
-        let mut budgets = String::from("| model | budget (samples) | seen (samples) |\n|---|---|---|\n");
-        for (kind, model) in recipe.file.models.given() {
-            let path = model_dir(run, kind, arm).join("weights.safetensors");
-            let weights = Weights::read(&path).map_err(|e| RecipeError::new(&path, e))?;
-            let seen = samples_seen(&weights).map_or_else(|| "?".to_string(), |n| n.to_string());
-            let _ = writeln!(budgets, "| {} | {} | {seen} |", paper_name(kind), model.budget);
-            if kind != ModelKind::E2e {
-                generators.push(Generator::from_weights(&weights).map_err(|e| RecipeError::new(&path, e))?);
-            }
-        }
-        let refs: Vec<&Generator> = generators.iter().collect();
-        let rows: Vec<WorldRow> = eval
-            .evaluate(&worlds, &refs, progress, &mut |world, _, seconds| {
-                on_line(&format!("eval {}: {world} ({seconds:.0} s)", arm.name));
-            })
-            .map_err(|e| RecipeError::new(&drives_dir, e))?;
+        let models: Vec<_> = recipe
+            .file
+            .models
+            .given()
+            .into_iter()
+            .map(|(kind, m)| (kind, m.clone(), model_dir(run, kind, arm)))
+            .collect();
         let share = arm.junction_share.map_or(String::new(), |s| format!(", junction share {s}"));
         let kind = if arm.branches { "with branch samples" } else { "demonstrations only" };
-        let _ = write!(md, "\n## Arm {} ({kind}{share})\n\n{budgets}\n{}", arm.name, markdown_table(&rows));
-        let csv_path = run.join("eval").join(format!("{}.csv", arm.name));
-        let csv = format!("{CSV_HEADER}\n{}", csv_rows(&rows));
-        write_atomic(&csv_path, csv.as_bytes()).map_err(|e| RecipeError::new(&csv_path, e))?;
+        let label = format!("arm {}", arm.name);
+        let table = evaluate_models(&eval, &worlds, &models, &label, progress, on_line)?;
+        let _ = write!(md, "\n## Arm {} ({kind}{share})\n\n{}", arm.name, table.markdown);
+        write_csv(&run.join("eval").join(format!("{}.csv", arm.name)), &table.rows)?;
+        for (variant, kind, section) in recipe.variants_of(arm) {
+            let models = [(kind, section, variant_dir(run, kind, arm, Some(&variant.name)))];
+            let label = format!("variant {}", variant.name);
+            let table = evaluate_models(&eval, &worlds, &models, &label, progress, on_line)?;
+            let _ = write!(
+                md,
+                "\n## Variant {}: {} on arm {}, with {}\n\n{}",
+                variant.name,
+                paper_name(kind),
+                arm.name,
+                variant.changes(),
+                table.markdown
+            );
+            write_csv(&run.join("eval").join(format!("{}-{}.csv", arm.name, variant.name)), &table.rows)?;
+        }
     }
     let path = run.join("report.md");
     write_atomic(&path, md.as_bytes()).map_err(|e| RecipeError::new(&path, e))
