@@ -17,6 +17,7 @@
 //! | [`net`] | weights and a camera frame with its route image | the intention probability (the portable engine; `train`: tch) |
 //! | [`motion`] | an intention mask and a laser scan | the navigation score map, candidate curves and the chosen curve |
 //! | [`eval`] | predictions against demonstrations | intention and motion metrics, branch-following, the report |
+//! | [`pipeline`] | a drive, its map and the models | one frame of all the above as the GUI shows it, cached across frames |
 //! | [`recipe`] | a training recipe (TOML) | every stage above in a run folder, resumable (`train`: the training too) |
 //!
 //! Support: [`fsio`] (atomic writes), [`progress`] (how long stages report progress),
@@ -33,6 +34,7 @@ pub mod map;
 pub mod motion;
 pub mod net;
 pub mod parallel;
+pub mod pipeline;
 pub mod progress;
 pub mod recipe;
 pub mod route;

@@ -26,6 +26,27 @@ pub fn map<T: Sync, R: Send>(items: &[T], f: impl Fn(&T) -> R + Sync + Send) -> 
     items.iter().map(f).collect()
 }
 
+/// `f` over `items`, each mutably.
+pub fn map_mut<T: Send, R: Send>(items: &mut [T], f: impl Fn(&mut T) -> R + Sync + Send) -> Vec<R> {
+    #[cfg(feature = "parallel")]
+    {
+        use rayon::prelude::*;
+        items.par_iter_mut().map(f).collect()
+    }
+    #[cfg(not(feature = "parallel"))]
+    items.iter_mut().map(f).collect()
+}
+
+/// `a` and `b`, at once where there are threads.
+pub fn join<A: Send, B: Send>(a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    #[cfg(feature = "parallel")]
+    {
+        rayon::join(a, b)
+    }
+    #[cfg(not(feature = "parallel"))]
+    (a(), b())
+}
+
 #[cfg(test)]
 mod tests {
     #[test]
@@ -37,5 +58,9 @@ mod tests {
         let err: Result<Vec<u32>, String> =
             super::try_map(&items, |&x| if x == 50 { Err(format!("item {x}")) } else { Ok(x) });
         assert_eq!(err.unwrap_err(), "item 50");
+        let mut items = items;
+        assert_eq!(super::map_mut(&mut items, |x| std::mem::replace(x, 0)), (0..100).collect::<Vec<_>>());
+        assert!(items.iter().all(|&x| x == 0));
+        assert_eq!(super::join(|| 1, || "b"), (1, "b"));
     }
 }

@@ -1,6 +1,7 @@
 //! The headless subcommands.
 
 mod align;
+mod bench_engine;
 mod contact_sheet;
 mod eval;
 mod eval_branches;
@@ -107,6 +108,8 @@ pub enum Subcommand {
     ConvertWeights(pack::ConvertWeightsArgs),
     /// The GUI's keys as the README's table (Markdown), from the command table.
     Keys,
+    /// The per-frame pipeline's time per stage as the GUI plays a drive (probe, dropout, single route).
+    BenchEngine(bench_engine::BenchEngineArgs),
     /// The GUI's frame time with every view open on the demo drive (inference excluded).
     BenchGui {
         /// Frames to step through.
@@ -189,6 +192,7 @@ pub fn run(command: Subcommand) -> anyhow::Result<()> {
             print!("{}", crate::gui::commands::key_table());
             Ok(())
         }
+        Subcommand::BenchEngine(args) => bench_engine::run(&args),
         Subcommand::BenchGui { frames, start } => crate::gui::bench::run(frames, start),
     }
 }

@@ -25,7 +25,12 @@ use deepgoal_core::sim::world::{World, WorldConfig};
 use deepgoal_core::sim::{FrameRenderer, SimConfig};
 use nalgebra::Point2;
 
-use super::engine::{BranchRoute, FrameView, Request, RouteChoice, threshold};
+use super::engine::{BranchRoute, FrameView, Request, RouteChoice, Stage, threshold};
+
+/// Milliseconds since `start`.
+fn ms_since(start: Instant) -> f64 {
+    start.elapsed().as_secs_f64() * 1e3
+}
 
 /// What the UI tells the live drive.
 #[derive(Debug, Clone, PartialEq)]
@@ -175,9 +180,11 @@ impl LiveSim {
         let pose3 = Pose3::planar(self.pose);
         let frame =
             self.renderer.render(&pose3, t as f64 * self.frame_period_s, &Preset::Noon.illumination(), t as u32);
+        let mut stages = vec![(Stage::Camera, ms_since(started))];
         let piece = self.route_piece();
         let route_config = LocalRouteConfig::default();
         let route_image = render_local_route(&self.roads, &piece, &self.pose, &RouteOffset::default(), &route_config)?;
+        stages.push((Stage::RouteImages, ms_since(started) - stages[0].1));
         let mut probability = None;
         if let Some(generator) = &mut self.generator {
             let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
@@ -194,6 +201,8 @@ impl LiveSim {
             probability =
                 Some(probability_image(&p.map_err(anyhow::Error::msg)?, self.camera.width(), self.camera.height()));
         }
+        let lap = |stages: &Vec<(Stage, f64)>| ms_since(started) - stages.iter().map(|(_, ms)| ms).sum::<f64>();
+        stages.push((Stage::Networks, lap(&stages)));
         let points = frame.scan.points_vehicle(&self.laser);
         let plan = match &probability {
             Some(p) => Some(self.planner(control.resolution_n)?.plan(&threshold(p), &points)?),
@@ -208,12 +217,19 @@ impl LiveSim {
             .collect();
         let junction = junction_choice(&self.map, &self.junctions, &self.pose, &FakeRouteConfig::default())
             .map(|c| {
+                let junction = c.node;
                 c.routes
                     .into_iter()
-                    .map(|r| BranchRoute { branch: r.branch, on_road: r.on_road, points_m: Arc::new(r.points_m) })
+                    .map(|r| BranchRoute {
+                        junction,
+                        branch: r.branch,
+                        on_road: r.on_road,
+                        points_m: Arc::new(r.points_m),
+                    })
                     .collect()
             })
             .unwrap_or_default();
+        stages.push((Stage::Motion, lap(&stages)));
         // Move on.
         let curvature = match (&plan, control.auto_steer) {
             (Some(plan), true) => plan.command.curvature_per_m,
@@ -249,7 +265,8 @@ impl LiveSim {
             junction,
             probe: Vec::new(),
             scores: None,
-            latency_ms: started.elapsed().as_secs_f64() * 1e3,
+            latency_ms: ms_since(started),
+            stages,
             errors: Vec::new(),
             model: self.generator.as_ref().map(|g| g.generator().kind()),
         };
@@ -319,7 +336,7 @@ mod tests {
     fn auto_steer_follows_the_road_ahead_of_a_demo_pose() {
         let map = Arc::new(crate::demo::demo_map().unwrap());
         let drive = crate::demo::demo_drive().unwrap();
-        let generator = super::super::engine::Models::shipped().generator;
+        let generator = super::super::engine::shipped_models().generator;
         let start = drive.poses()[90].pose.to_pose2();
         let route = super::super::map_view::resample(drive.route(), 1.0);
         let mut sim = LiveSim::new(map, generator, start, route).unwrap();

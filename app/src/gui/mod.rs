@@ -1,6 +1,6 @@
 //! The desktop GUI (and, compiled to wasm, the web demo): a persisted [`state::State`] that
 //! only [`state::State::apply`] changes, views as modules that emit [`state::Action`]s, one
-//! table of key and menu commands ([`commands::UiCommand`]), an [`engine::Engine`] that
+//! table of key and menu commands ([`commands::UiCommand`]), an [`engine::Pipeline`] that
 //! computes each frame's intention, score map and curves on a worker thread, and a
 //! user-rearrangeable tile layout (egui_tiles) kept between runs.
 //!
@@ -37,7 +37,7 @@ use deepgoal_core::drive::Drive;
 use deepgoal_core::route::align::gps_track_m;
 
 use commands::UiCommand;
-use engine::{Compute, Engine, FrameView, Job, Models, Request, RouteChoice, Worker};
+use engine::{Compute, FrameView, Job, Models, Pipeline, Request, RouteChoice, Worker, shipped_models};
 use layout::{Behavior, Pane, Views, default_layout};
 use map_view::MapData;
 use panels::{FrameMetrics, Markers};
@@ -71,6 +71,8 @@ pub struct App {
     compute: Compute,
     live: Option<Live>,
     last_autosave: web_time::Instant,
+    /// The session's `saved_revision` the pipeline's stored labels are of.
+    labels_read: u64,
     /// A drive folder (or zip) being opened.
     opening: Option<(PathBuf, std::sync::mpsc::Receiver<anyhow::Result<Setup>>)>,
     /// A weight file being read (the browser's file dialog answers later).
@@ -106,7 +108,7 @@ impl App {
         let settings: Settings = storage.and_then(|s| eframe::get_value(s, SETTINGS_KEY)).unwrap_or_default();
         let tree = storage.and_then(|s| eframe::get_value(s, LAYOUT_KEY)).unwrap_or_else(default_layout);
         let Setup { drive, map, label_dir, recovery_dir, models } = setup;
-        let engine = Engine::new(drive.clone(), map.clone(), models.clone());
+        let engine = Pipeline::new(drive.clone(), map.clone(), models.clone());
         let junctions = engine.branches();
         let markers = markers(&drive, &junctions);
         let data = MapData {
@@ -159,6 +161,7 @@ impl App {
             compute,
             live: None,
             last_autosave: web_time::Instant::now(),
+            labels_read: 0,
             opening: None,
             picked_weights: None,
             #[cfg(target_arch = "wasm32")]
@@ -226,7 +229,7 @@ impl App {
                 .min_by(|a, b| (a.1 - pose.position()).norm().total_cmp(&(b.1 - pose.position()).norm()))
                 .map_or(0, |(k, _)| k);
             let route = route[nearest.saturating_sub(10)..].to_vec();
-            let generator = Models::shipped().generator;
+            let generator = shipped_models().generator;
             match live::LiveSim::new(map, generator, pose, route.clone()) {
                 Ok(sim) => {
                     let control =
@@ -308,6 +311,12 @@ impl App {
     pub fn sync(&mut self) {
         if let Some(view) = self.worker.receive() {
             self.take(view);
+        }
+        if self.labels_read != self.state.session.saved_revision {
+            // Saved labels: the pipeline's stored ones are stale; ask for the frame again.
+            self.labels_read = self.state.session.saved_revision;
+            self.worker.send(Job::Labels(None));
+            self.requested = None;
         }
         let wanted = self.wanted();
         if self.requested.as_ref() != Some(&wanted) {

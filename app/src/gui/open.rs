@@ -9,7 +9,7 @@ use super::App;
 use super::commands::UiCommand;
 use super::engine::Job;
 #[cfg(not(target_arch = "wasm32"))]
-use super::engine::Models;
+use super::engine::shipped_models;
 use super::layout::default_layout;
 use super::setup::Setup;
 use super::state::Action;
@@ -73,7 +73,7 @@ impl App {
             let setup = if folder.extension().is_some_and(|e| e.eq_ignore_ascii_case("zip")) {
                 std::fs::read(&folder)
                     .with_context(|| format!("cannot read {}", folder.display()))
-                    .and_then(|bytes| Setup::zip(&folder.display().to_string(), &bytes, Models::shipped()))
+                    .and_then(|bytes| Setup::zip(&folder.display().to_string(), &bytes, shipped_models()))
             } else {
                 Setup::folder(&folder, None)
             };

@@ -14,7 +14,7 @@ use deepgoal_core::route::fake::Branch;
 use super::App;
 #[cfg(not(target_arch = "wasm32"))]
 use super::engine::Compute;
-use super::engine::Models;
+use super::engine::{Models, shipped_models};
 
 /// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
 #[cfg(not(target_arch = "wasm32"))]
@@ -94,13 +94,7 @@ impl Setup {
         let drive = crate::demo::demo_drive_with_labels(label_dir.as_deref()).context("the embedded demo drive")?;
         let map = crate::demo::demo_map().context("the embedded map")?;
         let recovery_dir = label_dir.as_ref().map(|d| d.join("recovery"));
-        Ok(Self {
-            drive: Arc::new(drive),
-            map: Some(Arc::new(map)),
-            label_dir,
-            recovery_dir,
-            models: Models::shipped(),
-        })
+        Ok(Self { drive: Arc::new(drive), map: Some(Arc::new(map)), label_dir, recovery_dir, models: shipped_models() })
     }
 
     /// A drive, its map and models already in memory (the web build fetches them); corrected
@@ -132,7 +126,7 @@ impl Setup {
             map,
             label_dir: Some(path.to_path_buf()),
             recovery_dir,
-            models: Models::shipped(),
+            models: shipped_models(),
         })
     }
 }

@@ -291,6 +291,8 @@ pub struct Session {
     redo: Vec<Change>,
     /// Bumped by every label change, so views know to redraw.
     pub label_revision: u64,
+    /// Bumped by every save, so the pipeline reads the stored labels again.
+    pub saved_revision: u64,
     /// Whether the key table is shown over the views.
     pub help_open: bool,
 }
@@ -327,6 +329,7 @@ impl Session {
             undo: Vec::new(),
             redo: Vec::new(),
             label_revision: 0,
+            saved_revision: 0,
             help_open: false,
         }
     }
@@ -452,6 +455,7 @@ impl Session {
             self.on_disk.insert(frame, map.clone());
             self.corrected.insert(frame);
         }
+        self.saved_revision += 1;
         // What an earlier save killed mid-write left behind; the labels are saved either way.
         let _ = deepgoal_core::fsio::remove_stale_temps(&dir.join("labels"));
         self.clear_recovery()?;

@@ -194,6 +194,11 @@ fn a_painted_stroke_undoes_redoes_saves_and_is_there_after_reopening() {
     h.key_press_modifiers(Modifiers::COMMAND, Key::S);
     h.run_steps(2);
     assert!(h.state().state.session.dirty_frames().is_empty(), "{}", h.state().state.status);
+    // The pipeline's cached label of the frame is not served stale after the save.
+    let view = h.state().view.as_ref().unwrap();
+    assert_eq!(view.request.frame, frame);
+    assert!(view.label_corrected, "the saved label reaches the pipeline at once");
+    assert_eq!(view.label.as_deref(), Some(&painted));
     drop(h);
 
     // Reopen: the demo drive reads its corrected labels from the same folder.
@@ -282,13 +287,13 @@ fn a_bad_folder_or_weights_file_gives_a_message_and_keeps_the_drive() {
 #[test]
 fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() {
     // The web build's path (no threads): one slice of work per UI frame.
-    use super::engine::{Engine, Job, Models, Request, Worker};
+    use super::engine::{Job, Pipeline, Request, Worker, shipped_models};
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
     let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
     let request = Request::recorded;
-    let mut inline = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
-    let mut sliced = Worker::sliced(Engine::new(drive, map, Models::shipped()));
+    let mut inline = Worker::inline(Pipeline::new(drive.clone(), map.clone(), shipped_models()));
+    let mut sliced = Worker::sliced(Pipeline::new(drive, map, shipped_models()));
     let polls_for = |worker: &mut Worker, frame| {
         worker.send(Job::Frame(request(frame)));
         let mut polls = 1;
@@ -358,7 +363,7 @@ fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
 #[test]
 fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
     // The web build downloads the shipped weights rounded to f16 (scripts/build-web.sh).
-    use super::engine::{Engine, Job, Models, Request, Worker, threshold};
+    use super::engine::{Job, Models, Pipeline, Request, Worker, shipped_models, threshold};
     use deepgoal_core::net::{StoredDtype, Weights};
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
@@ -370,8 +375,8 @@ fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
     let mut f16 = Models { generator: None, e2e: None };
     f16.load(&halved("lstm")).unwrap();
     f16.load(&halved("e2e")).unwrap();
-    let mut full = Worker::inline(Engine::new(drive.clone(), map.clone(), Models::shipped()));
-    let mut half = Worker::inline(Engine::new(drive, map, f16));
+    let mut full = Worker::inline(Pipeline::new(drive.clone(), map.clone(), shipped_models()));
+    let mut half = Worker::inline(Pipeline::new(drive, map, f16));
     let mut differing = 0;
     let mut total = 0;
     for frame in [10, 40, 70, 95] {
@@ -392,10 +397,10 @@ fn the_web_demos_f16_weights_predict_what_the_f32_ones_do() {
 
 #[test]
 fn dropout_sampling_shows_the_samples_mean_and_where_they_disagree() {
-    use super::engine::{Engine, Models, Request};
+    use super::engine::{Pipeline, Request, shipped_models};
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
-    let mut engine = Engine::new(drive, Some(Arc::new(crate::demo::demo_map().unwrap())), Models::shipped());
+    let mut engine = Pipeline::new(drive, Some(Arc::new(crate::demo::demo_map().unwrap())), shipped_models());
     let request = |dropout_samples| Request { dropout_samples, ..Request::recorded(60) };
     let plain = engine.compute(&request(None));
     assert!(plain.spread.is_none(), "no spread without dropout");

@@ -50,6 +50,11 @@ impl<T> FrameCache<T> {
         self.window_of(t).find(|frame| !self.entries.iter().any(|(f, _)| f == frame))
     }
 
+    /// Every frame of the window ending at `t` that is not cached yet, oldest first.
+    pub fn missing_frames(&self, t: usize) -> Vec<usize> {
+        self.window_of(t).filter(|frame| !self.entries.iter().any(|(f, _)| f == frame)).collect()
+    }
+
     /// Computes and caches one missing frame of the window ending at `t` with `make`; returns
     /// whether there was one. Lets a caller with no threads (wasm) spread a window's work over
     /// several UI frames; [`FrameCache::fill`] then finds it cached.
@@ -81,13 +86,18 @@ impl<T> FrameCache<T> {
 /// The generator along a drive, dropout off (the GUI's stable display).
 #[derive(Debug, Clone)]
 pub struct StreamingGenerator {
-    generator: Generator,
+    generator: std::sync::Arc<Generator>,
     cache: FrameCache<Encoded>,
 }
 
 impl StreamingGenerator {
     /// Streams `generator`.
     pub fn new(generator: Generator) -> Self {
+        Self::shared(std::sync::Arc::new(generator))
+    }
+
+    /// Streams a generator that other streams share (one per route shown, say).
+    pub fn shared(generator: std::sync::Arc<Generator>) -> Self {
         let window = generator.window();
         Self { generator, cache: FrameCache::new(window) }
     }
@@ -138,6 +148,11 @@ impl StreamingGenerator {
     pub fn warm<E>(&mut self, t: usize, input_of: impl FnOnce(usize) -> Result<Tensor, E>) -> Result<bool, E> {
         let generator = &self.generator;
         self.cache.fill_one(t, |f| Ok(generator.encode(&input_of(f)?, None)))
+    }
+
+    /// The frames of `t`'s window whose encoding is not cached: the inputs `predict` will ask for.
+    pub fn missing_frames(&self, t: usize) -> Vec<usize> {
+        self.cache.missing_frames(t)
     }
 
     /// Whether frame `t`'s window is all encoded (predict then only runs the ConvLSTM and decoder).

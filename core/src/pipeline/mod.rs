@@ -1,0 +1,1077 @@
+//! One frame of DeepGoal as the GUI, the web demo and `deepgoal bench-engine` run it: the
+//! camera frame, its stored label, the route image of a route choice, the generator's
+//! intention (streamed over the last k frames), the score map and candidate curves (fresh or
+//! from an intention kept over a vision delay), the end-to-end baseline's command, the
+//! junction ahead with its branches and, on request, the junction probe: the intention and
+//! curve for every branch.
+//!
+//! [`Pipeline::compute`] is plain and synchronous. What a frame needs is cached by what it
+//! depends on ([`cache`]), so playing forward costs one decode, one route image and one
+//! encoder pass per route shown; the routes' predictions (the drive's and each probe branch)
+//! and the e2e command run at once on the cores there are. [`Pipeline::slice`] does one small
+//! piece of a frame's work, for callers without threads (the browser), who call it until it
+//! returns false and then `compute`. [`FrameView::stages`] says where a frame's time went.
+
+pub mod cache;
+
+use std::sync::Arc;
+
+use image::{GrayImage, RgbImage};
+use lru::LruCache;
+use nalgebra::Point2;
+use web_time::Instant;
+
+use crate::drive::Drive;
+use crate::eval::intention::{IntentionScores, score};
+use crate::geometry::Pose2;
+use crate::label::{Class, LabelConfig, LabelMap, Source as LabelSource, label_frame, read_label};
+use crate::map::RoadMap;
+use crate::motion::delay::DelayedIntention;
+use crate::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
+use crate::net::e2e::Control;
+use crate::net::input::{MASK_THRESHOLD, generator_input, image_planes, probability_image, sample_mean_spread};
+use crate::net::ops::Tensor;
+use crate::net::stream::{StreamingE2e, StreamingGenerator};
+use crate::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
+use crate::route::align::{DriveAlignment, Source, Window, align_drive};
+use crate::route::fake::{Branch, FakeRouteConfig, JunctionSet, junction_choice};
+use crate::route::local::{
+    LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
+};
+pub use cache::{CacheSizes, Intention, RouteKey};
+
+/// Which route the network is shown.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RouteChoice {
+    /// The drive's own route, aligned to the drive.
+    Recorded,
+    /// The recorded route displaced in the vehicle frame (a localization error).
+    Offset(RouteOffset),
+    /// A route fixed in the map frame: a junction preset or a polyline drawn on the map.
+    Fake {
+        /// What the user chose, for display ("left", "drawn").
+        name: String,
+        /// The route's points, map frame.
+        points_m: Arc<Vec<Point2<f64>>>,
+    },
+}
+
+impl RouteChoice {
+    /// A short description.
+    pub fn describe(&self) -> String {
+        match self {
+            RouteChoice::Recorded => "recorded route".into(),
+            RouteChoice::Offset(o) => {
+                format!("recorded, offset {:+.1} m, {:+.1} m, {:+.0}°", o.dx_m, o.dy_m, o.dyaw_rad.to_degrees())
+            }
+            RouteChoice::Fake { name, .. } => format!("fake route: {name}"),
+        }
+    }
+}
+
+/// One frame to compute.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Request {
+    /// The frame.
+    pub frame: usize,
+    /// The route shown to the network.
+    pub route: RouteChoice,
+    /// Number of candidate curves (odd, 3–23).
+    pub resolution_n: usize,
+    /// Vision delay in frames: the intention is the one predicted this many frames ago.
+    pub delay_frames: usize,
+    /// Whether to run the junction probe (a prediction per branch more).
+    pub probe: bool,
+    /// Dropout samples of the intention (the paper's test-time sampling; the probe stays
+    /// without); `None`: dropout off.
+    pub dropout_samples: Option<usize>,
+}
+
+/// Seed of the pipeline's dropout samples (each frame's samples are the same every time).
+const DROPOUT_SEED: u64 = 0x5a_3b1e;
+
+impl Request {
+    /// Frame `frame` with the recorded route, the default 7 curves, no delay, no probe and no
+    /// dropout sampling.
+    pub fn recorded(frame: usize) -> Self {
+        Self {
+            frame,
+            route: RouteChoice::Recorded,
+            resolution_n: 7,
+            delay_frames: 0,
+            probe: false,
+            dropout_samples: None,
+        }
+    }
+}
+
+/// One way through the junction ahead.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BranchRoute {
+    /// The junction's map node.
+    pub junction: usize,
+    /// Which way.
+    pub branch: Branch,
+    /// Whether a road goes that way.
+    pub on_road: bool,
+    /// The route through it as the network sees it: the aligned route's last metres, then the
+    /// branch (map frame).
+    pub points_m: Arc<Vec<Point2<f64>>>,
+}
+
+impl BranchRoute {
+    /// The branch as a route to show the network.
+    pub fn route(&self) -> RouteChoice {
+        RouteChoice::Fake { name: self.branch.name().into(), points_m: self.points_m.clone() }
+    }
+
+    /// Whether `other` is the same way through the same junction (seen from another frame).
+    pub fn same_slot(&self, other: &BranchRoute) -> bool {
+        self.junction == other.junction && self.branch == other.branch
+    }
+}
+
+/// The junction probe's result for one branch.
+#[derive(Debug, Clone)]
+pub struct ProbeResult {
+    /// Which way.
+    pub branch: Branch,
+    /// Whether a road goes that way.
+    pub on_road: bool,
+    /// The predicted intention mask, camera size.
+    pub mask: Arc<GrayImage>,
+    /// The route image shown.
+    pub route_image: Arc<RgbImage>,
+    /// Motion generation from that intention.
+    pub plan: Option<Plan>,
+}
+
+/// A step of a frame's work, for [`FrameView::stages`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Stage {
+    /// Decoding the camera frames of the window.
+    Camera,
+    /// The stored label (read or generated).
+    Label,
+    /// The laser scan, in the vehicle frame and in the image.
+    Laser,
+    /// Route images of every route shown, over the window.
+    RouteImages,
+    /// The generator on every route shown (the drive's and the probe's branches) and the
+    /// e2e net, at once.
+    Networks,
+    /// Score maps and candidate curves (the drive's route, delayed or not, and each branch).
+    Motion,
+    /// The intention metrics against the label.
+    Scores,
+}
+
+impl Stage {
+    /// Every stage, in the order a frame runs them.
+    pub const ALL: [Stage; 7] =
+        [Stage::Camera, Stage::Label, Stage::Laser, Stage::RouteImages, Stage::Networks, Stage::Motion, Stage::Scores];
+
+    /// Its name in tables and the profiler view.
+    pub fn name(self) -> &'static str {
+        match self {
+            Stage::Camera => "camera",
+            Stage::Label => "label",
+            Stage::Laser => "laser",
+            Stage::RouteImages => "route images",
+            Stage::Networks => "networks",
+            Stage::Motion => "motion",
+            Stage::Scores => "scores",
+        }
+    }
+}
+
+/// Everything the views draw for one frame.
+#[derive(Debug, Clone)]
+pub struct FrameView {
+    /// What was asked.
+    pub request: Request,
+    /// The camera image.
+    pub camera: Arc<RgbImage>,
+    /// The stored label (corrected when the drive has one, else generated from the drive).
+    pub label: Option<Arc<LabelMap>>,
+    /// Whether `label` is a stored corrected label.
+    pub label_corrected: bool,
+    /// The network's intention probability at camera size, 0–255 (with dropout samples, their
+    /// mean).
+    pub probability: Option<Arc<GrayImage>>,
+    /// With dropout samples, their standard deviation per pixel at camera size (0–255 for
+    /// 0–0.5).
+    pub spread: Option<Arc<GrayImage>>,
+    /// The route image shown to the network.
+    pub route_image: Option<Arc<RgbImage>>,
+    /// Motion generation from the (possibly delayed) intention.
+    pub plan: Option<Plan>,
+    /// The vehicle's previous poses in the vehicle frame of now, during a delay.
+    pub delay_track_m: Vec<Point2<f64>>,
+    /// The demonstrated curvature, 1/m.
+    pub human_curvature_per_m: Option<f64>,
+    /// The end-to-end baseline's curvature, 1/m (moving frames only).
+    pub e2e_curvature_per_m: Option<f64>,
+    /// Laser points in the image: (u, v, range m).
+    pub laser_uv: Vec<[f32; 3]>,
+    /// The junction ahead's branches, when there is one.
+    pub junction: Vec<BranchRoute>,
+    /// The junction probe (when asked and a junction is ahead).
+    pub probe: Vec<ProbeResult>,
+    /// Intention metrics of the prediction against the label.
+    pub scores: Option<IntentionScores>,
+    /// Time to compute, milliseconds.
+    pub latency_ms: f64,
+    /// Milliseconds per stage, in the order they ran.
+    pub stages: Vec<(Stage, f64)>,
+    /// What went wrong, if anything (the rest is what could be computed).
+    pub errors: Vec<String>,
+    /// The generator that predicted, if any.
+    pub model: Option<ModelKind>,
+}
+
+/// The models the pipeline runs.
+#[derive(Clone, Default)]
+pub struct Models {
+    /// The intention generator (basic, lstm or pix2pix).
+    pub generator: Option<Generator>,
+    /// The end-to-end baseline.
+    pub e2e: Option<E2eNet>,
+}
+
+impl Models {
+    /// Loads a weight file into the slot its kind belongs to.
+    pub fn load(&mut self, weights: &Weights) -> Result<ModelKind, crate::net::NetError> {
+        if weights.kind == ModelKind::E2e {
+            self.e2e = Some(E2eNet::from_weights(weights)?);
+        } else {
+            self.generator = Some(Generator::from_weights(weights)?);
+        }
+        Ok(weights.kind)
+    }
+}
+
+/// How a pipeline is made.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Options {
+    /// The track the route is aligned to (poses, or the GPS fixes as a vehicle would have).
+    pub source: Source,
+    /// How much each cache keeps.
+    pub caches: CacheSizes,
+    /// Whether to find the junction ahead of every frame (the probe's branches).
+    pub junctions: bool,
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self { source: Source::Poses, caches: CacheSizes::default(), junctions: true }
+    }
+}
+
+/// One prediction a frame needs: the generator at `frame` on the stream `stream`, shown at
+/// each frame of the window the route that frame showed.
+struct Job {
+    /// The stream (and the intention's cache key): a route, or a probe branch's slot.
+    stream: RouteKey,
+    frame: usize,
+    samples: Option<usize>,
+    /// Per frame of the window, oldest first: the route shown and its key.
+    shown: Vec<(usize, RouteChoice, RouteKey)>,
+}
+
+impl Job {
+    /// `route` at every frame of the window ending at `frame`.
+    fn on_route(route: &RouteChoice, frame: usize, window: usize, samples: Option<usize>) -> Self {
+        let key = RouteKey::of(route);
+        let shown = (frame.saturating_sub(window - 1)..=frame).map(|f| (f, route.clone(), key)).collect();
+        Self { stream: key, frame, samples, shown }
+    }
+
+    /// The key of the route shown at frame `f`.
+    fn key_at(&self, f: usize) -> Option<RouteKey> {
+        self.shown.iter().find(|(g, _, _)| *g == f).map(|(_, _, k)| *k)
+    }
+}
+
+/// The per-drive pipeline.
+pub struct Pipeline {
+    drive: Arc<Drive>,
+    /// The junction branches ahead of each frame.
+    branches: Arc<Vec<Vec<BranchRoute>>>,
+    roads: RoadLayer,
+    alignment: Option<DriveAlignment>,
+    /// Why the drive's route could not be aligned, if it could not.
+    route_error: Option<String>,
+    route_config: LocalRouteConfig,
+    motion: MotionConfig,
+    planners: Vec<(usize, MotionPlanner)>,
+    generator: Option<Arc<Generator>>,
+    e2e: Option<StreamingE2e>,
+    /// The route the e2e window was filled with.
+    e2e_route: Option<RouteKey>,
+    streams: LruCache<RouteKey, StreamingGenerator>,
+    cameras: LruCache<usize, Arc<RgbImage>>,
+    route_images: LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    intentions: LruCache<(RouteKey, usize, Option<usize>), Intention>,
+    labels: LruCache<usize, (Arc<LabelMap>, bool)>,
+}
+
+impl Pipeline {
+    /// A pipeline for `drive` on `map` (roads under the route image, junction branches).
+    pub fn new(drive: Arc<Drive>, map: Option<Arc<RoadMap>>, models: Models) -> Self {
+        Self::with_options(drive, map, models, &Options::default())
+    }
+
+    /// [`Pipeline::new`] with the route aligned to another track, or caches of other sizes.
+    pub fn with_options(drive: Arc<Drive>, map: Option<Arc<RoadMap>>, models: Models, options: &Options) -> Self {
+        // A drive without a usable route shows no route image and no prediction.
+        let (alignment, route_error) = match align_drive(&drive, options.source, Window::Full, 1.0) {
+            Ok(alignment) => (Some(alignment), None),
+            Err(e) => (None, Some(e.to_string())),
+        };
+        let sizes = options.caches;
+        let roads = map.as_deref().map_or_else(RoadLayer::empty, RoadLayer::new);
+        let route_config = LocalRouteConfig::default();
+        let branches = match (map.as_deref().filter(|_| options.junctions), &alignment) {
+            (Some(map), Some(alignment)) => {
+                let junctions = JunctionSet::new(map);
+                (0..drive.len())
+                    .map(|t| branches_ahead(map, &junctions, alignment, &drive, t, route_config.route_behind_m))
+                    .collect()
+            }
+            _ => Vec::new(),
+        };
+        let mut pipeline = Self {
+            drive,
+            branches: Arc::new(branches),
+            roads,
+            alignment,
+            route_error,
+            route_config,
+            motion: MotionConfig::default(),
+            planners: Vec::new(),
+            generator: None,
+            e2e: None,
+            e2e_route: None,
+            streams: cache::bounded(sizes.streams),
+            cameras: cache::bounded(sizes.cameras),
+            route_images: cache::bounded(sizes.route_images),
+            intentions: cache::bounded(sizes.intentions),
+            labels: cache::bounded(sizes.labels),
+        };
+        pipeline.set_models(models);
+        pipeline
+    }
+
+    /// Replaces the models (every cached prediction goes).
+    pub fn set_models(&mut self, models: Models) {
+        self.generator = models.generator.map(Arc::new);
+        self.e2e = models.e2e.map(StreamingE2e::new);
+        self.e2e_route = None;
+        self.streams.clear();
+        self.intentions.clear();
+    }
+
+    /// Forgets the stored labels of `frames` (all of them: `None`), after they were edited or
+    /// saved, so the next frame reads them again.
+    pub fn forget_labels(&mut self, frames: Option<&[usize]>) {
+        match frames {
+            Some(frames) => frames.iter().for_each(|f| {
+                self.labels.pop(f);
+            }),
+            None => self.labels.clear(),
+        }
+    }
+
+    /// The drive.
+    pub fn drive(&self) -> &Arc<Drive> {
+        &self.drive
+    }
+
+    /// Why the drive's route could not be aligned to it (then no route image and no
+    /// prediction is shown).
+    pub fn route_error(&self) -> Option<&str> {
+        self.route_error.as_deref()
+    }
+
+    /// The aligned route (map frame).
+    pub fn route_m(&self) -> &[Point2<f64>] {
+        self.alignment.as_ref().map_or(&[], |a| a.route_m.as_slice())
+    }
+
+    /// The branches of the junction ahead of frame `t`, as routes the network can be shown.
+    pub fn junction(&self, t: usize) -> Vec<BranchRoute> {
+        self.branches.get(t).cloned().unwrap_or_default()
+    }
+
+    /// The branches ahead of every frame (found once, when the pipeline is made).
+    pub fn branches(&self) -> Arc<Vec<Vec<BranchRoute>>> {
+        self.branches.clone()
+    }
+
+    /// The generator's kind, if there is one.
+    pub fn model(&self) -> Option<ModelKind> {
+        self.generator.as_ref().map(|g| g.kind())
+    }
+
+    /// The index in `planners` of the motion planner of `n` curves, made the first time.
+    fn planner_index(&mut self, n: usize) -> Result<usize, String> {
+        if let Some(k) = self.planners.iter().position(|(m, _)| *m == n) {
+            return Ok(k);
+        }
+        let mut config = self.motion.clone();
+        config.curves = n;
+        let planner = MotionPlanner::new(self.drive.camera(), config).map_err(|e| e.to_string())?;
+        self.planners.push((n, planner));
+        Ok(self.planners.len() - 1)
+    }
+
+    fn pose(&self, frame: usize) -> Pose2 {
+        self.drive.poses()[frame].pose.to_pose2()
+    }
+
+    fn last_frame(&self) -> usize {
+        self.drive.len().saturating_sub(1)
+    }
+
+    /// The decoded camera frame `f` (cached).
+    pub fn camera(&mut self, f: usize) -> Result<Arc<RgbImage>, String> {
+        if let Some(image) = self.cameras.get(&f) {
+            return Ok(image.clone());
+        }
+        let image = Arc::new(self.drive.frame_image(f).map_err(|e| e.to_string())?);
+        self.cameras.put(f, image.clone());
+        Ok(image)
+    }
+
+    /// Renders the route image of frame `f` for `route` (uncached).
+    fn render_route(&self, route: &RouteChoice, f: usize) -> Result<RgbImage, String> {
+        let alignment = self.alignment.as_ref().ok_or("the drive has no route to show")?;
+        let config = &self.route_config;
+        let result = match route {
+            RouteChoice::Recorded => {
+                frame_route_image(&self.roads, alignment, &self.drive, f, &RouteOffset::default(), config)
+            }
+            RouteChoice::Offset(offset) => frame_route_image(&self.roads, alignment, &self.drive, f, offset, config),
+            RouteChoice::Fake { points_m, .. } => {
+                render_local_route(&self.roads, points_m, &self.pose(f), &RouteOffset::default(), config)
+            }
+        };
+        result.map_err(|e| e.to_string())
+    }
+
+    /// The route image of frame `f` for `route` (cached).
+    pub fn route_image(&mut self, route: &RouteChoice, f: usize) -> Result<Arc<RgbImage>, String> {
+        let key = (RouteKey::of(route), f);
+        if let Some(image) = self.route_images.get(&key) {
+            return Ok(image.clone());
+        }
+        let image = Arc::new(self.render_route(route, f)?);
+        self.route_images.put(key, image.clone());
+        Ok(image)
+    }
+
+    /// Renders, on every core, the route images `jobs` need over their windows that are not
+    /// cached yet.
+    fn ensure_route_images(&mut self, jobs: &[Job]) -> Vec<String> {
+        let mut missing: Vec<(&RouteChoice, RouteKey, usize)> = Vec::new();
+        for (f, route, key) in jobs.iter().flat_map(|j| &j.shown) {
+            if !self.route_images.contains(&(*key, *f)) && !missing.iter().any(|m| m.1 == *key && m.2 == *f) {
+                missing.push((route, *key, *f));
+            }
+        }
+        let rendered = crate::parallel::map(&missing, |(route, _, f)| self.render_route(route, *f));
+        let mut errors = Vec::new();
+        for ((_, key, f), image) in missing.iter().zip(rendered) {
+            match image {
+                Ok(image) => {
+                    self.route_images.put((*key, *f), Arc::new(image));
+                }
+                Err(e) => errors.push(e),
+            }
+        }
+        errors
+    }
+
+    /// The generator's window length (1 without one or for a single-frame model).
+    fn window(&self) -> usize {
+        self.generator.as_ref().map_or(1, |g| g.window()).max(self.e2e.as_ref().map_or(1, |e| e.net().config().frames))
+    }
+
+    /// Runs the generator on each job and, given `e2e_at` (a route and frame), the e2e net
+    /// there, all at once on the cores there are (cameras and route images of their windows
+    /// cached), and caches the intentions. Returns each job's intention or error, and the e2e
+    /// curvature (none without an e2e net).
+    #[allow(clippy::type_complexity, reason = "the two results of one parallel run")]
+    fn networks(
+        &mut self,
+        jobs: &[Job],
+        e2e_at: Option<(RouteKey, usize)>,
+    ) -> (Vec<Result<Intention, String>>, Option<Result<Option<f64>, String>>) {
+        // Each job not cached yet, with its route's stream taken out of the cache while it works
+        // (two jobs of one route, now and a delay ago, share its stream in turn).
+        let mut results: Vec<Option<Result<Intention, String>>> = Vec::new();
+        let mut owners: Vec<(usize, StreamingGenerator)> = Vec::new();
+        let mut sharers: Vec<usize> = Vec::new();
+        for (i, job) in jobs.iter().enumerate() {
+            if let Some(hit) = self.intentions.get(&(job.stream, job.frame, job.samples)) {
+                results.push(Some(Ok(hit.clone())));
+                continue;
+            }
+            results.push(None);
+            let Some(generator) = &self.generator else { continue };
+            if owners.iter().any(|(k, _)| jobs[*k].stream == job.stream) {
+                sharers.push(i);
+            } else {
+                let stream =
+                    self.streams.pop(&job.stream).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
+                owners.push((i, stream));
+            }
+        }
+        let mut e2e = e2e_at.and_then(|_| self.e2e.take());
+        if let (Some(e2e), Some((key, _))) = (&mut e2e, e2e_at)
+            && self.e2e_route != Some(key)
+        {
+            e2e.clear();
+            self.e2e_route = Some(key);
+        }
+        let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
+        let (cameras, route_images) = (&self.cameras, &self.route_images);
+        let predict = |stream: &mut StreamingGenerator, job: &Job| predict(stream, job, cameras, route_images, (w, h));
+        let (owned, e2e_result) = crate::parallel::join(
+            || crate::parallel::map_mut(&mut owners, |(i, stream)| predict(stream, &jobs[*i])),
+            || match (e2e.as_mut(), e2e_at) {
+                (Some(e), Some((key, t))) => Some(e2e_curvature(e, cameras, route_images, key, t)),
+                _ => None,
+            },
+        );
+        for ((i, _), result) in owners.iter().zip(owned) {
+            results[*i] = Some(result);
+        }
+        for i in sharers {
+            let job = &jobs[i];
+            if let Some((_, stream)) = owners.iter_mut().find(|(k, _)| jobs[*k].stream == job.stream) {
+                results[i] = Some(predict(stream, job));
+            }
+        }
+        if e2e.is_some() {
+            self.e2e = e2e;
+        }
+        for (i, stream) in owners {
+            self.streams.put(jobs[i].stream, stream);
+        }
+        let intentions = jobs
+            .iter()
+            .zip(results)
+            .map(|(job, result)| {
+                let result = result.unwrap_or_else(|| Err("no generator".into()));
+                if let Ok(intention) = &result {
+                    self.intentions.put((job.stream, job.frame, job.samples), intention.clone());
+                }
+                result
+            })
+            .collect();
+        (intentions, e2e_result)
+    }
+
+    /// The intention of frame `t` shown `route` and nothing else (no label, laser or motion):
+    /// what `deepgoal predict` writes. `None` without a generator; an error where the drive
+    /// has no route or a frame of the window cannot be read.
+    pub fn intention(&mut self, t: usize, route: &RouteChoice) -> Result<Option<Intention>, String> {
+        if self.generator.is_none() {
+            return Ok(None);
+        }
+        let job = Job::on_route(route, t, self.window(), None);
+        self.predict_one(job).map(Some)
+    }
+
+    /// Decodes and renders what `job` needs, then runs it.
+    fn predict_one(&mut self, job: Job) -> Result<Intention, String> {
+        for f in job.shown.iter().map(|(f, _, _)| *f) {
+            self.camera(f)?;
+        }
+        if let Some(e) = self.ensure_route_images(std::slice::from_ref(&job)).into_iter().next() {
+            return Err(e);
+        }
+        let (mut intentions, _) = self.networks(std::slice::from_ref(&job), None);
+        intentions.remove(0)
+    }
+
+    /// The e2e net's command of frame `t` shown `route` (`None` without an e2e net).
+    pub fn e2e_command(&mut self, t: usize, route: &RouteChoice) -> Result<Option<Control>, String> {
+        if self.e2e.is_none() {
+            return Ok(None);
+        }
+        self.ready_window(t, route)?;
+        let key = RouteKey::of(route);
+        let Some(e2e) = &mut self.e2e else { return Ok(None) };
+        if self.e2e_route != Some(key) {
+            e2e.clear();
+            self.e2e_route = Some(key);
+        }
+        let config = e2e.net().config().clone();
+        let (cameras, route_images) = (&self.cameras, &self.route_images);
+        e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f)).map(Some)
+    }
+
+    /// Decodes and renders what the window ending at `t` needs for `route`.
+    fn ready_window(&mut self, t: usize, route: &RouteChoice) -> Result<(), String> {
+        if self.alignment.is_none() {
+            return Err("the drive has no route to show".into());
+        }
+        let job = Job::on_route(route, t, self.window(), None);
+        for f in job.shown.iter().map(|(f, _, _)| *f) {
+            self.camera(f)?;
+        }
+        match self.ensure_route_images(std::slice::from_ref(&job)).into_iter().next() {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+
+    /// The probe's job for `branch` at frame `t`: its slot's stream, each frame of the window
+    /// shown the branch as that frame saw it (the same junction's same branch; else `t`'s).
+    fn branch_job(&self, t: usize, branch: &BranchRoute) -> Job {
+        let now = branch.route();
+        let shown = (t.saturating_sub(self.window() - 1)..=t)
+            .map(|f| {
+                let then = self.branches.get(f).and_then(|bs| bs.iter().find(|b| b.same_slot(branch)));
+                let route = then.map_or_else(|| now.clone(), BranchRoute::route);
+                let key = RouteKey::of(&route);
+                (f, route, key)
+            })
+            .collect();
+        Job { stream: RouteKey::slot(branch.junction, branch.branch), frame: t, samples: None, shown }
+    }
+
+    /// Does one small piece of `request`'s work ahead of [`Pipeline::compute`]: decodes a
+    /// camera frame, renders a route image, or encodes one frame of the drive's route's window
+    /// (else the e2e net's) that is not cached yet. Returns whether it did any; once it returns
+    /// false, `compute` has only the last frame's remaining work left. Errors are left for
+    /// `compute` to report.
+    pub fn slice(&mut self, request: &Request) -> bool {
+        if self.alignment.is_none() {
+            return false;
+        }
+        let t = request.frame.min(self.last_frame());
+        let window = self.window();
+        let key = RouteKey::of(&request.route);
+        for f in t.saturating_sub(window - 1)..=t {
+            if !self.cameras.contains(&f) {
+                return self.camera(f).is_ok();
+            }
+            if !self.route_images.contains(&(key, f)) {
+                return self.route_image(&request.route, f).is_ok();
+            }
+        }
+        if self.intentions.contains(&(key, t, request.dropout_samples)) {
+            return self.warm_e2e(key, t);
+        }
+        if let Some(generator) = self.generator.clone() {
+            let mut stream = self.streams.pop(&key).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
+            let (kind, config) = (generator.kind(), generator.config().clone());
+            let (cameras, route_images) = (&self.cameras, &self.route_images);
+            let done = stream.warm(t, |f| generator_input_from(kind, &config, cameras, route_images, key, f));
+            self.streams.put(key, stream);
+            if done == Ok(true) {
+                return true;
+            }
+        }
+        self.warm_e2e(key, t)
+    }
+
+    fn warm_e2e(&mut self, key: RouteKey, t: usize) -> bool {
+        let Some(e2e) = &mut self.e2e else { return false };
+        if self.e2e_route != Some(key) {
+            e2e.clear();
+            self.e2e_route = Some(key);
+        }
+        let config = e2e.net().config().clone();
+        let (cameras, route_images) = (&self.cameras, &self.route_images);
+        e2e.warm(t, |f| e2e_input(&config, cameras, route_images, key, f)) == Ok(true)
+    }
+
+    /// The laser points of frame `t`, vehicle frame (none where it has no scan).
+    pub fn laser_points(&self, t: usize) -> Vec<nalgebra::Point3<f64>> {
+        laser_points(&self.drive, t)
+    }
+
+    /// Computes everything the views draw for `request`.
+    pub fn compute(&mut self, request: &Request) -> FrameView {
+        let started = Instant::now();
+        let mut clock = Clock::new();
+        let t = request.frame.min(self.last_frame());
+        let mut errors = Vec::new();
+        let window = self.window();
+        let delay = request.delay_frames.min(t);
+
+        // Cameras of every window this frame reads: now's and, with a delay, then's.
+        let first = t.saturating_sub(delay).saturating_sub(window - 1);
+        let mut camera = None;
+        for f in first..=t {
+            match self.camera(f) {
+                Ok(image) if f == t => camera = Some(image),
+                Ok(_) => {}
+                Err(e) => errors.push(e),
+            }
+        }
+        let camera = camera.unwrap_or_else(|| {
+            let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
+            Arc::new(RgbImage::new(w, h))
+        });
+        clock.lap(Stage::Camera);
+
+        // The label and the laser scan need nothing of the rest: they run beside the route
+        // images and the networks.
+        let drive = self.drive.clone();
+        let cached_label = self.labels.get(&t).cloned();
+        let side = move || {
+            let clock = Instant::now();
+            let label = cached_label.map_or_else(|| stored_label(&drive, t).map(|(m, c)| (Arc::new(m), c)), Ok);
+            let label_ms = clock.elapsed().as_secs_f64() * 1e3;
+            let points = laser_points(&drive, t);
+            let camera_model = drive.camera();
+            let laser_uv: Vec<[f32; 3]> = points
+                .iter()
+                .filter_map(|p| {
+                    let uv = camera_model.project_in_image(p)?;
+                    Some([uv.x as f32, uv.y as f32, p.coords.xy().norm() as f32])
+                })
+                .collect();
+            (label, label_ms, points, laser_uv, clock.elapsed().as_secs_f64() * 1e3 - label_ms)
+        };
+
+        // The predictions this frame needs: the drive's route now (and a delay ago), and each
+        // probe branch.
+        let junction = self.junction(t);
+        let key = RouteKey::of(&request.route);
+        let has_route = self.alignment.is_some();
+        let mut jobs = Vec::new();
+        if has_route {
+            jobs.push(Job::on_route(&request.route, t, window, request.dropout_samples));
+            if delay > 0 {
+                jobs.push(Job::on_route(&request.route, t - delay, window, request.dropout_samples));
+            }
+        }
+        let probing = request.probe && has_route && self.generator.is_some();
+        if probing {
+            for branch in &junction {
+                jobs.push(self.branch_job(t, branch));
+            }
+        }
+        let main = || {
+            let clock = Instant::now();
+            let errors = self.ensure_route_images(&jobs);
+            let route_image = if has_route { self.route_images.peek(&(key, t)).cloned() } else { None };
+            let route_ms = clock.elapsed().as_secs_f64() * 1e3;
+            let predicted = if self.generator.is_some() { &jobs[..] } else { &[] };
+            let networks = if has_route { self.networks(predicted, Some((key, t))) } else { (Vec::new(), None) };
+            (errors, route_image, route_ms, networks, clock.elapsed().as_secs_f64() * 1e3 - route_ms)
+        };
+        let (
+            (label, label_ms, points, laser_uv, laser_ms),
+            (route_errors, route_image, route_ms, networks, networks_ms),
+        ) = crate::parallel::join(side, main);
+        let (label, label_corrected) = match label {
+            Ok((l, c)) => {
+                self.labels.put(t, (l.clone(), c));
+                (Some(l), c)
+            }
+            Err(e) => {
+                errors.push(e);
+                (None, false)
+            }
+        };
+        errors.extend(route_errors);
+        let (intentions, e2e_curvature_per_m) = networks;
+        clock.laps.extend([
+            (Stage::Label, label_ms),
+            (Stage::Laser, laser_ms),
+            (Stage::RouteImages, route_ms),
+            (Stage::Networks, networks_ms),
+        ]);
+        clock.restart();
+        let e2e_curvature_per_m = match e2e_curvature_per_m {
+            Some(Ok(c)) => c,
+            Some(Err(e)) => {
+                errors.push(e);
+                None
+            }
+            None => None,
+        };
+        let mut intentions = intentions.into_iter();
+        let now = intentions.next().and_then(|r| r.map_err(|e| errors.push(e)).ok());
+        let then = if delay > 0 { intentions.next().and_then(|r| r.map_err(|e| errors.push(e)).ok()) } else { None };
+        let branch_intentions: Vec<_> = intentions.collect();
+
+        // Motion: from the intention of `delay_frames` ago, moved by odometry, with today's laser.
+        let mut delay_track_m = Vec::new();
+        let mut plan = None;
+        let kept = if delay == 0 { now.as_ref() } else { then.as_ref() };
+        let poses = self.drive.clone();
+        let poses = poses.poses();
+        let mut probe = Vec::new();
+        match self.planner_index(request.resolution_n) {
+            Ok(k) => {
+                let planner = &self.planners[k].1;
+                if let Some(intention) = kept {
+                    let mask = threshold(&intention.probability);
+                    let result = if delay == 0 {
+                        planner.plan(&mask, &points).map_err(|e| e.to_string())
+                    } else {
+                        let (past, now) = (&poses[t - delay].pose, &poses[t].pose);
+                        planner
+                            .projector()
+                            .intention_cells(&mask, Layout::RowMajor)
+                            .map_err(|e| e.to_string())
+                            .and_then(|cells| DelayedIntention::new(&cells, past).map_err(|e| e.to_string()))
+                            .and_then(|mut kept| {
+                                for p in &poses[t - delay + 1..=t] {
+                                    kept.record_pose(&p.pose).map_err(|e| e.to_string())?;
+                                }
+                                delay_track_m = kept.previous_positions_in(now);
+                                kept.command_at(now, &points, planner).map_err(|e| e.to_string())
+                            })
+                    };
+                    plan = result.map_err(|e| errors.push(e)).ok();
+                }
+                if probing {
+                    let shown: Vec<Option<RouteKey>> =
+                        jobs[jobs.len() - junction.len()..].iter().map(|j| j.key_at(t)).collect();
+                    let branches: Vec<_> = junction.iter().zip(branch_intentions).zip(shown).collect();
+                    let route_images = &self.route_images;
+                    let results = crate::parallel::map(&branches, |((branch, intention), shown)| {
+                        let intention = intention.as_ref().map_err(Clone::clone)?;
+                        let mask = threshold(&intention.probability);
+                        let plan = planner.plan(&mask, &points).ok();
+                        let route_image = shown
+                            .and_then(|key| route_images.peek(&(key, t)))
+                            .cloned()
+                            .ok_or_else(|| "no route image".to_string())?;
+                        Ok::<_, String>(ProbeResult {
+                            branch: branch.branch,
+                            on_road: branch.on_road,
+                            mask: Arc::new(mask),
+                            route_image,
+                            plan,
+                        })
+                    });
+                    for (result, branch) in results.into_iter().zip(&junction) {
+                        match result {
+                            Ok(r) => probe.push(r),
+                            Err(e) => errors.push(format!("probe {}: {e}", branch.branch.name())),
+                        }
+                    }
+                }
+            }
+            Err(e) => errors.push(e),
+        }
+        clock.lap(Stage::Motion);
+
+        let scores = match (&now, &label) {
+            (Some(p), Some(l)) => Some(score(&threshold(&p.probability), &l.mask(Class::Intention))),
+            _ => None,
+        };
+        let human_curvature_per_m = human_curvature(self.drive.poses(), t, self.motion.human_lookahead_m);
+        clock.lap(Stage::Scores);
+        FrameView {
+            request: request.clone(),
+            camera,
+            label,
+            label_corrected,
+            probability: now.as_ref().map(|i| i.probability.clone()),
+            spread: now.as_ref().and_then(|i| i.spread.clone()),
+            route_image,
+            plan,
+            delay_track_m,
+            human_curvature_per_m,
+            e2e_curvature_per_m,
+            laser_uv,
+            junction,
+            probe,
+            scores,
+            latency_ms: started.elapsed().as_secs_f64() * 1e3,
+            stages: clock.laps,
+            errors,
+            model: self.model(),
+        }
+    }
+
+    /// The prediction and chosen curve of frame `t` shown `branch` (none without a
+    /// generator): one branch of the probe, for callers that spread it over UI frames.
+    pub fn probe_branch(
+        &mut self,
+        t: usize,
+        branch: &BranchRoute,
+        points: &[nalgebra::Point3<f64>],
+        n: usize,
+    ) -> Result<Option<ProbeResult>, String> {
+        if self.generator.is_none() {
+            return Ok(None);
+        }
+        let job = self.branch_job(t, branch);
+        let key = job.key_at(t).ok_or("an empty window")?;
+        let intention = self.predict_one(job)?;
+        let mask = threshold(&intention.probability);
+        let route_image = self.route_images.peek(&(key, t)).cloned().ok_or("no route image")?;
+        let k = self.planner_index(n)?;
+        let plan = self.planners[k].1.plan(&mask, points).ok();
+        Ok(Some(ProbeResult {
+            branch: branch.branch,
+            on_road: branch.on_road,
+            mask: Arc::new(mask),
+            route_image,
+            plan,
+        }))
+    }
+}
+
+/// The generator's intention of `job` at camera size `(w, h)`, its inputs from the caches.
+fn predict(
+    stream: &mut StreamingGenerator,
+    job: &Job,
+    cameras: &LruCache<usize, Arc<RgbImage>>,
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    (w, h): (u32, u32),
+) -> Result<Intention, String> {
+    let generator = stream.generator();
+    let (kind, config) = (generator.kind(), generator.config().clone());
+    let input = |f| {
+        let key = job.key_at(f).ok_or_else(|| format!("frame {f}: outside the job's window"))?;
+        generator_input_from(kind, &config, cameras, route_images, key, f)
+    };
+    let (probability, spread) = match job.samples {
+        None => (stream.predict(job.frame, input)?, None),
+        Some(n) => {
+            let samples = stream.predict_samples(job.frame, input, n.max(1), DROPOUT_SEED)?;
+            let (mean, spread) = sample_mean_spread(&samples).ok_or("no dropout samples")?;
+            (mean, Some(spread))
+        }
+    };
+    // 0.5, the largest spread of a probability, shows as 255.
+    let spread = spread.map(|mut s| {
+        s.data.iter_mut().for_each(|v| *v *= 2.0);
+        Arc::new(probability_image(&s, w, h))
+    });
+    Ok(Intention { probability: Arc::new(probability_image(&probability, w, h)), spread })
+}
+
+/// The generator's input of frame `f` shown the route `key`, from the caches.
+fn generator_input_from(
+    kind: ModelKind,
+    config: &NetConfig,
+    cameras: &LruCache<usize, Arc<RgbImage>>,
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    key: RouteKey,
+    f: usize,
+) -> Result<Tensor, String> {
+    let camera = cameras.peek(&f).ok_or_else(|| format!("frame {f}: no camera image"))?;
+    // pix2pix reads no route.
+    let route = if kind == ModelKind::Pix2pix {
+        camera
+    } else {
+        route_images.peek(&(key, f)).ok_or_else(|| format!("frame {f}: no route image"))?
+    };
+    Ok(generator_input(kind, config, camera, route))
+}
+
+/// The e2e command's curvature of frame `t` shown the route `key`, its inputs from the caches.
+fn e2e_curvature(
+    e2e: &mut StreamingE2e,
+    cameras: &LruCache<usize, Arc<RgbImage>>,
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    key: RouteKey,
+    t: usize,
+) -> Result<Option<f64>, String> {
+    let config = e2e.net().config().clone();
+    let control = e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f))?;
+    Ok(control.curvature_per_m().map(f64::from))
+}
+
+/// The e2e net's (camera, route) planes of frame `f` from the caches.
+fn e2e_input(
+    config: &NetConfig,
+    cameras: &LruCache<usize, Arc<RgbImage>>,
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    key: RouteKey,
+    f: usize,
+) -> Result<(Tensor, Tensor), String> {
+    let camera = cameras.peek(&f).ok_or_else(|| format!("frame {f}: no camera image"))?;
+    let route = route_images.peek(&(key, f)).ok_or_else(|| format!("frame {f}: no route image"))?;
+    Ok((image_planes(camera, config), image_planes(route, config)))
+}
+
+/// The laser points of frame `t` of `drive`, vehicle frame (none where it has no scan).
+fn laser_points(drive: &Drive, t: usize) -> Vec<nalgebra::Point3<f64>> {
+    match drive.laser_scan(t) {
+        Ok(Some(scan)) => scan.points_vehicle(drive.laser()),
+        _ => Vec::new(),
+    }
+}
+
+/// Milliseconds per stage of one frame.
+struct Clock {
+    last: Instant,
+    laps: Vec<(Stage, f64)>,
+}
+
+impl Clock {
+    fn new() -> Self {
+        Self { last: Instant::now(), laps: Vec::new() }
+    }
+
+    /// Counts the next lap from now (after laps measured elsewhere).
+    fn restart(&mut self) {
+        self.last = Instant::now();
+    }
+
+    fn lap(&mut self, stage: Stage) {
+        let now = Instant::now();
+        self.laps.push((stage, (now - self.last).as_secs_f64() * 1e3));
+        self.last = now;
+    }
+}
+
+/// The branches of the junction ahead of frame `t`: the aligned route's last `behind_m` metres,
+/// then each way through the junction.
+fn branches_ahead(
+    map: &RoadMap,
+    junctions: &JunctionSet,
+    alignment: &DriveAlignment,
+    drive: &Drive,
+    t: usize,
+    behind_m: f64,
+) -> Vec<BranchRoute> {
+    let pose = drive.poses()[t].pose.to_pose2();
+    let Some(choice) = junction_choice(map, junctions, &pose, &FakeRouteConfig::default()) else {
+        return Vec::new();
+    };
+    let behind = route_window(&alignment.route_m, alignment.frame_route_index[t], behind_m, 0.0);
+    let junction = choice.node;
+    choice
+        .routes
+        .into_iter()
+        .map(|r| {
+            let mut points = behind.to_vec();
+            points.extend(r.points_m.iter().skip(1).copied());
+            BranchRoute { junction, branch: r.branch, on_road: r.on_road, points_m: Arc::new(points) }
+        })
+        .collect()
+}
+
+/// The stored label of `frame`: the drive's corrected label when it has one (true), else the
+/// one generated from the demonstration and the laser (false).
+pub fn stored_label(drive: &Drive, frame: usize) -> Result<(LabelMap, bool), String> {
+    if let Some((map, provenance)) = read_label(drive, frame).map_err(|e| e.to_string())? {
+        return Ok((map, provenance.source == LabelSource::Corrected));
+    }
+    label_frame(drive, frame, &LabelConfig::default()).map(|l| (l.map, false)).map_err(|e| e.to_string())
+}
+
+/// Probability (0–255) → mask (0 / 255) at the network's threshold.
+pub fn threshold(probability: &GrayImage) -> GrayImage {
+    let cut = (MASK_THRESHOLD * 255.0) as u8;
+    let mut mask = probability.clone();
+    mask.pixels_mut().for_each(|p| p.0[0] = if p.0[0] > cut { 255 } else { 0 });
+    mask
+}
