@@ -35,6 +35,15 @@ pub fn demo_drive() -> Result<Drive, DriveError> {
     demo_drive_with_labels(None)
 }
 
+/// The embedded demo drive with its files changed by `edit` first (a corrupt frame, say).
+#[cfg(test)]
+pub fn demo_drive_edited(edit: impl FnOnce(&mut BTreeMap<String, Vec<u8>>)) -> Result<Drive, DriveError> {
+    let mut files: BTreeMap<String, Vec<u8>> =
+        DEMO_FILES.iter().map(|(name, bytes)| (name.to_string(), bytes.to_vec())).collect();
+    edit(&mut files);
+    Drive::from_memory("edited demo drive", files)
+}
+
 /// The embedded demo drive with the label files saved in `label_dir` (`labels/*.png` and
 /// `labels/provenance.csv`, as the GUI writes them) laid over it; a missing folder adds none.
 pub fn demo_drive_with_labels(label_dir: Option<&Path>) -> Result<Drive, DriveError> {

@@ -68,6 +68,7 @@ pub(super) struct Behavior<'a> {
     pub(super) view: Option<&'a FrameView>,
     pub(super) data: &'a MapData,
     pub(super) history: &'a BTreeMap<usize, FrameMetrics>,
+    pub(super) profile: &'a panels::Profile,
     pub(super) commands: &'a mut Vec<Action>,
 }
 
@@ -78,7 +79,7 @@ impl egui_tiles::Behavior<Pane> for Behavior<'_> {
             Pane::Map => self.views.map.ui(ui, self.state, self.view, self.data, self.commands),
             Pane::Bev => self.views.bev.ui(ui, self.state, self.view, self.commands),
             Pane::Probe => self.views.probe.ui(ui, self.view),
-            Pane::Metrics => panels::metrics_ui(ui, self.history, self.state.session.frame),
+            Pane::Metrics => panels::metrics_ui(ui, self.history, self.profile, self.state.session.frame),
         }
         egui_tiles::UiResponse::None
     }

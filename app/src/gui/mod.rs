@@ -63,6 +63,8 @@ pub struct App {
     junctions: Arc<Vec<Vec<engine::BranchRoute>>>,
     /// Metrics of the frames seen with the recorded route and no delay.
     pub history: BTreeMap<usize, FrameMetrics>,
+    /// Where the last frames' time went (the metrics pane's profiler plot).
+    pub profile: panels::Profile,
     elapsed_s: f64,
     rate_hz: f64,
     last_result: Option<web_time::Instant>,
@@ -153,6 +155,7 @@ impl App {
             markers,
             junctions,
             history: BTreeMap::new(),
+            profile: panels::Profile::default(),
             elapsed_s: 0.0,
             rate_hz: 0.0,
             last_result: None,
@@ -341,6 +344,7 @@ impl App {
                 self.rate_hz = if self.rate_hz == 0.0 { hz } else { 0.8 * self.rate_hz + 0.2 * hz };
             }
             self.last_result = Some(now);
+            self.profile.add(&view);
         }
         if view.request.route == RouteChoice::Recorded
             && view.request.delay_frames == 0
@@ -533,6 +537,7 @@ impl App {
                 view: shown,
                 data: &self.data,
                 history: &self.history,
+                profile: &self.profile,
                 commands: &mut commands,
             };
             self.tree.ui(&mut behavior, ui);

@@ -1,4 +1,5 @@
-//! The smaller views: the junction probe, the metrics plots and the timeline.
+//! The smaller views: the junction probe, the metrics plots with the pipeline profiler, and the
+//! timeline.
 
 use std::collections::BTreeMap;
 
@@ -6,7 +7,7 @@ use deepgoal_core::motion::arc_point;
 use egui::{Color32, Pos2, Rect, Sense, Stroke, pos2, vec2};
 use egui_plot::{Legend, Line, Plot, PlotPoints, VLine};
 
-use super::engine::FrameView;
+use super::engine::{FrameView, Stage};
 use super::state::{Action, State};
 
 /// What the metrics plot keeps of every frame it has seen (recorded route, no delay).
@@ -143,14 +144,65 @@ impl ProbeView {
     }
 }
 
+/// The pipeline's time per stage over the last results, for the profiler plot.
+#[derive(Debug, Default)]
+pub struct Profile {
+    /// Per result, oldest first: the whole frame's milliseconds and each stage's.
+    frames: std::collections::VecDeque<(f64, Vec<(Stage, f64)>)>,
+}
+
+impl Profile {
+    /// Results kept.
+    const KEPT: usize = 120;
+
+    /// Takes in a result's times.
+    pub fn add(&mut self, view: &FrameView) {
+        self.frames.push_back((view.latency_ms, view.stages.clone()));
+        while self.frames.len() > Self::KEPT {
+            self.frames.pop_front();
+        }
+    }
+
+    /// The median of the kept results' times of `stage` (`None`: the whole frame).
+    pub fn median_ms(&self, stage: Option<Stage>) -> Option<f64> {
+        let mut times: Vec<f64> = self
+            .frames
+            .iter()
+            .filter_map(|(whole, stages)| match stage {
+                None => Some(*whole),
+                Some(s) => stages.iter().find(|(t, _)| *t == s).map(|(_, ms)| *ms),
+            })
+            .collect();
+        times.sort_by(f64::total_cmp);
+        times.get(times.len() / 2).copied()
+    }
+
+    fn series(&self, stage: Option<Stage>) -> PlotPoints<'static> {
+        let points: Vec<[f64; 2]> = self
+            .frames
+            .iter()
+            .enumerate()
+            .filter_map(|(k, (whole, stages))| {
+                let ms = match stage {
+                    None => Some(*whole),
+                    Some(s) => stages.iter().find(|(t, _)| *t == s).map(|(_, ms)| *ms),
+                };
+                ms.map(|ms| [k as f64, ms])
+            })
+            .collect();
+        points.into()
+    }
+}
+
 /// The metrics plot: IoU and Δyaw, and chosen vs demonstrated (and end-to-end) curvature over
-/// the frames seen so far.
-pub fn metrics_ui(ui: &mut egui::Ui, history: &BTreeMap<usize, FrameMetrics>, frame: usize) {
+/// the frames seen so far; then the profiler: the pipeline's time per stage over the last
+/// results.
+pub fn metrics_ui(ui: &mut egui::Ui, history: &BTreeMap<usize, FrameMetrics>, profile: &Profile, frame: usize) {
     ui.label(format!("{} frames measured (recorded route, no delay)", history.len()));
     let series = |f: &dyn Fn(&FrameMetrics) -> Option<f64>| -> PlotPoints<'static> {
         history.iter().filter_map(|(t, m)| f(m).map(|y| [*t as f64, y])).collect::<Vec<_>>().into()
     };
-    let height = (ui.available_height() / 2.0 - 10.0).max(80.0);
+    let height = (ui.available_height() / 3.0 - 16.0).max(70.0);
     Plot::new("intention metrics").height(height).legend(Legend::default()).show(ui, |plot| {
         plot.line(Line::new("IoU %", series(&|m| m.iou.map(|x| 100.0 * x))));
         plot.line(Line::new("Δyaw °", series(&|m| m.delta_yaw_deg)));
@@ -161,6 +213,17 @@ pub fn metrics_ui(ui: &mut egui::Ui, history: &BTreeMap<usize, FrameMetrics>, fr
         plot.line(Line::new("demonstrated", series(&|m| m.human_per_m)));
         plot.line(Line::new("end-to-end", series(&|m| m.e2e_per_m)));
         plot.vline(VLine::new("frame", frame as f64));
+    });
+    let medians: Vec<String> = std::iter::once(None)
+        .chain(Stage::ALL.into_iter().map(Some))
+        .filter_map(|s| profile.median_ms(s).map(|ms| format!("{} {ms:.1}", s.map_or("frame", Stage::name))))
+        .collect();
+    ui.label(format!("pipeline, median ms of the last results: {}", medians.join(" · ")));
+    Plot::new("profiler").height(height).legend(Legend::default()).show(ui, |plot| {
+        plot.line(Line::new("whole frame ms", profile.series(None)));
+        for stage in Stage::ALL {
+            plot.line(Line::new(format!("{} ms", stage.name()), profile.series(Some(stage))));
+        }
     });
 }
 

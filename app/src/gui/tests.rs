@@ -358,6 +358,10 @@ fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
     h.run_steps(6);
     assert_eq!(h.state().view.as_ref().unwrap().request.frame, 41);
     assert!(h.state().results >= 2 && h.state().rate_hz() > 0.0);
+    // The profiler saw the results: where their time went.
+    let profile = &h.state().profile;
+    assert!(profile.median_ms(None).is_some_and(|ms| ms > 0.0));
+    assert!(profile.median_ms(Some(super::engine::Stage::Networks)).is_some());
 }
 
 #[test]
@@ -413,4 +417,75 @@ fn dropout_sampling_shows_the_samples_mean_and_where_they_disagree() {
     // A single sample has no spread to show.
     let one = engine.compute(&request(Some(1)));
     assert!(one.spread.as_ref().is_some_and(|s| s.pixels().all(|p| p.0[0] == 0)));
+}
+
+#[test]
+fn the_pipeline_serves_no_stale_intention_after_the_route_changes_or_a_step_back() {
+    use super::engine::{Pipeline, Request, RouteChoice, shipped_models};
+    use deepgoal_core::route::local::RouteOffset;
+    use std::sync::Arc;
+    let drive = Arc::new(crate::demo::demo_drive().unwrap());
+    let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
+    let fresh = |request: &Request| Pipeline::new(drive.clone(), map.clone(), shipped_models()).compute(request);
+    let mut pipeline = Pipeline::new(drive.clone(), map.clone(), shipped_models());
+    let recorded = Request::recorded(60);
+    let shifted = Request {
+        route: RouteChoice::Offset(RouteOffset { dx_m: 0.0, dy_m: 2.5, dyaw_rad: 0.2 }),
+        ..Request::recorded(60)
+    };
+    let a = pipeline.compute(&recorded);
+    let b = pipeline.compute(&shifted);
+    assert!(a.errors.is_empty() && b.errors.is_empty(), "{:?} {:?}", a.errors, b.errors);
+    assert_ne!(a.route_image, b.route_image, "the offset route draws another image");
+    assert_ne!(a.probability, b.probability, "and the network sees it");
+    let b_fresh = fresh(&shifted);
+    assert_eq!(b.route_image, b_fresh.route_image);
+    assert_eq!(b.probability, b_fresh.probability, "no encoding of the recorded route leaks into the offset one");
+    assert_eq!(b.e2e_curvature_per_m, b_fresh.e2e_curvature_per_m, "nor into the e2e window");
+    let again = pipeline.compute(&recorded);
+    assert_eq!(again.probability, a.probability, "back on the recorded route");
+    assert_eq!(again.e2e_curvature_per_m, a.e2e_curvature_per_m);
+    // A step back and a jump ahead: what a fresh pipeline computes there.
+    for frame in [59, 75] {
+        let view = pipeline.compute(&Request::recorded(frame));
+        let other = fresh(&Request::recorded(frame));
+        assert_eq!(view.probability, other.probability, "frame {frame}");
+        assert_eq!(view.e2e_curvature_per_m, other.e2e_curvature_per_m, "frame {frame}");
+    }
+    // The probe's branches: the same through a warm pipeline as through a fresh one.
+    let probed = |frame| Request { probe: true, ..Request::recorded(frame) };
+    for frame in [40, 41, 42] {
+        let view = pipeline.compute(&probed(frame));
+        let other = fresh(&probed(frame));
+        let masks =
+            |v: &super::engine::FrameView| v.probe.iter().map(|p| (p.branch, p.mask.clone())).collect::<Vec<_>>();
+        assert!(!view.probe.is_empty(), "a junction ahead of frame {frame}");
+        assert_eq!(masks(&view), masks(&other), "frame {frame}");
+    }
+}
+
+#[test]
+fn a_frame_that_does_not_decode_shows_its_error_and_the_others_still_play() {
+    use super::engine::{Pipeline, Request, shipped_models};
+    use std::sync::Arc;
+    let bad = 50;
+    let drive = crate::demo::demo_drive_edited(|files| {
+        files.insert(format!("frames/{bad:06}.jpg"), b"not a jpeg".to_vec());
+    })
+    .unwrap();
+    let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
+    let mut pipeline = Pipeline::new(Arc::new(drive), map, shipped_models());
+    for frame in 46..56 {
+        let view = pipeline.compute(&Request { probe: true, ..Request::recorded(frame) });
+        if frame == bad {
+            assert!(
+                view.errors.iter().any(|e| e.contains(&format!("{bad:06}.jpg")) || e.contains("frame")),
+                "{:?}",
+                view.errors
+            );
+        } else {
+            assert!(view.errors.is_empty(), "frame {frame}: {:?}", view.errors);
+            assert!(view.probability.is_some() && view.plan.is_some(), "frame {frame} still predicts");
+        }
+    }
 }

@@ -214,6 +214,11 @@ impl StreamingE2e {
         })
     }
 
+    /// The frames of `t`'s window whose features are not cached.
+    pub fn missing_frames(&self, t: usize) -> Vec<usize> {
+        self.cache.missing_frames(t)
+    }
+
     /// Forgets the cached features.
     pub fn clear(&mut self) {
         self.cache.clear();

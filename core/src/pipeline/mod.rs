@@ -588,7 +588,12 @@ impl Pipeline {
     /// Decodes and renders what `job` needs, then runs it.
     fn predict_one(&mut self, job: Job) -> Result<Intention, String> {
         for f in job.shown.iter().map(|(f, _, _)| *f) {
-            self.camera(f)?;
+            // An earlier frame that does not decode is stood in for (`window_camera`).
+            if let Err(e) = self.camera(f)
+                && f == job.frame
+            {
+                return Err(e);
+            }
         }
         if let Some(e) = self.ensure_route_images(std::slice::from_ref(&job)).into_iter().next() {
             return Err(e);
@@ -644,48 +649,51 @@ impl Pipeline {
         Job { stream: RouteKey::slot(branch.junction, branch.branch), frame: t, samples: None, shown }
     }
 
-    /// Does one small piece of `request`'s work ahead of [`Pipeline::compute`]: decodes a
-    /// camera frame, renders a route image, or encodes one frame of the drive's route's window
-    /// (else the e2e net's) that is not cached yet. Returns whether it did any; once it returns
-    /// false, `compute` has only the last frame's remaining work left. Errors are left for
-    /// `compute` to report.
+    /// Does one small piece of `request`'s work ahead of [`Pipeline::compute`]: one frame of
+    /// the drive's route's window that the generator (else the e2e net) has not encoded yet,
+    /// its camera decoded and its route image rendered first. Returns whether it did any; once
+    /// it returns false, `compute` has only the last frame's remaining work left. Errors are
+    /// left for `compute` to report.
     pub fn slice(&mut self, request: &Request) -> bool {
         if self.alignment.is_none() {
             return false;
         }
         let t = request.frame.min(self.last_frame());
-        let window = self.window();
         let key = RouteKey::of(&request.route);
-        for f in t.saturating_sub(window - 1)..=t {
-            if !self.cameras.contains(&f) {
-                return self.camera(f).is_ok();
-            }
-            if !self.route_images.contains(&(key, f)) {
-                return self.route_image(&request.route, f).is_ok();
-            }
-        }
-        if self.intentions.contains(&(key, t, request.dropout_samples)) {
-            return self.warm_e2e(key, t);
-        }
-        if let Some(generator) = self.generator.clone() {
+        if !self.intentions.contains(&(key, t, request.dropout_samples))
+            && let Some(generator) = self.generator.clone()
+        {
             let mut stream = self.streams.pop(&key).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
-            let (kind, config) = (generator.kind(), generator.config().clone());
-            let (cameras, route_images) = (&self.cameras, &self.route_images);
-            let done = stream.warm(t, |f| generator_input_from(kind, &config, cameras, route_images, key, f));
+            let mut done = false;
+            if let Some(f) = stream.missing_frames(t).first().copied()
+                && self.camera(f).is_ok()
+                && self.route_image(&request.route, f).is_ok()
+            {
+                let (kind, config) = (generator.kind(), generator.config().clone());
+                let (cameras, route_images) = (&self.cameras, &self.route_images);
+                done =
+                    stream.warm(t, |g| generator_input_from(kind, &config, cameras, route_images, key, g)) == Ok(true);
+            }
             self.streams.put(key, stream);
-            if done == Ok(true) {
+            if done {
                 return true;
             }
         }
-        self.warm_e2e(key, t)
+        self.warm_e2e(&request.route, key, t)
     }
 
-    fn warm_e2e(&mut self, key: RouteKey, t: usize) -> bool {
+    /// Encodes one frame of the e2e net's window ending at `t` that is not cached yet.
+    fn warm_e2e(&mut self, route: &RouteChoice, key: RouteKey, t: usize) -> bool {
         let Some(e2e) = &mut self.e2e else { return false };
         if self.e2e_route != Some(key) {
             e2e.clear();
             self.e2e_route = Some(key);
         }
+        let Some(f) = e2e.missing_frames(t).first().copied() else { return false };
+        if self.camera(f).is_err() || self.route_image(route, f).is_err() {
+            return false;
+        }
+        let Some(e2e) = &mut self.e2e else { return false };
         let config = e2e.net().config().clone();
         let (cameras, route_images) = (&self.cameras, &self.route_images);
         e2e.warm(t, |f| e2e_input(&config, cameras, route_images, key, f)) == Ok(true)
@@ -711,8 +719,10 @@ impl Pipeline {
         for f in first..=t {
             match self.camera(f) {
                 Ok(image) if f == t => camera = Some(image),
-                Ok(_) => {}
-                Err(e) => errors.push(e),
+                Err(e) if f == t => errors.push(e),
+                // An earlier frame that does not decode showed its error when it was played;
+                // the window reads the next frame that does in its place.
+                _ => {}
             }
         }
         let camera = camera.unwrap_or_else(|| {
@@ -965,7 +975,7 @@ fn generator_input_from(
     key: RouteKey,
     f: usize,
 ) -> Result<Tensor, String> {
-    let camera = cameras.peek(&f).ok_or_else(|| format!("frame {f}: no camera image"))?;
+    let camera = window_camera(cameras, f)?;
     // pix2pix reads no route.
     let route = if kind == ModelKind::Pix2pix {
         camera
@@ -988,6 +998,12 @@ fn e2e_curvature(
     Ok(control.curvature_per_m().map(f64::from))
 }
 
+/// The camera image a window reads for frame `f`: its own, or where it did not decode, the next
+/// frame's that did (a few frames on at most).
+fn window_camera(cameras: &LruCache<usize, Arc<RgbImage>>, f: usize) -> Result<&RgbImage, String> {
+    (f..f + 8).find_map(|g| cameras.peek(&g)).map(|c| &**c).ok_or_else(|| format!("frame {f}: no camera image"))
+}
+
 /// The e2e net's (camera, route) planes of frame `f` from the caches.
 fn e2e_input(
     config: &NetConfig,
@@ -996,7 +1012,7 @@ fn e2e_input(
     key: RouteKey,
     f: usize,
 ) -> Result<(Tensor, Tensor), String> {
-    let camera = cameras.peek(&f).ok_or_else(|| format!("frame {f}: no camera image"))?;
+    let camera = window_camera(cameras, f)?;
     let route = route_images.peek(&(key, f)).ok_or_else(|| format!("frame {f}: no route image"))?;
     Ok((image_planes(camera, config), image_planes(route, config)))
 }
