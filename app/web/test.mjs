@@ -41,6 +41,15 @@ try {
     if (m.type() === "error" || /panicked/.test(m.text())) consoleErrors.push(m.text());
   });
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
+  // What the page downloads, in bytes (the body of every response).
+  let transferred = 0;
+  page.on("response", async (r) => {
+    try {
+      transferred += (await r.body()).length;
+    } catch {
+      // A redirect or an aborted response has no body.
+    }
+  });
 
   const data = (key) => page.evaluate((k) => document.body.dataset[k] ?? null, key);
   const waitFor = async (what, predicate, timeoutMs) => {
@@ -120,6 +129,7 @@ try {
   await page.goto(`${url}/?frame=${FRAME}`);
   let state = await waitFor("the first frame", (s) => s.shownFrame === String(FRAME) && s.cameraRect, 240_000);
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
+  report.transfer_mb = transferred / 1e6;
   report.first_frame_ms_in_page = Number(state.firstFrameMs);
   report.inference_ms_first = Number(state.inferenceMs);
   // The junction probe follows a branch per UI frame: left (no road), straight, right.
@@ -163,9 +173,17 @@ try {
   await page.keyboard.press("Space");
   const r0 = Number((await waitFor("playback", (s) => s.playing === "1", 10_000)).results);
   const p0 = Date.now();
-  await page.waitForTimeout(15_000);
+  // Sampled through the run: how many of the shown frames carried the junction probe.
+  let probed = 0, samples = 0;
+  while (Date.now() - p0 < 15_000) {
+    await page.waitForTimeout(250);
+    const s = await page.evaluate(() => ({ ...document.body.dataset }));
+    samples++;
+    if (Number(s.probe) > 0) probed++;
+  }
   state = await page.evaluate(() => ({ ...document.body.dataset }));
   report.inference_hz_playing = (Number(state.results) - r0) / ((Date.now() - p0) / 1000);
+  report.probe_share_playing = samples ? probed / samples : 0;
   report.inference_ms_playing = Number(state.inferenceMs);
   check(Number(state.results) > r0, `playing computes new frames (${report.inference_hz_playing.toFixed(2)} Hz)`);
   await shot("web-demo");
@@ -181,5 +199,10 @@ report.console_errors = consoleErrors;
 check(consoleErrors.length === 0, `no console errors (${consoleErrors.length}${panics.length ? `, ${panics.length} panics` : ""})`);
 report.problems = problems;
 writeFileSync(join(out, "report.json"), JSON.stringify(report, null, 2));
-console.log(JSON.stringify({ time_to_first_frame_s: report.time_to_first_frame_s, inference_hz_playing: report.inference_hz_playing }));
+console.log(JSON.stringify({
+  time_to_first_frame_s: report.time_to_first_frame_s,
+  inference_hz_playing: report.inference_hz_playing,
+  probe_share_playing: report.probe_share_playing,
+  transfer_mb: report.transfer_mb,
+}));
 process.exit(problems.length ? 1 : 0);

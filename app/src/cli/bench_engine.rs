@@ -1,8 +1,10 @@
 //! `deepgoal bench-engine`: plays frames through the per-frame pipeline as the GUI does
 //! (`deepgoal_core::pipeline`: recorded route, 7 curves, e2e on) and prints p50 / p95 of each
 //! stage and of the whole frame: with the junction probe and dropout off (the GUI's default),
-//! with dropout samples, and a `predict`-style frame (the recorded route only, no probe), each
-//! from cold caches, in one run, so their ratios are of one machine and one moment.
+//! with dropout samples, a `predict`-style frame (the recorded route only, no probe), and the
+//! GUI's again with every network kernel forking threads too (the pipeline runs concurrent
+//! predictions one per core instead), each from cold caches, in one run, so their ratios are of
+//! one machine and one moment.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -11,7 +13,7 @@ use clap::Args;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::map::load_map;
 use deepgoal_core::net::Weights;
-use deepgoal_core::pipeline::{FrameView, Models, Pipeline, Request, Stage};
+use deepgoal_core::pipeline::{FrameView, Models, Options, Pipeline, Request, Stage};
 
 /// Arguments of `deepgoal bench-engine`.
 #[derive(Debug, Args)]
@@ -85,9 +87,10 @@ fn play(
     map: &Option<Arc<deepgoal_core::map::RoadMap>>,
     models: &Models,
     frames: std::ops::Range<usize>,
+    options: &Options,
     request: impl Fn(usize) -> Request,
 ) -> Times {
-    let mut pipeline = Pipeline::new(drive.clone(), map.clone(), models.clone());
+    let mut pipeline = Pipeline::with_options(drive.clone(), map.clone(), models.clone(), options);
     let mut times = Times::new(name);
     for t in frames {
         let view = pipeline.compute(&request(t));
@@ -112,15 +115,21 @@ pub fn run(args: &BenchEngineArgs) -> anyhow::Result<()> {
     let frames = first..(first + args.frames).min(drive.len());
     let played = frames.len();
     let gui = |t: usize| Request { probe: true, ..Request::recorded(t) };
-    let mut runs = vec![play("GUI: probe on, dropout off", &drive, &map, &models, frames.clone(), gui)];
+    let options = Options::default();
+    let mut runs = vec![play("GUI: probe on, dropout off", &drive, &map, &models, frames.clone(), &options, gui)];
     if !args.probe_only {
         if args.dropout_samples > 0 {
             let samples = args.dropout_samples;
             let name = format!("GUI: probe on, dropout on ({samples} samples)");
             let dropout = |t| Request { dropout_samples: Some(samples), ..gui(t) };
-            runs.push(play(&name, &drive, &map, &models, frames.clone(), dropout));
+            runs.push(play(&name, &drive, &map, &models, frames.clone(), &options, dropout));
         }
-        runs.push(play("predict-style: recorded route only", &drive, &map, &models, frames.clone(), Request::recorded));
+        let single = Request::recorded;
+        runs.push(play("predict-style: recorded route only", &drive, &map, &models, frames.clone(), &options, single));
+        // The pipeline's choice measured against the other: every kernel forking as well.
+        let forking = Options { serial_kernels: false, ..Options::default() };
+        let name = "GUI: probe on, kernels forking too";
+        runs.push(play(name, &drive, &map, &models, frames.clone(), &forking, gui));
     }
 
     let threads = std::thread::available_parallelism().map_or(1, usize::from);

@@ -4,6 +4,7 @@
 //! [`Pipeline::slice`] does one piece of a frame's work at a time, and `compute` runs once the
 //! window is warm; the junction probe follows a branch per UI frame.
 
+use deepgoal_core::label::LabelMap;
 #[cfg(not(target_arch = "wasm32"))]
 use deepgoal_core::net::{E2eNet, Generator};
 pub use deepgoal_core::pipeline::{
@@ -74,8 +75,8 @@ pub enum Job {
     Frame(Request),
     /// Replace the models.
     Models(Box<Models>),
-    /// The stored labels of these frames changed on disk (all: `None`): read them again.
-    Labels(Option<Vec<usize>>),
+    /// Labels saved (frame, corrected label): the pipeline shows and scores them from now on.
+    Labels(Vec<(usize, LabelMap)>),
 }
 
 impl Job {
@@ -87,8 +88,8 @@ impl Job {
                 engine.set_models(*m);
                 None
             }
-            Job::Labels(frames) => {
-                engine.forget_labels(frames.as_deref());
+            Job::Labels(labels) => {
+                engine.set_saved_labels(labels);
                 None
             }
         }

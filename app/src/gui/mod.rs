@@ -318,7 +318,7 @@ impl App {
         if self.labels_read != self.state.session.saved_revision {
             // Saved labels: the pipeline's stored ones are stale; ask for the frame again.
             self.labels_read = self.state.session.saved_revision;
-            self.worker.send(Job::Labels(None));
+            self.worker.send(Job::Labels(self.state.session.saved_labels()));
             self.requested = None;
         }
         let wanted = self.wanted();

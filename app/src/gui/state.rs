@@ -441,6 +441,11 @@ impl Session {
         }
     }
 
+    /// The labels saved in this session, by frame.
+    pub fn saved_labels(&self) -> Vec<(usize, LabelMap)> {
+        self.on_disk.iter().map(|(f, m)| (*f, m.clone())).collect()
+    }
+
     /// Writes the edited labels (class-id PNG + provenance "corrected", each atomically).
     fn save(&mut self) -> Result<usize, String> {
         let dirty = self.dirty_frames();

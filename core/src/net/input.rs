@@ -26,6 +26,25 @@ fn push_planes(image: &RgbImage, height: usize, width: usize, out: &mut Vec<f32>
     }
 }
 
+/// An image's three planes at `height × width` (resized if it is not that size), in [−1, 1]:
+/// what [`generator_input`] and [`image_planes`] read of it, to compute once and reuse.
+pub fn planes(image: &RgbImage, height: usize, width: usize) -> Vec<f32> {
+    let mut data = Vec::with_capacity(3 * height * width);
+    push_planes(image, height, width, &mut data);
+    data
+}
+
+/// [`generator_input`] from the camera's [`planes`] computed already.
+pub fn generator_input_from_planes(kind: ModelKind, config: &NetConfig, camera: &[f32], route: &RgbImage) -> Tensor {
+    let (h, w) = (config.input_height, config.input_width);
+    let mut data = Vec::with_capacity(kind.input_channels() * h * w);
+    data.extend_from_slice(camera);
+    if kind.input_channels() == 6 {
+        push_planes(route, h, w, &mut data);
+    }
+    Tensor::from_data(kind.input_channels(), h, w, data)
+}
+
 /// The generator's input for one frame: camera planes, then route planes unless pix2pix.
 pub fn generator_input(kind: ModelKind, config: &NetConfig, camera: &RgbImage, route: &RgbImage) -> Tensor {
     let (h, w) = (config.input_height, config.input_width);

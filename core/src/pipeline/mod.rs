@@ -29,7 +29,10 @@ use crate::map::RoadMap;
 use crate::motion::delay::DelayedIntention;
 use crate::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
 use crate::net::e2e::Control;
-use crate::net::input::{MASK_THRESHOLD, generator_input, image_planes, probability_image, sample_mean_spread};
+use crate::net::input::{
+    MASK_THRESHOLD, generator_input, generator_input_from_planes, image_planes, planes, probability_image,
+    sample_mean_spread,
+};
 use crate::net::ops::Tensor;
 use crate::net::stream::{StreamingE2e, StreamingGenerator};
 use crate::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
@@ -251,6 +254,23 @@ impl Models {
     }
 }
 
+/// A decoded camera frame and its planes at the networks' input sizes.
+struct CameraFrame {
+    image: Arc<RgbImage>,
+    /// (height, width, planes) per input size of the models.
+    planes: Vec<(usize, usize, Vec<f32>)>,
+}
+
+impl CameraFrame {
+    /// The planes at `config`'s input size, if computed.
+    fn planes_of(&self, config: &NetConfig) -> Option<&[f32]> {
+        self.planes
+            .iter()
+            .find(|(h, w, _)| (*h, *w) == (config.input_height, config.input_width))
+            .map(|(_, _, p)| p.as_slice())
+    }
+}
+
 /// How a pipeline is made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Options {
@@ -260,11 +280,14 @@ pub struct Options {
     pub caches: CacheSizes,
     /// Whether to find the junction ahead of every frame (the probe's branches).
     pub junctions: bool,
+    /// When several predictions run at once (routes, e2e), each on one thread with the
+    /// kernels' own threads off (`parallel::serial`); else every kernel forks too.
+    pub serial_kernels: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { source: Source::Poses, caches: CacheSizes::default(), junctions: true }
+        Self { source: Source::Poses, caches: CacheSizes::default(), junctions: true, serial_kernels: true }
     }
 }
 
@@ -302,6 +325,7 @@ pub struct Pipeline {
     alignment: Option<DriveAlignment>,
     /// Why the drive's route could not be aligned, if it could not.
     route_error: Option<String>,
+    serial_kernels: bool,
     route_config: LocalRouteConfig,
     motion: MotionConfig,
     planners: Vec<(usize, MotionPlanner)>,
@@ -310,10 +334,12 @@ pub struct Pipeline {
     /// The route the e2e window was filled with.
     e2e_route: Option<RouteKey>,
     streams: LruCache<RouteKey, StreamingGenerator>,
-    cameras: LruCache<usize, Arc<RgbImage>>,
+    cameras: LruCache<usize, CameraFrame>,
     route_images: LruCache<(RouteKey, usize), Arc<RgbImage>>,
     intentions: LruCache<(RouteKey, usize, Option<usize>), Intention>,
     labels: LruCache<usize, (Arc<LabelMap>, bool)>,
+    /// Labels saved since the drive was opened, by frame (corrected).
+    saved_labels: std::collections::HashMap<usize, Arc<LabelMap>>,
 }
 
 impl Pipeline {
@@ -347,6 +373,7 @@ impl Pipeline {
             roads,
             alignment,
             route_error,
+            serial_kernels: options.serial_kernels,
             route_config,
             motion: MotionConfig::default(),
             planners: Vec::new(),
@@ -358,6 +385,7 @@ impl Pipeline {
             route_images: cache::bounded(sizes.route_images),
             intentions: cache::bounded(sizes.intentions),
             labels: cache::bounded(sizes.labels),
+            saved_labels: std::collections::HashMap::new(),
         };
         pipeline.set_models(models);
         pipeline
@@ -370,16 +398,17 @@ impl Pipeline {
         self.e2e_route = None;
         self.streams.clear();
         self.intentions.clear();
+        // Their planes are of the old models' input sizes.
+        self.cameras.clear();
     }
 
-    /// Forgets the stored labels of `frames` (all of them: `None`), after they were edited or
-    /// saved, so the next frame reads them again.
-    pub fn forget_labels(&mut self, frames: Option<&[usize]>) {
-        match frames {
-            Some(frames) => frames.iter().for_each(|f| {
-                self.labels.pop(f);
-            }),
-            None => self.labels.clear(),
+    /// Takes in labels saved since the drive was opened (frame, corrected label): they stand
+    /// in for what the drive holds of those frames (a drive read into memory does not see the
+    /// files written since), and the label cache forgets them.
+    pub fn set_saved_labels(&mut self, labels: Vec<(usize, LabelMap)>) {
+        for (frame, label) in labels {
+            self.labels.pop(&frame);
+            self.saved_labels.insert(frame, Arc::new(label));
         }
     }
 
@@ -436,11 +465,20 @@ impl Pipeline {
 
     /// The decoded camera frame `f` (cached).
     pub fn camera(&mut self, f: usize) -> Result<Arc<RgbImage>, String> {
-        if let Some(image) = self.cameras.get(&f) {
-            return Ok(image.clone());
+        if let Some(frame) = self.cameras.get(&f) {
+            return Ok(frame.image.clone());
         }
         let image = Arc::new(self.drive.frame_image(f).map_err(|e| e.to_string())?);
-        self.cameras.put(f, image.clone());
+        // The networks' input planes, once per frame (a resize each): every route shown reads them.
+        let mut sizes = Vec::new();
+        let configs = [self.generator.as_ref().map(|g| g.config()), self.e2e.as_ref().map(|e| e.net().config())];
+        for config in configs.into_iter().flatten() {
+            let size = (config.input_height, config.input_width);
+            if !sizes.iter().any(|(h, w, _)| (*h, *w) == size) {
+                sizes.push((size.0, size.1, planes(&image, size.0, size.1)));
+            }
+        }
+        self.cameras.put(f, CameraFrame { image: image.clone(), planes: sizes });
         Ok(image)
     }
 
@@ -537,11 +575,16 @@ impl Pipeline {
         }
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
         let (cameras, route_images) = (&self.cameras, &self.route_images);
-        let predict = |stream: &mut StreamingGenerator, job: &Job| predict(stream, job, cameras, route_images, (w, h));
+        // Several at once: each on a core of its own, its kernels unsplit.
+        let at_once = owners.len() + usize::from(e2e.is_some() && e2e_at.is_some()) > 1;
+        let serial = self.serial_kernels && at_once;
+        let predict = |stream: &mut StreamingGenerator, job: &Job| {
+            alone(serial, || predict(stream, job, cameras, route_images, (w, h)))
+        };
         let (owned, e2e_result) = crate::parallel::join(
             || crate::parallel::map_mut(&mut owners, |(i, stream)| predict(stream, &jobs[*i])),
             || match (e2e.as_mut(), e2e_at) {
-                (Some(e), Some((key, t))) => Some(e2e_curvature(e, cameras, route_images, key, t)),
+                (Some(e), Some((key, t))) => Some(alone(serial, || e2e_curvature(e, cameras, route_images, key, t))),
                 _ => None,
             },
         );
@@ -734,7 +777,10 @@ impl Pipeline {
         // The label and the laser scan need nothing of the rest: they run beside the route
         // images and the networks.
         let drive = self.drive.clone();
-        let cached_label = self.labels.get(&t).cloned();
+        let cached_label = match self.saved_labels.get(&t) {
+            Some(saved) => Some((saved.clone(), true)),
+            None => self.labels.get(&t).cloned(),
+        };
         let side = move || {
             let clock = Instant::now();
             let label = cached_label.map_or_else(|| stored_label(&drive, t).map(|(m, c)| (Arc::new(m), c)), Ok);
@@ -940,7 +986,7 @@ impl Pipeline {
 fn predict(
     stream: &mut StreamingGenerator,
     job: &Job,
-    cameras: &LruCache<usize, Arc<RgbImage>>,
+    cameras: &LruCache<usize, CameraFrame>,
     route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
     (w, h): (u32, u32),
 ) -> Result<Intention, String> {
@@ -970,25 +1016,27 @@ fn predict(
 fn generator_input_from(
     kind: ModelKind,
     config: &NetConfig,
-    cameras: &LruCache<usize, Arc<RgbImage>>,
+    cameras: &LruCache<usize, CameraFrame>,
     route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
     key: RouteKey,
     f: usize,
 ) -> Result<Tensor, String> {
     let camera = window_camera(cameras, f)?;
-    // pix2pix reads no route.
-    let route = if kind == ModelKind::Pix2pix {
-        camera
-    } else {
-        route_images.peek(&(key, f)).ok_or_else(|| format!("frame {f}: no route image"))?
+    let Some(planes) = camera.planes_of(config) else {
+        // pix2pix reads no route.
+        let route = if kind == ModelKind::Pix2pix { &*camera.image } else { route_of(route_images, key, f)? };
+        return Ok(generator_input(kind, config, &camera.image, route));
     };
-    Ok(generator_input(kind, config, camera, route))
+    if kind == ModelKind::Pix2pix {
+        return Ok(Tensor::from_data(3, config.input_height, config.input_width, planes.to_vec()));
+    }
+    Ok(generator_input_from_planes(kind, config, planes, route_of(route_images, key, f)?))
 }
 
 /// The e2e command's curvature of frame `t` shown the route `key`, its inputs from the caches.
 fn e2e_curvature(
     e2e: &mut StreamingE2e,
-    cameras: &LruCache<usize, Arc<RgbImage>>,
+    cameras: &LruCache<usize, CameraFrame>,
     route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
     key: RouteKey,
     t: usize,
@@ -1000,21 +1048,39 @@ fn e2e_curvature(
 
 /// The camera image a window reads for frame `f`: its own, or where it did not decode, the next
 /// frame's that did (a few frames on at most).
-fn window_camera(cameras: &LruCache<usize, Arc<RgbImage>>, f: usize) -> Result<&RgbImage, String> {
-    (f..f + 8).find_map(|g| cameras.peek(&g)).map(|c| &**c).ok_or_else(|| format!("frame {f}: no camera image"))
+fn window_camera(cameras: &LruCache<usize, CameraFrame>, f: usize) -> Result<&CameraFrame, String> {
+    (f..f + 8).find_map(|g| cameras.peek(&g)).ok_or_else(|| format!("frame {f}: no camera image"))
+}
+
+/// The cached route image of frame `f` on the route `key`.
+fn route_of(
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    key: RouteKey,
+    f: usize,
+) -> Result<&RgbImage, String> {
+    route_images.peek(&(key, f)).map(|r| &**r).ok_or_else(|| format!("frame {f}: no route image"))
 }
 
 /// The e2e net's (camera, route) planes of frame `f` from the caches.
 fn e2e_input(
     config: &NetConfig,
-    cameras: &LruCache<usize, Arc<RgbImage>>,
+    cameras: &LruCache<usize, CameraFrame>,
     route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
     key: RouteKey,
     f: usize,
 ) -> Result<(Tensor, Tensor), String> {
     let camera = window_camera(cameras, f)?;
-    let route = route_images.peek(&(key, f)).ok_or_else(|| format!("frame {f}: no route image"))?;
-    Ok((image_planes(camera, config), image_planes(route, config)))
+    let route = route_of(route_images, key, f)?;
+    let camera = match camera.planes_of(config) {
+        Some(planes) => Tensor::from_data(3, config.input_height, config.input_width, planes.to_vec()),
+        None => image_planes(&camera.image, config),
+    };
+    Ok((camera, image_planes(route, config)))
+}
+
+/// `f`, with the kernels' own threads off when `serial` ([`crate::parallel::serial`]).
+fn alone<R>(serial: bool, f: impl FnOnce() -> R) -> R {
+    if serial { crate::parallel::serial(f) } else { f() }
 }
 
 /// The laser points of frame `t` of `drive`, vehicle frame (none where it has no scan).
