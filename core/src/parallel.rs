@@ -1,29 +1,6 @@
 //! Independent items on every core where the `parallel` feature allows (rayon), one after
 //! another without it (the web build). Results come back in the items' order.
 
-use std::cell::Cell;
-
-thread_local! {
-    /// Whether this thread runs the network kernels on itself alone ([`serial`]).
-    static SERIAL: Cell<bool> = const { Cell::new(false) };
-}
-
-/// Runs `f` with the network kernels' own threads off on this thread: for a caller that runs
-/// several predictions at once, one per core, where splitting each small kernel again costs
-/// more than it gives.
-pub fn serial<R>(f: impl FnOnce() -> R) -> R {
-    let before = SERIAL.with(|s| s.replace(true));
-    let result = f();
-    SERIAL.with(|s| s.set(before));
-    result
-}
-
-/// Whether the kernels may use threads here: the `parallel` feature is on and the thread is
-/// not inside [`serial`].
-pub fn kernels_may_fork() -> bool {
-    cfg!(feature = "parallel") && !SERIAL.with(Cell::get)
-}
-
 /// `f` over `items`, stopping at the first error.
 pub fn try_map<T: Sync, R: Send, E: Send>(
     items: &[T],
@@ -85,8 +62,5 @@ mod tests {
         assert_eq!(super::map_mut(&mut items, |x| std::mem::replace(x, 0)), (0..100).collect::<Vec<_>>());
         assert!(items.iter().all(|&x| x == 0));
         assert_eq!(super::join(|| 1, || "b"), (1, "b"));
-        assert_eq!(super::kernels_may_fork(), cfg!(feature = "parallel"));
-        assert!(!super::serial(super::kernels_may_fork));
-        assert_eq!(super::kernels_may_fork(), cfg!(feature = "parallel"), "restored after");
     }
 }

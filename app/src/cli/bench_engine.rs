@@ -1,10 +1,8 @@
 //! `deepgoal bench-engine`: plays frames through the per-frame pipeline as the GUI does
 //! (`deepgoal_core::pipeline`: recorded route, 7 curves, e2e on) and prints p50 / p95 of each
 //! stage and of the whole frame: with the junction probe and dropout off (the GUI's default),
-//! with dropout samples, a `predict`-style frame (the recorded route only, no probe), and the
-//! GUI's again with every network kernel forking threads too (the pipeline runs concurrent
-//! predictions one per core instead), each from cold caches, in one run, so their ratios are of
-//! one machine and one moment.
+//! with dropout samples, and a `predict`-style frame (the recorded route only, no probe), each
+//! from cold caches, in one run, so their ratios are of one machine and one moment.
 
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -126,10 +124,6 @@ pub fn run(args: &BenchEngineArgs) -> anyhow::Result<()> {
         }
         let single = Request::recorded;
         runs.push(play("predict-style: recorded route only", &drive, &map, &models, frames.clone(), &options, single));
-        // The pipeline's choice measured against the other: every kernel forking as well.
-        let forking = Options { serial_kernels: false, ..Options::default() };
-        let name = "GUI: probe on, kernels forking too";
-        runs.push(play(name, &drive, &map, &models, frames.clone(), &forking, gui));
     }
 
     let threads = std::thread::available_parallelism().map_or(1, usize::from);

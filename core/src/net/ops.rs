@@ -84,7 +84,7 @@ impl Tensor {
             plane.iter_mut().for_each(|v| *v = (*v - mean) * scale);
         };
         #[cfg(feature = "parallel")]
-        if self.data.len() >= 1 << 15 && crate::parallel::kernels_may_fork() {
+        if self.data.len() >= 1 << 15 {
             use rayon::prelude::*;
             self.data.par_chunks_exact_mut(n).for_each(normalise);
             return;
@@ -207,7 +207,7 @@ fn gemm_rows(
 /// Threads for one gemm: small products stay on the calling thread.
 fn parallelism(work: usize) -> gemm::Parallelism {
     #[cfg(feature = "parallel")]
-    if work >= 1 << 18 && crate::parallel::kernels_may_fork() {
+    if work >= 1 << 18 {
         return gemm::Parallelism::Rayon(0);
     }
     let _ = work;
@@ -254,11 +254,11 @@ fn im2col(x: &Tensor, stride: usize, offsets_y: &[isize], offsets_x: &[isize], o
         }
     };
     #[cfg(feature = "parallel")]
-    if crate::parallel::kernels_may_fork() {
+    {
         use rayon::prelude::*;
         cols.par_chunks_exact_mut(per_channel.max(1)).enumerate().for_each(fill);
-        return cols;
     }
+    #[cfg(not(feature = "parallel"))]
     cols.chunks_exact_mut(per_channel.max(1)).enumerate().for_each(fill);
     cols
 }
@@ -405,21 +405,12 @@ impl Conv2d {
             }
         };
         #[cfg(feature = "parallel")]
-        let forked = crate::parallel::kernels_may_fork();
-        #[cfg(not(feature = "parallel"))]
-        let forked = false;
-        if forked {
-            #[cfg(feature = "parallel")]
-            {
-                use rayon::prelude::*;
-                q.par_chunks_exact_mut(4 * plane_len)
-                    .enumerate()
-                    .zip(cols.par_chunks_exact_mut(16 * n))
-                    .for_each(lower);
-            }
-        } else {
-            q.chunks_exact_mut(4 * plane_len).enumerate().zip(cols.chunks_exact_mut(16 * n)).for_each(lower);
+        {
+            use rayon::prelude::*;
+            q.par_chunks_exact_mut(4 * plane_len).enumerate().zip(cols.par_chunks_exact_mut(16 * n)).for_each(lower);
         }
+        #[cfg(not(feature = "parallel"))]
+        q.chunks_exact_mut(4 * plane_len).enumerate().zip(cols.chunks_exact_mut(16 * n)).for_each(lower);
 
         let mut grid = vec![0.0f32; self.out_channels * n];
         matmul(self.out_channels, n, 16 * x.channels, taps, &cols, &mut grid);
@@ -525,11 +516,9 @@ impl ConvTranspose2d {
             grid
         };
         #[cfg(feature = "parallel")]
-        let phases: Vec<Vec<f32>> = if crate::parallel::kernels_may_fork() {
+        let phases: Vec<Vec<f32>> = {
             use rayon::prelude::*;
             (0..4).into_par_iter().map(phase).collect()
-        } else {
-            (0..4).map(phase).collect()
         };
         #[cfg(not(feature = "parallel"))]
         let phases: Vec<Vec<f32>> = (0..4).map(phase).collect();

@@ -280,14 +280,11 @@ pub struct Options {
     pub caches: CacheSizes,
     /// Whether to find the junction ahead of every frame (the probe's branches).
     pub junctions: bool,
-    /// When several predictions run at once (routes, e2e), each on one thread with the
-    /// kernels' own threads off (`parallel::serial`); else every kernel forks too.
-    pub serial_kernels: bool,
 }
 
 impl Default for Options {
     fn default() -> Self {
-        Self { source: Source::Poses, caches: CacheSizes::default(), junctions: true, serial_kernels: true }
+        Self { source: Source::Poses, caches: CacheSizes::default(), junctions: true }
     }
 }
 
@@ -325,7 +322,6 @@ pub struct Pipeline {
     alignment: Option<DriveAlignment>,
     /// Why the drive's route could not be aligned, if it could not.
     route_error: Option<String>,
-    serial_kernels: bool,
     route_config: LocalRouteConfig,
     motion: MotionConfig,
     planners: Vec<(usize, MotionPlanner)>,
@@ -373,7 +369,6 @@ impl Pipeline {
             roads,
             alignment,
             route_error,
-            serial_kernels: options.serial_kernels,
             route_config,
             motion: MotionConfig::default(),
             planners: Vec::new(),
@@ -575,16 +570,13 @@ impl Pipeline {
         }
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
         let (cameras, route_images) = (&self.cameras, &self.route_images);
-        // Several at once: each on a core of its own, its kernels unsplit.
-        let at_once = owners.len() + usize::from(e2e.is_some() && e2e_at.is_some()) > 1;
-        let serial = self.serial_kernels && at_once;
-        let predict = |stream: &mut StreamingGenerator, job: &Job| {
-            alone(serial, || predict(stream, job, cameras, route_images, (w, h)))
-        };
+        // Every kernel forks on its own too: one prediction per core was measured slower
+        // (ARCHITECTURE.md, "One per-frame pipeline").
+        let predict = |stream: &mut StreamingGenerator, job: &Job| predict(stream, job, cameras, route_images, (w, h));
         let (owned, e2e_result) = crate::parallel::join(
             || crate::parallel::map_mut(&mut owners, |(i, stream)| predict(stream, &jobs[*i])),
             || match (e2e.as_mut(), e2e_at) {
-                (Some(e), Some((key, t))) => Some(alone(serial, || e2e_curvature(e, cameras, route_images, key, t))),
+                (Some(e), Some((key, t))) => Some(e2e_curvature(e, cameras, route_images, key, t)),
                 _ => None,
             },
         );
@@ -1076,11 +1068,6 @@ fn e2e_input(
         None => image_planes(&camera.image, config),
     };
     Ok((camera, image_planes(route, config)))
-}
-
-/// `f`, with the kernels' own threads off when `serial` ([`crate::parallel::serial`]).
-fn alone<R>(serial: bool, f: impl FnOnce() -> R) -> R {
-    if serial { crate::parallel::serial(f) } else { f() }
 }
 
 /// The laser points of frame `t` of `drive`, vehicle frame (none where it has no scan).
