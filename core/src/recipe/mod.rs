@@ -398,7 +398,7 @@ impl Recipe {
             }
             self.variant_section(variant)?;
             check_gan_loss(&field, variant.gan_loss.as_deref())?;
-            if variant.lr.is_some_and(|lr| !(lr > 0.0)) {
+            if variant.lr.is_some_and(|lr| lr.is_nan() || lr <= 0.0) {
                 return Err(format!("{field}.lr: expected more than 0"));
             }
         }
