@@ -14,7 +14,9 @@ use deepgoal_core::route::fake::Branch;
 use super::App;
 #[cfg(not(target_arch = "wasm32"))]
 use super::engine::Compute;
-use super::engine::{Models, shipped_models};
+use super::engine::Models;
+#[cfg(not(target_arch = "wasm32"))]
+use super::engine::shipped_models;
 
 /// The app's id for eframe's storage (settings, layout) and the demo drive's label folder.
 #[cfg(not(target_arch = "wasm32"))]
