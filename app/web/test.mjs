@@ -41,7 +41,8 @@ try {
     if (m.type() === "error" || /panicked/.test(m.text())) consoleErrors.push(m.text());
   });
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
-  // What the page downloads, in bytes (the body of every response).
+  // What the page downloads, in bytes: every response's body as served (python's static
+  // server sends no gzip; build-web.sh's sizes.txt has the gzipped transfer).
   let transferred = 0;
   page.on("response", async (r) => {
     try {
@@ -129,7 +130,7 @@ try {
   await page.goto(`${url}/?frame=${FRAME}`);
   let state = await waitFor("the first frame", (s) => s.shownFrame === String(FRAME) && s.cameraRect, 240_000);
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
-  report.transfer_mb = transferred / 1e6;
+  report.downloaded_mb = transferred / 1e6;
   report.first_frame_ms_in_page = Number(state.firstFrameMs);
   report.inference_ms_first = Number(state.inferenceMs);
   // The junction probe follows a branch per UI frame: left (no road), straight, right.
@@ -203,6 +204,6 @@ console.log(JSON.stringify({
   time_to_first_frame_s: report.time_to_first_frame_s,
   inference_hz_playing: report.inference_hz_playing,
   probe_share_playing: report.probe_share_playing,
-  transfer_mb: report.transfer_mb,
+  downloaded_mb: report.downloaded_mb,
 }));
 process.exit(problems.length ? 1 : 0);

@@ -55,9 +55,9 @@ pub struct CameraView {
     pub(super) image_rect: Option<Rect>,
 }
 
-/// An identity for a computed frame (its camera image's allocation).
+/// An identity for a computed frame (each result has its own, whatever it shares with others).
 pub fn view_id(view: &FrameView) -> usize {
-    std::sync::Arc::as_ptr(&view.camera) as usize
+    view.id as usize
 }
 
 fn color_image(image: &image::RgbImage) -> egui::ColorImage {

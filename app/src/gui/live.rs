@@ -267,6 +267,7 @@ impl LiveSim {
             scores: None,
             latency_ms: ms_since(started),
             stages,
+            id: deepgoal_core::pipeline::next_view_id(),
             errors: Vec::new(),
             model: self.generator.as_ref().map(|g| g.generator().kind()),
         };

@@ -437,6 +437,10 @@ fn the_pipeline_serves_no_stale_intention_after_the_route_changes_or_a_step_back
     let b = pipeline.compute(&shifted);
     assert!(a.errors.is_empty() && b.errors.is_empty(), "{:?} {:?}", a.errors, b.errors);
     assert_ne!(a.route_image, b.route_image, "the offset route draws another image");
+    // The views redraw what they key by a result's id: two results of one frame share the
+    // camera image but not their id.
+    assert!(Arc::ptr_eq(&a.camera, &b.camera));
+    assert_ne!(super::camera_view::view_id(&a), super::camera_view::view_id(&b));
     assert_ne!(a.probability, b.probability, "and the network sees it");
     let b_fresh = fresh(&shifted);
     assert_eq!(b.route_image, b_fresh.route_image);

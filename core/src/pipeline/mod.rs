@@ -231,6 +231,15 @@ pub struct FrameView {
     pub errors: Vec<String>,
     /// The generator that predicted, if any.
     pub model: Option<ModelKind>,
+    /// Unique to this computation in the process: views key what they draw of a result by
+    /// it (the camera image itself is shared by every result of its frame).
+    pub id: u64,
+}
+
+/// A new [`FrameView::id`].
+pub fn next_view_id() -> u64 {
+    static NEXT: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(1);
+    NEXT.fetch_add(1, std::sync::atomic::Ordering::Relaxed)
 }
 
 /// The models the pipeline runs.
@@ -942,6 +951,7 @@ impl Pipeline {
             stages: clock.laps,
             errors,
             model: self.model(),
+            id: next_view_id(),
         }
     }
 
