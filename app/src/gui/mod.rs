@@ -360,15 +360,20 @@ impl App {
             self.elapsed_s = 0.0;
             return;
         }
-        let dt = ctx.input(|i| f64::from(i.stable_dt)).min(0.1);
-        self.elapsed_s += dt * f64::from(self.state.settings.speed);
+        // The time since the last UI frame as it was (the UI sleeps between playback frames).
+        let dt = ctx.input(|i| f64::from(i.unstable_dt)).min(1.0);
+        let speed = f64::from(self.state.settings.speed).max(1e-3);
+        self.elapsed_s += dt * speed;
         let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
         let frames = (self.elapsed_s / period).floor();
         if frames >= 1.0 {
             self.elapsed_s -= frames * period;
             let _ = self.state.apply(Action::Advance(frames as usize));
         }
-        ctx.request_repaint();
+        // Paint again when the next frame is due, not at the display's rate: the pipeline shares
+        // the cores with the renderer (a result wakes the UI itself).
+        let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
+        ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
     }
 
     /// Asks before closing with unsaved labels.
