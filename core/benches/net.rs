@@ -1,6 +1,7 @@
 //! Generator inference, one frame, 2 threads: the portable engine and (with `--features train`)
 //! libtorch through tch, same weights and inputs, at the demo and paper configs; plus the
-//! cgan_lstm streaming step (encode the new frame, ConvLSTM over the last k, decode).
+//! cgan_lstm streaming step (encode the new frame, ConvLSTM over the last k, decode), and the
+//! resizes around it (the intention to camera size, the camera to the input size).
 //!
 //! With `DEEPGOAL_NET_BENCH_DIR` set, the weights (`{config}.safetensors`) and the input
 //! (`{config}.input.f32`, raw little-endian) are written there for `scripts/bench-net.sh`, whose
@@ -82,5 +83,23 @@ mod torch {
     }
 }
 
-criterion_group!(benches, portable);
+/// The two resizes of every frame: the intention up to camera size (once per route shown) and
+/// the camera down to the input size (once per frame), `image`'s own against
+/// `net::input::resize_triangle`, which gives the same bytes.
+fn resizes(c: &mut Criterion) {
+    use deepgoal_core::net::input::resize_triangle;
+    use image::imageops::{FilterType, resize};
+    let small = image::GrayImage::from_fn(256, 128, |x, y| image::Luma([((x * 7 + y * 3) % 255) as u8]));
+    let camera = image::RgbImage::from_fn(648, 314, |x, y| image::Rgb([(x % 255) as u8, (y % 255) as u8, 7]));
+    let mut group = c.benchmark_group("resize");
+    group
+        .bench_function("intention_up/image", |b| b.iter(|| resize(black_box(&small), 648, 314, FilterType::Triangle)));
+    group.bench_function("intention_up/ours", |b| b.iter(|| resize_triangle(black_box(&small), 648, 314)));
+    group
+        .bench_function("camera_down/image", |b| b.iter(|| resize(black_box(&camera), 256, 128, FilterType::Triangle)));
+    group.bench_function("camera_down/ours", |b| b.iter(|| resize_triangle(black_box(&camera), 256, 128)));
+    group.finish();
+}
+
+criterion_group!(benches, portable, resizes);
 criterion_main!(benches);

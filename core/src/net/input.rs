@@ -3,7 +3,7 @@
 //! probability back to a mask at camera resolution (docs/design.md#5-the-network).
 
 use image::imageops::{self, FilterType};
-use image::{GrayImage, Luma, RgbImage};
+use image::{GrayImage, ImageBuffer, Luma, Pixel, RgbImage};
 
 use super::ops::Tensor;
 use super::{ModelKind, NetConfig};
@@ -18,7 +18,7 @@ fn push_planes(image: &RgbImage, height: usize, width: usize, out: &mut Vec<f32>
     let image = if (image.height() as usize, image.width() as usize) == (height, width) {
         image
     } else {
-        resized = imageops::resize(image, width as u32, height as u32, FilterType::Triangle);
+        resized = resize_triangle(image, width as u32, height as u32);
         &resized
     };
     for c in 0..3 {
@@ -71,13 +71,84 @@ pub fn intention_target(label: &LabelMap, config: &NetConfig) -> Vec<f32> {
     small.pixels().map(|p| f32::from(p.0[0]) / 255.0).collect()
 }
 
+/// One axis of a triangle-filter resize: for each output index, the first input index and the
+/// normalised weights of the inputs from there (`image::imageops`' sampling, step for step).
+fn triangle_taps(size: u32, new_size: u32) -> Vec<(usize, Vec<f32>)> {
+    let ratio = size as f32 / new_size as f32;
+    let sratio = if ratio < 1.0 { 1.0 } else { ratio };
+    let support = sratio;
+    (0..new_size)
+        .map(|out| {
+            let centre = (out as f32 + 0.5) * ratio;
+            let left = ((centre - support).floor() as i64).clamp(0, i64::from(size) - 1);
+            let right = ((centre + support).ceil() as i64).clamp(left + 1, i64::from(size));
+            let centre = centre - 0.5;
+            let mut weights: Vec<f32> = (left..right)
+                .map(|i| {
+                    let x = ((i as f32 - centre) / sratio).abs();
+                    if x < 1.0 { 1.0 - x } else { 0.0 }
+                })
+                .collect();
+            let sum: f32 = weights.iter().fold(0.0, |s, w| s + w);
+            weights.iter_mut().for_each(|w| *w /= sum);
+            (left as usize, weights)
+        })
+        .collect()
+}
+
+/// `imageops::resize(image, width, height, FilterType::Triangle)`, the same weights, sums and
+/// rounding in the same order (so the same bytes: a test compares them), without its per-pixel
+/// generic conversions: the GUI resizes every route's intention and every camera frame.
+pub fn resize_triangle<P>(image: &ImageBuffer<P, Vec<u8>>, width: u32, height: u32) -> ImageBuffer<P, Vec<u8>>
+where
+    P: Pixel<Subpixel = u8> + 'static,
+{
+    let (w, h) = image.dimensions();
+    if (w, h) == (width, height) || w == 0 || h == 0 {
+        return imageops::resize(image, width, height, FilterType::Triangle);
+    }
+    let c = usize::from(P::CHANNEL_COUNT);
+    let src = image.as_raw();
+    // Vertical first, into f32, as the crate does.
+    let mut tmp = vec![0.0f32; w as usize * height as usize * c];
+    let row = w as usize * c;
+    for (y, (top, weights)) in triangle_taps(h, height).into_iter().enumerate() {
+        let out = &mut tmp[y * row..(y + 1) * row];
+        for (k, &wt) in weights.iter().enumerate() {
+            let input = &src[(top + k) * row..(top + k + 1) * row];
+            for (o, &v) in out.iter_mut().zip(input) {
+                *o += f32::from(v) * wt;
+            }
+        }
+    }
+    // Then horizontal, rounded to the nearest byte.
+    let taps = triangle_taps(w, width);
+    let mut out = vec![0u8; width as usize * height as usize * c];
+    let out_row = width as usize * c;
+    for y in 0..height as usize {
+        let input = &tmp[y * row..(y + 1) * row];
+        let output = &mut out[y * out_row..(y + 1) * out_row];
+        for (x, (left, weights)) in taps.iter().enumerate() {
+            for ch in 0..c {
+                let mut t = 0.0f32;
+                for (k, &wt) in weights.iter().enumerate() {
+                    t += input[(left + k) * c + ch] * wt;
+                }
+                output[x * c + ch] = t.clamp(0.0, 255.0).round() as u8;
+            }
+        }
+    }
+    ImageBuffer::from_raw(width, height, out)
+        .unwrap_or_else(|| imageops::resize(image, width, height, FilterType::Triangle))
+}
+
 /// The predicted probability (`1 × H × W`) resized to `width × height` (bilinear), as 0–255.
 pub fn probability_image(probability: &Tensor, width: u32, height: u32) -> GrayImage {
     let small = GrayImage::from_fn(probability.width as u32, probability.height as u32, |x, y| {
         let p = probability.data[y as usize * probability.width + x as usize];
         Luma([(p.clamp(0.0, 1.0) * 255.0).round() as u8])
     });
-    imageops::resize(&small, width, height, FilterType::Triangle)
+    resize_triangle(&small, width, height)
 }
 
 /// The per-pixel mean and standard deviation of dropout samples of the same frame's intention
@@ -109,6 +180,23 @@ pub fn intention_mask(probability: &Tensor, width: u32, height: u32) -> GrayImag
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_triangle_resize_gives_the_image_crates_bytes() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        // Up (the intention to camera size), down (the camera to the input size), odd sizes.
+        for ((w, h), (nw, nh)) in
+            [((256, 128), (648, 314)), ((648, 314), (256, 128)), ((7, 5), (13, 3)), ((9, 9), (4, 17))]
+        {
+            let gray = GrayImage::from_fn(w, h, |_, _| Luma([rng.random()]));
+            let expected = imageops::resize(&gray, nw, nh, FilterType::Triangle);
+            assert!(resize_triangle(&gray, nw, nh) == expected, "gray {w}×{h} → {nw}×{nh}");
+            let rgb = RgbImage::from_fn(w, h, |_, _| image::Rgb([rng.random(), rng.random(), rng.random()]));
+            let expected = imageops::resize(&rgb, nw, nh, FilterType::Triangle);
+            assert!(resize_triangle(&rgb, nw, nh) == expected, "rgb {w}×{h} → {nw}×{nh}");
+        }
+    }
     use image::Rgb;
 
     #[test]
