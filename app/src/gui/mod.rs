@@ -360,8 +360,15 @@ impl App {
             self.elapsed_s = 0.0;
             return;
         }
-        // The time since the last UI frame as it was (the UI sleeps between playback frames).
-        let dt = ctx.input(|i| f64::from(i.unstable_dt)).min(1.0);
+        // Natively the time since the last UI frame as it was (the UI sleeps between playback
+        // frames). In the browser a UI frame's at most 0.1 s, as before: the sliced worker drops
+        // a frame half computed for a newer one, so playing at the drive's own rate there let
+        // few frames finish (0.2 a second in the browser test).
+        let dt = if cfg!(target_arch = "wasm32") {
+            ctx.input(|i| f64::from(i.stable_dt)).min(0.1)
+        } else {
+            ctx.input(|i| f64::from(i.unstable_dt)).min(1.0)
+        };
         let speed = f64::from(self.state.settings.speed).max(1e-3);
         self.elapsed_s += dt * speed;
         let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
@@ -370,10 +377,15 @@ impl App {
             self.elapsed_s -= frames * period;
             let _ = self.state.apply(Action::Advance(frames as usize));
         }
-        // Paint again when the next frame is due, not at the display's rate: the pipeline shares
-        // the cores with the renderer (a result wakes the UI itself).
-        let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
-        ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
+        // Natively, paint again when the next frame is due, not at the display's rate: the
+        // pipeline shares the cores with the renderer (a result wakes the UI itself). In the
+        // browser every UI frame, as its slices need.
+        if cfg!(target_arch = "wasm32") {
+            ctx.request_repaint();
+        } else {
+            let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
+            ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
+        }
     }
 
     /// Asks before closing with unsaved labels.
