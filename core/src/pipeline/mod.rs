@@ -571,11 +571,8 @@ impl Pipeline {
             }
         }
         let mut e2e = e2e_at.and_then(|_| self.e2e.take());
-        if let (Some(e2e), Some((key, _))) = (&mut e2e, e2e_at)
-            && self.e2e_route != Some(key)
-        {
-            e2e.clear();
-            self.e2e_route = Some(key);
+        if let (Some(e2e), Some((key, _))) = (&mut e2e, e2e_at) {
+            on_route(e2e, &mut self.e2e_route, key);
         }
         let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
         let (cameras, route_images) = (&self.cameras, &self.route_images);
@@ -654,13 +651,8 @@ impl Pipeline {
         self.ready_window(t, route)?;
         let key = RouteKey::of(route);
         let Some(e2e) = &mut self.e2e else { return Ok(None) };
-        if self.e2e_route != Some(key) {
-            e2e.clear();
-            self.e2e_route = Some(key);
-        }
-        let config = e2e.net().config().clone();
-        let (cameras, route_images) = (&self.cameras, &self.route_images);
-        e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f)).map(Some)
+        on_route(e2e, &mut self.e2e_route, key);
+        e2e_control(e2e, &self.cameras, &self.route_images, key, t).map(Some)
     }
 
     /// Decodes and renders what the window ending at `t` needs for `route`.
@@ -729,10 +721,7 @@ impl Pipeline {
     /// Encodes one frame of the e2e net's window ending at `t` that is not cached yet.
     fn warm_e2e(&mut self, route: &RouteChoice, key: RouteKey, t: usize) -> bool {
         let Some(e2e) = &mut self.e2e else { return false };
-        if self.e2e_route != Some(key) {
-            e2e.clear();
-            self.e2e_route = Some(key);
-        }
+        on_route(e2e, &mut self.e2e_route, key);
         let Some(f) = e2e.missing_frames(t).first().copied() else { return false };
         if self.camera(f).is_err() || self.route_image(route, f).is_err() {
             return false;
@@ -1043,9 +1032,27 @@ fn e2e_curvature(
     key: RouteKey,
     t: usize,
 ) -> Result<Option<f64>, String> {
+    Ok(e2e_control(e2e, cameras, route_images, key, t)?.curvature_per_m().map(f64::from))
+}
+
+/// The e2e command of frame `t` shown the route `key`, its inputs from the caches.
+fn e2e_control(
+    e2e: &mut StreamingE2e,
+    cameras: &LruCache<usize, CameraFrame>,
+    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
+    key: RouteKey,
+    t: usize,
+) -> Result<Control, String> {
     let config = e2e.net().config().clone();
-    let control = e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f))?;
-    Ok(control.curvature_per_m().map(f64::from))
+    e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f))
+}
+
+/// Points the e2e window at the route `key`: its features of another route go.
+fn on_route(e2e: &mut StreamingE2e, shown: &mut Option<RouteKey>, key: RouteKey) {
+    if *shown != Some(key) {
+        e2e.clear();
+        *shown = Some(key);
+    }
 }
 
 /// The camera image a window reads for frame `f`: its own, or where it did not decode, the next
