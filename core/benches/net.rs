@@ -1,6 +1,7 @@
 //! Generator inference, one frame, 2 threads: the portable engine and (with `--features train`)
 //! libtorch through tch, same weights and inputs, at the demo and paper configs; plus the
-//! cgan_lstm streaming step (encode the new frame, ConvLSTM over the last k, decode), and the
+//! cgan_lstm streaming step (encode the new frame, ConvLSTM over the last k, decode) whole and
+//! in its three parts, and the
 //! resizes around it (the intention to camera size, the camera to the input size).
 //!
 //! With `DEEPGOAL_NET_BENCH_DIR` set, the weights (`{config}.safetensors`) and the input
@@ -58,6 +59,16 @@ fn portable(c: &mut Criterion) {
             let bottleneck = lstm.temporal_bottleneck(&window);
             lstm.decode(&newest, &bottleneck, None)
         })
+    });
+    // The step's three parts, to see where it goes.
+    group.bench_function("portable/demo/lstm_step_encode", |b| b.iter(|| lstm.encode(black_box(&x), None)));
+    let window: Vec<&Encoded> = cached.iter().collect();
+    group.bench_function("portable/demo/lstm_step_convlstm", |b| {
+        b.iter(|| lstm.temporal_bottleneck(black_box(&window)))
+    });
+    let bottleneck = lstm.temporal_bottleneck(&window);
+    group.bench_function("portable/demo/lstm_step_decode", |b| {
+        b.iter(|| lstm.decode(black_box(&cached[3]), &bottleneck, None))
     });
     group.finish();
 }

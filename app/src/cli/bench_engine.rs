@@ -37,6 +37,9 @@ pub struct BenchEngineArgs {
     /// Only the GUI's run with the probe (no dropout run, no single-route run).
     #[arg(long)]
     pub probe_only: bool,
+    /// Leave the e2e net out (what its command costs is the difference).
+    #[arg(long)]
+    pub no_e2e: bool,
 }
 
 /// One run's frame times: each stage's and the whole frame's, milliseconds.
@@ -106,6 +109,9 @@ pub fn run(args: &BenchEngineArgs) -> anyhow::Result<()> {
     let mut models = crate::gui::engine::shipped_models();
     for path in &args.weights {
         models.load(&Weights::read(path)?)?;
+    }
+    if args.no_e2e {
+        models.e2e = None;
     }
     let drive = Arc::new(drive);
     let map = map.map(Arc::new);

@@ -110,3 +110,72 @@ pub fn run(args: &EvalArgs) -> anyhow::Result<()> {
     println!("wrote {} ({:.0} s)", path.display(), started.elapsed().as_secs_f64());
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use deepgoal_core::eval::report::EvalDrive;
+    use deepgoal_core::net::generator::Encoded;
+    use deepgoal_core::net::input::{image_planes, intention_mask};
+    use deepgoal_core::route::align::{Source, Window, align_drive};
+    use deepgoal_core::route::local::{LocalRouteConfig, RouteOffset, frame_route_image};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+
+    use super::*;
+
+    /// `eval`'s masks, built from the pipeline's frame pieces, are what its own composition
+    /// made before (kept here): the recorded route displaced frame by frame, dropout off and
+    /// seeded, for a model with a window and one without, on the demo drive.
+    #[test]
+    fn evals_masks_are_what_its_own_composition_made() {
+        let map = crate::demo::demo_map().unwrap();
+        let roads = RoadLayer::new(&map);
+        let offset = |f: usize| RouteOffset {
+            dx_m: 0.3 * (f % 3) as f64,
+            dy_m: -0.2 * (f % 2) as f64,
+            dyaw_rad: 0.01 * (f % 5) as f64,
+        };
+        let frame_rng = |seed: u64, salt: u64, f: usize| {
+            ChaCha8Rng::seed_from_u64(seed ^ salt ^ (f as u64).wrapping_mul(0x9e37_79b9))
+        };
+        let frames = [0, 1, 2, 3, 40, 41, 90];
+        for name in ["lstm", "basic"] {
+            let generator = Generator::from_weights(&crate::demo::shipped_weights(name).unwrap().unwrap()).unwrap();
+            let config = generator.config().clone();
+            let test = EvalDrive::load("demo".into(), crate::demo::demo_drive().unwrap(), 30, &config).unwrap();
+            let drive = &test.drive;
+            let alignment = align_drive(drive, Source::Poses, Window::Full, 1.0).unwrap();
+            let k = generator.window();
+            for dropout in [None, Some(5)] {
+                let masks = test.masks_at(&frames, &generator, &roads, &offset, dropout).unwrap();
+                for (&t, mask) in frames.iter().zip(&masks) {
+                    // The old composition: route image, camera planes ++ route planes, encode
+                    // each frame with its own seed, the window's bottleneck, decode.
+                    let encoded: Vec<Encoded> = (t.saturating_sub(k - 1)..=t)
+                        .map(|f| {
+                            let route = frame_route_image(
+                                &roads,
+                                &alignment,
+                                drive,
+                                f,
+                                &offset(f),
+                                &LocalRouteConfig::default(),
+                            )
+                            .unwrap();
+                            let input = test.cameras[f].concat(&image_planes(&route, &config));
+                            let mut r = dropout.map(|seed| frame_rng(seed, 0x5eed_e7c0, f));
+                            generator.encode(&input, r.as_mut())
+                        })
+                        .collect();
+                    let window: Vec<&Encoded> = encoded.iter().collect();
+                    let bottleneck = generator.temporal_bottleneck(&window);
+                    let mut r = dropout.map(|seed| frame_rng(seed, 0xdec0_de00, t));
+                    let probability = generator.decode(&encoded[encoded.len() - 1], &bottleneck, r.as_mut());
+                    let old = intention_mask(&probability, drive.camera().width(), drive.camera().height());
+                    assert!(*mask == old, "{name}, frame {t}, dropout {dropout:?}: the masks differ");
+                }
+                assert!(masks.iter().any(|m| m.pixels().any(|p| p.0[0] != 0)), "{name}: some intention predicted");
+            }
+        }
+    }
+}

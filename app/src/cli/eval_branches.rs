@@ -17,9 +17,11 @@ use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::label::branch::find_junctions;
 use deepgoal_core::map::load_map;
 use deepgoal_core::net::{Generator, Weights};
+use deepgoal_core::pipeline::RouteChoice;
+use deepgoal_core::pipeline::frame::{Viewpoint, route_image};
 use deepgoal_core::route::align::{Source, Window, align_drive};
 use deepgoal_core::route::fake::FakeRouteConfig;
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image};
+use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer};
 
 /// Arguments of `deepgoal eval-branches`.
 #[derive(Debug, Args)]
@@ -107,14 +109,8 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
                 found.iter().filter(|j| j.taken.is_some()).filter_map(|j| Some((j, j.demonstrated.as_ref()?)))
             {
                 let camera = drive.frame_image(j.frame)?;
-                let route = frame_route_image(
-                    &roads,
-                    &alignment,
-                    &drive,
-                    j.frame,
-                    &RouteOffset::default(),
-                    &LocalRouteConfig::default(),
-                )?;
+                let at = Viewpoint::Drive { drive: &drive, alignment: &alignment, frame: j.frame };
+                let route = route_image(&roads, &RouteChoice::Recorded, &at, &LocalRouteConfig::default())?;
                 write_png(
                     &dir.join(format!("{:06}_demonstrated.png", j.frame)),
                     &trial_panel(&camera, j, demonstrated, &route),

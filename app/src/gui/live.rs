@@ -13,19 +13,20 @@ use web_time::Instant;
 
 use deepgoal_core::geometry::{Pose2, Pose3};
 use deepgoal_core::map::RoadMap;
-use deepgoal_core::motion::{MotionConfig, MotionPlanner, arc_point};
-use deepgoal_core::net::input::{generator_input, probability_image};
+use deepgoal_core::motion::{MotionConfig, arc_point};
+use deepgoal_core::net::Generator;
+use deepgoal_core::net::input::{planes, probability_image};
 use deepgoal_core::net::ops::Tensor;
 use deepgoal_core::net::stream::StreamingGenerator;
-use deepgoal_core::net::{Generator, ModelKind};
-use deepgoal_core::route::fake::{FakeRouteConfig, JunctionSet, junction_choice};
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route};
+use deepgoal_core::pipeline::frame::{self, Planners, Viewpoint};
+use deepgoal_core::route::fake::JunctionSet;
+use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer};
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::{World, WorldConfig};
 use deepgoal_core::sim::{FrameRenderer, SimConfig};
 use nalgebra::Point2;
 
-use super::engine::{BranchRoute, FrameView, Request, RouteChoice, Stage, threshold};
+use super::engine::{FrameView, Request, RouteChoice, Stage, threshold};
 
 /// Milliseconds since `start`.
 fn ms_since(start: Instant) -> f64 {
@@ -90,7 +91,7 @@ pub struct LiveSim {
     renderer: FrameRenderer<'static>,
     generator: Option<StreamingGenerator>,
     inputs: VecDeque<(usize, Tensor)>,
-    planners: Vec<(usize, MotionPlanner)>,
+    planners: Planners,
     camera: deepgoal_core::geometry::Camera,
     laser: deepgoal_core::geometry::Laser,
     pose: Pose2,
@@ -118,7 +119,7 @@ impl LiveSim {
             renderer,
             generator: generator.map(StreamingGenerator::new),
             inputs: VecDeque::new(),
-            planners: Vec::new(),
+            planners: Planners::new(camera.clone(), MotionConfig::default()),
             camera,
             laser,
             pose,
@@ -141,16 +142,6 @@ impl LiveSim {
             g.clear();
         }
         Ok(())
-    }
-
-    #[allow(clippy::expect_used, reason = "just pushed")]
-    fn planner(&mut self, n: usize) -> anyhow::Result<&MotionPlanner> {
-        if let Some(k) = self.planners.iter().position(|(m, _)| *m == n) {
-            return Ok(&self.planners[k].1);
-        }
-        let config = MotionConfig { curves: n, ..MotionConfig::default() };
-        self.planners.push((n, MotionPlanner::new(&self.camera, config)?));
-        Ok(&self.planners.last().expect("just pushed").1)
     }
 
     /// The route near the vehicle: from 10 m behind to 60 m ahead of the nearest route point
@@ -181,15 +172,16 @@ impl LiveSim {
         let frame =
             self.renderer.render(&pose3, t as f64 * self.frame_period_s, &Preset::Noon.illumination(), t as u32);
         let mut stages = vec![(Stage::Camera, ms_since(started))];
-        let piece = self.route_piece();
-        let route_config = LocalRouteConfig::default();
-        let route_image = render_local_route(&self.roads, &piece, &self.pose, &RouteOffset::default(), &route_config)?;
+        // The route near the vehicle, drawn as the pipeline draws a route fixed in the map.
+        let piece = RouteChoice::Fake { name: "live".into(), points_m: Arc::new(self.route_piece()) };
+        let at = Viewpoint::Pose(self.pose);
+        let route_image = frame::route_image(&self.roads, &piece, &at, &LocalRouteConfig::default())?;
         stages.push((Stage::RouteImages, ms_since(started) - stages[0].1));
         let mut probability = None;
         if let Some(generator) = &mut self.generator {
             let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
-            let route_for_input = if kind == ModelKind::Pix2pix { &frame.image } else { &route_image };
-            self.inputs.push_back((t, generator_input(kind, &config, &frame.image, route_for_input)));
+            let camera_planes = planes(&frame.image, config.input_height, config.input_width);
+            self.inputs.push_back((t, frame::generator_input(kind, &config, &camera_planes, &route_image)));
             while self.inputs.len() > generator.generator().window() {
                 self.inputs.pop_front();
             }
@@ -205,30 +197,11 @@ impl LiveSim {
         stages.push((Stage::Networks, lap(&stages)));
         let points = frame.scan.points_vehicle(&self.laser);
         let plan = match &probability {
-            Some(p) => Some(self.planner(control.resolution_n)?.plan(&threshold(p), &points)?),
+            Some(p) => Some(self.planners.get(control.resolution_n)?.plan(&threshold(p), &points)?),
             None => None,
         };
-        let laser_uv = points
-            .iter()
-            .filter_map(|p| {
-                let uv = self.camera.project_in_image(p)?;
-                Some([uv.x as f32, uv.y as f32, p.coords.xy().norm() as f32])
-            })
-            .collect();
-        let junction = junction_choice(&self.map, &self.junctions, &self.pose, &FakeRouteConfig::default())
-            .map(|c| {
-                let junction = c.node;
-                c.routes
-                    .into_iter()
-                    .map(|r| BranchRoute {
-                        junction,
-                        branch: r.branch,
-                        on_road: r.on_road,
-                        points_m: Arc::new(r.points_m),
-                    })
-                    .collect()
-            })
-            .unwrap_or_default();
+        let laser_uv = frame::laser_in_image(&self.camera, &points);
+        let junction = frame::branches_at(&self.map, &self.junctions, &self.pose, &[]);
         stages.push((Stage::Motion, lap(&stages)));
         // Move on.
         let curvature = match (&plan, control.auto_steer) {

@@ -13,6 +13,7 @@
 //! returns false and then `compute`. [`FrameView::stages`] says where a frame's time went.
 
 pub mod cache;
+pub mod frame;
 
 use std::sync::Arc;
 
@@ -23,24 +24,18 @@ use web_time::Instant;
 
 use crate::drive::Drive;
 use crate::eval::intention::{IntentionScores, score};
-use crate::geometry::Pose2;
 use crate::label::{Class, LabelConfig, LabelMap, Source as LabelSource, label_frame, read_label};
 use crate::map::RoadMap;
 use crate::motion::delay::DelayedIntention;
-use crate::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
+use crate::motion::{Layout, MotionConfig, Plan, human_curvature};
 use crate::net::e2e::Control;
-use crate::net::input::{
-    MASK_THRESHOLD, generator_input, generator_input_from_planes, image_planes, planes, probability_image,
-    sample_mean_spread,
-};
+use crate::net::input::{MASK_THRESHOLD, image_planes, planes, probability_image, sample_mean_spread};
 use crate::net::ops::Tensor;
 use crate::net::stream::{StreamingE2e, StreamingGenerator};
 use crate::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
 use crate::route::align::{DriveAlignment, Source, Window, align_drive};
-use crate::route::fake::{Branch, FakeRouteConfig, JunctionSet, junction_choice};
-use crate::route::local::{
-    LocalRouteConfig, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
-};
+use crate::route::fake::{Branch, JunctionSet};
+use crate::route::local::{LocalRouteConfig, RoadLayer, RouteOffset};
 pub use cache::{CacheSizes, Intention, RouteKey};
 
 /// Which route the network is shown.
@@ -332,8 +327,7 @@ pub struct Pipeline {
     /// Why the drive's route could not be aligned, if it could not.
     route_error: Option<String>,
     route_config: LocalRouteConfig,
-    motion: MotionConfig,
-    planners: Vec<(usize, MotionPlanner)>,
+    planners: frame::Planners,
     generator: Option<Arc<Generator>>,
     e2e: Option<StreamingE2e>,
     /// The route the e2e window was filled with.
@@ -372,6 +366,7 @@ impl Pipeline {
             }
             _ => Vec::new(),
         };
+        let planners = frame::Planners::new(drive.camera().clone(), MotionConfig::default());
         let mut pipeline = Self {
             drive,
             branches: Arc::new(branches),
@@ -379,8 +374,7 @@ impl Pipeline {
             alignment,
             route_error,
             route_config,
-            motion: MotionConfig::default(),
-            planners: Vec::new(),
+            planners,
             generator: None,
             e2e: None,
             e2e_route: None,
@@ -447,22 +441,6 @@ impl Pipeline {
         self.generator.as_ref().map(|g| g.kind())
     }
 
-    /// The index in `planners` of the motion planner of `n` curves, made the first time.
-    fn planner_index(&mut self, n: usize) -> Result<usize, String> {
-        if let Some(k) = self.planners.iter().position(|(m, _)| *m == n) {
-            return Ok(k);
-        }
-        let mut config = self.motion.clone();
-        config.curves = n;
-        let planner = MotionPlanner::new(self.drive.camera(), config).map_err(|e| e.to_string())?;
-        self.planners.push((n, planner));
-        Ok(self.planners.len() - 1)
-    }
-
-    fn pose(&self, frame: usize) -> Pose2 {
-        self.drive.poses()[frame].pose.to_pose2()
-    }
-
     fn last_frame(&self) -> usize {
         self.drive.len().saturating_sub(1)
     }
@@ -489,17 +467,8 @@ impl Pipeline {
     /// Renders the route image of frame `f` for `route` (uncached).
     fn render_route(&self, route: &RouteChoice, f: usize) -> Result<RgbImage, String> {
         let alignment = self.alignment.as_ref().ok_or("the drive has no route to show")?;
-        let config = &self.route_config;
-        let result = match route {
-            RouteChoice::Recorded => {
-                frame_route_image(&self.roads, alignment, &self.drive, f, &RouteOffset::default(), config)
-            }
-            RouteChoice::Offset(offset) => frame_route_image(&self.roads, alignment, &self.drive, f, offset, config),
-            RouteChoice::Fake { points_m, .. } => {
-                render_local_route(&self.roads, points_m, &self.pose(f), &RouteOffset::default(), config)
-            }
-        };
-        result.map_err(|e| e.to_string())
+        let at = frame::Viewpoint::Drive { drive: &self.drive, alignment, frame: f };
+        frame::route_image(&self.roads, route, &at, &self.route_config).map_err(|e| e.to_string())
     }
 
     /// The route image of frame `f` for `route` (cached).
@@ -776,14 +745,7 @@ impl Pipeline {
             let label = cached_label.map_or_else(|| stored_label(&drive, t).map(|(m, c)| (Arc::new(m), c)), Ok);
             let label_ms = clock.elapsed().as_secs_f64() * 1e3;
             let points = laser_points(&drive, t);
-            let camera_model = drive.camera();
-            let laser_uv: Vec<[f32; 3]> = points
-                .iter()
-                .filter_map(|p| {
-                    let uv = camera_model.project_in_image(p)?;
-                    Some([uv.x as f32, uv.y as f32, p.coords.xy().norm() as f32])
-                })
-                .collect();
+            let laser_uv = frame::laser_in_image(drive.camera(), &points);
             (label, label_ms, points, laser_uv, clock.elapsed().as_secs_f64() * 1e3 - label_ms)
         };
 
@@ -857,9 +819,8 @@ impl Pipeline {
         let poses = self.drive.clone();
         let poses = poses.poses();
         let mut probe = Vec::new();
-        match self.planner_index(request.resolution_n) {
-            Ok(k) => {
-                let planner = &self.planners[k].1;
+        match self.planners.get(request.resolution_n).map_err(|e| e.to_string()) {
+            Ok(planner) => {
                 if let Some(intention) = kept {
                     let mask = threshold(&intention.probability);
                     let result = if delay == 0 {
@@ -918,7 +879,7 @@ impl Pipeline {
             (Some(p), Some(l)) => Some(score(&threshold(&p.probability), &l.mask(Class::Intention))),
             _ => None,
         };
-        let human_curvature_per_m = human_curvature(self.drive.poses(), t, self.motion.human_lookahead_m);
+        let human_curvature_per_m = human_curvature(self.drive.poses(), t, self.planners.config().human_lookahead_m);
         clock.lap(Stage::Scores);
         FrameView {
             request: request.clone(),
@@ -961,8 +922,7 @@ impl Pipeline {
         let intention = self.predict_one(job)?;
         let mask = threshold(&intention.probability);
         let route_image = self.route_images.peek(&(key, t)).cloned().ok_or("no route image")?;
-        let k = self.planner_index(n)?;
-        let plan = self.planners[k].1.plan(&mask, points).ok();
+        let plan = self.planners.get(n).map_err(|e| e.to_string())?.plan(&mask, points).ok();
         Ok(Some(ProbeResult {
             branch: branch.branch,
             on_road: branch.on_road,
@@ -1013,15 +973,13 @@ fn generator_input_from(
     f: usize,
 ) -> Result<Tensor, String> {
     let camera = window_camera(cameras, f)?;
-    let Some(planes) = camera.planes_of(config) else {
-        // pix2pix reads no route.
-        let route = if kind == ModelKind::Pix2pix { &*camera.image } else { route_of(route_images, key, f)? };
-        return Ok(generator_input(kind, config, &camera.image, route));
-    };
-    if kind == ModelKind::Pix2pix {
-        return Ok(Tensor::from_data(3, config.input_height, config.input_width, planes.to_vec()));
+    // pix2pix reads no route.
+    let route = if kind == ModelKind::Pix2pix { &*camera.image } else { route_of(route_images, key, f)? };
+    let (h, w) = (config.input_height, config.input_width);
+    match camera.planes_of(config) {
+        Some(camera_planes) => Ok(frame::generator_input(kind, config, camera_planes, route)),
+        None => Ok(frame::generator_input(kind, config, &planes(&camera.image, h, w), route)),
     }
-    Ok(generator_input_from_planes(kind, config, planes, route_of(route_images, key, f)?))
 }
 
 /// The e2e command's curvature of frame `t` shown the route `key`, its inputs from the caches.
@@ -1128,21 +1086,8 @@ fn branches_ahead(
     t: usize,
     behind_m: f64,
 ) -> Vec<BranchRoute> {
-    let pose = drive.poses()[t].pose.to_pose2();
-    let Some(choice) = junction_choice(map, junctions, &pose, &FakeRouteConfig::default()) else {
-        return Vec::new();
-    };
-    let behind = route_window(&alignment.route_m, alignment.frame_route_index[t], behind_m, 0.0);
-    let junction = choice.node;
-    choice
-        .routes
-        .into_iter()
-        .map(|r| {
-            let mut points = behind.to_vec();
-            points.extend(r.points_m.iter().skip(1).copied());
-            BranchRoute { junction, branch: r.branch, on_road: r.on_road, points_m: Arc::new(points) }
-        })
-        .collect()
+    let behind = frame::route_behind(&alignment.route_m, alignment.frame_route_index[t], behind_m);
+    frame::branches_at(map, junctions, &drive.poses()[t].pose.to_pose2(), behind)
 }
 
 /// The stored label of `frame`: the drive's corrected label when it has one (true), else the

@@ -32,6 +32,9 @@ pub enum LocalRouteError {
     /// A route or pose holds NaN or infinity.
     #[error("local route: {0} is not finite")]
     NotFinite(&'static str),
+    /// The recorded route was asked for where there is no aligned drive (a pose alone).
+    #[error("local route: the recorded route is drawn only at a frame of an aligned drive")]
+    NoRecordedRoute,
 }
 
 /// How the local route image looks and what it covers.

@@ -2,6 +2,7 @@
 //! what it did.
 
 use std::path::Path;
+use std::sync::Arc;
 
 use image::{GrayImage, Rgb, RgbImage};
 use rand::SeedableRng;
@@ -14,10 +15,12 @@ use crate::geometry::Pose2;
 use crate::label::branch::exclusive_cover;
 use crate::label::branch::{Junction, branch_route_points};
 use crate::net::Generator;
-use crate::net::input::{generator_input, intention_mask};
+use crate::net::input::{intention_mask, planes};
+use crate::pipeline::RouteChoice;
+use crate::pipeline::frame::{self, Viewpoint};
 use crate::route::align::DriveAlignment;
 use crate::route::fake::Branch;
-use crate::route::local::{LocalRouteConfig, RoadLayer, RouteOffset, render_local_route};
+use crate::route::local::{LocalRouteConfig, RoadLayer};
 
 /// Camera with the exclusive regions tinted (left blue, straight green, right red, shared
 /// white) | camera with the prediction (magenta) | the route image shown.
@@ -75,18 +78,20 @@ fn junction_trials(
     // The window's camera frames, decoded once for every branch.
     let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
     let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
+    let camera_planes: Vec<_> = cameras.iter().map(|c| planes(c, config.input_height, config.input_width)).collect();
     let mut out = Vec::new();
     for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
         // As in training: the aligned route's last metres behind, then the branch.
         let points = branch_route_points(alignment, j.frame, centre, &route_config);
+        let shown = RouteChoice::Fake { name: route.branch.name().into(), points_m: Arc::new(points) };
         let route_images = window
             .clone()
-            .map(|f| render_local_route(roads, &points, &pose(f), &RouteOffset::default(), &route_config))
+            .map(|f| frame::route_image(roads, &shown, &Viewpoint::Pose(pose(f)), &route_config))
             .collect::<Result<Vec<_>, _>>()?;
-        let inputs: Vec<_> = cameras
+        let inputs: Vec<_> = camera_planes
             .iter()
             .zip(&route_images)
-            .map(|(camera, route_image)| generator_input(kind, config, camera, route_image))
+            .map(|(planes, route_image)| frame::generator_input(kind, config, planes, route_image))
             .collect();
         let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
         let probability = generator.predict(&inputs, dropout.then_some(&mut rng));

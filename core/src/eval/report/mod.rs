@@ -38,12 +38,12 @@ use crate::net::ops::Tensor;
 use crate::net::stream::StreamingE2e;
 use crate::net::{E2eNet, Generator, ModelKind, NetConfig};
 use crate::parallel::try_map;
+use crate::pipeline::RouteChoice;
+use crate::pipeline::frame::{self, Viewpoint};
 use crate::progress::Progress;
 use crate::route::align::{DriveAlignment, Source, Window, align_drive};
-use crate::route::fake::{FakeRouteConfig, JunctionSet, junction_choice};
-use crate::route::local::{
-    LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
-};
+use crate::route::fake::{FakeRouteConfig, JunctionSet};
+use crate::route::local::{LocalRouteConfig, OffsetLevel, RoadLayer, RouteOffset};
 
 /// Length of the route section of the time-delay comparison, frames.
 pub const DELAY_SECTION_FRAMES: usize = 300;
@@ -124,9 +124,11 @@ impl EvalDrive {
         self.drive.poses()[t].pose.to_pose2()
     }
 
-    /// The route image of frame `f` (the recorded route, displaced by `offset`).
+    /// The route image of frame `f` (the recorded route, displaced by `offset`), as the
+    /// pipeline draws it.
     pub fn route_image(&self, roads: &RoadLayer, f: usize, offset: &RouteOffset) -> Result<RgbImage, EvalError> {
-        Ok(frame_route_image(roads, &self.alignment, &self.drive, f, offset, &LocalRouteConfig::default())?)
+        let at = Viewpoint::Drive { drive: &self.drive, alignment: &self.alignment, frame: f };
+        Ok(frame::route_image(roads, &RouteChoice::Offset(*offset), &at, &LocalRouteConfig::default())?)
     }
 
     /// The generator's masks at every evaluated frame, the recorded route displaced by
@@ -169,11 +171,12 @@ impl EvalDrive {
                 if !needed.contains(&f) {
                     return Ok(None);
                 }
-                let input = if kind == ModelKind::Pix2pix {
-                    self.cameras[f].clone()
-                } else {
-                    self.cameras[f].concat(&image_planes(&self.route_image(roads, f, &offset(f))?, config))
+                // pix2pix reads no route: it is not drawn.
+                let route = match kind {
+                    ModelKind::Pix2pix => RgbImage::new(0, 0),
+                    _ => self.route_image(roads, f, &offset(f))?,
                 };
+                let input = frame::generator_input(kind, config, &self.cameras[f].data, &route);
                 let mut r = dropout.map(|seed| frame_rng(seed, 0x5eed_e7c0, f));
                 Ok(Some(generator.encode(&input, r.as_mut())))
             })?;
@@ -776,36 +779,26 @@ fn off_road_shares(
     use crate::sim::world::Surface;
     let config = generator.config();
     let route_config = LocalRouteConfig::default();
-    let trials: Vec<(usize, Vec<Point2<f64>>)> = (0..test.drive.len())
+    let trials: Vec<(usize, RouteChoice)> = (0..test.drive.len())
         .step_by(2)
         .filter_map(|t| {
-            let choice = junction_choice(map, junction_set, &test.pose(t), fake)?;
-            let behind = route_window(
+            let behind = frame::route_behind(
                 &test.alignment.route_m,
                 test.alignment.frame_route_index[t],
                 route_config.route_behind_m,
-                0.0,
             );
-            let off: Vec<_> = choice
-                .routes
-                .into_iter()
-                .filter(|r| !r.on_road)
-                .map(|r| {
-                    let mut points = behind.to_vec();
-                    points.extend(r.points_m.iter().skip(1).copied());
-                    (t, points)
-                })
-                .collect();
-            Some(off)
+            let branches = frame::branches_at_with(map, junction_set, &test.pose(t), behind, fake);
+            (!branches.is_empty())
+                .then(|| branches.into_iter().filter(|b| !b.on_road).map(|b| (t, b.route())).collect::<Vec<_>>())
         })
         .flatten()
         .collect();
     let cam = test.drive.camera();
-    let found = try_map(&trials, |(t, points)| -> Result<Option<f64>, EvalError> {
+    let found = try_map(&trials, |(t, shown)| -> Result<Option<f64>, EvalError> {
         let inputs = (t.saturating_sub(generator.window() - 1)..=*t)
             .map(|f| -> Result<Tensor, EvalError> {
-                let route = render_local_route(roads, points, &test.pose(f), &RouteOffset::default(), &route_config)?;
-                Ok(test.cameras[f].concat(&image_planes(&route, config)))
+                let route = frame::route_image(roads, shown, &Viewpoint::Pose(test.pose(f)), &route_config)?;
+                Ok(frame::generator_input(generator.kind(), config, &test.cameras[f].data, &route))
             })
             .collect::<Result<Vec<_>, _>>()?;
         let mut rng = ChaCha8Rng::seed_from_u64(seed ^ (*t as u64).wrapping_mul(0x9e37_79b9));
