@@ -66,6 +66,25 @@ fn bench_frame(c: &mut Criterion) {
             criterion::BatchSize::LargeInput,
         )
     });
+    // The same on one core: the frame as one band (the peer of the run above).
+    group.bench_function("camera frame only, one band", |b| {
+        b.iter_batched_ref(
+            || {
+                let mut r = deepgoal_core::sim::render::Renderer::new(&world, Camera::default_front())
+                    .with_band_rows(usize::MAX);
+                for k in warm.clone() {
+                    r.render(&poses[k], times[k], &illumination, k as u32);
+                }
+                r
+            },
+            |r| {
+                for k in measured.clone() {
+                    black_box(r.render(&poses[k], times[k], &illumination, k as u32));
+                }
+            },
+            criterion::BatchSize::LargeInput,
+        )
+    });
     let laser = Laser::vlp16();
     group.bench_function("laser scan only", |b| {
         b.iter(|| {

@@ -197,8 +197,12 @@ impl<'w> FrameRenderer<'w> {
         let scene = world.scene_at_keeping(planar.position(), radius, t_s, |agent| {
             self.ego.as_ref().is_none_or(|ego| !agent.iter().any(|prism| overlaps_ego(prism, &planar, ego)))
         });
-        let image = self.renderer.render_scene(&scene, pose, illumination, seed);
-        let scan = laser::cast_scan(&self.laser, &scene, pose, seed ^ 0x1a5e);
+        // The scan beside the camera's bands: it reads nothing the renderer writes.
+        let (renderer, sensor) = (&mut self.renderer, &self.laser);
+        let (image, scan) = crate::parallel::join(
+            || renderer.render_scene(&scene, pose, illumination, seed),
+            || laser::cast_scan(sensor, &scene, pose, seed ^ 0x1a5e),
+        );
         SensorFrame { image, scan }
     }
 }

@@ -13,9 +13,8 @@ use super::world::{Crown, ObjectKind, Prism, Scene, World};
 use crate::geometry::{Camera, Pose3};
 use image::RgbImage;
 use nalgebra::{Isometry3, Point2, Point3, Vector3};
-use std::cell::RefCell;
 use std::collections::HashMap;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, PoisonError};
 
 /// Texels per tile side.
 const TILE_TEXELS: usize = 256;
@@ -139,12 +138,15 @@ pub struct Renderer<'w> {
     world: WorldRef<'w>,
     camera: Camera,
     look: Look,
-    tiles: RefCell<HashMap<TileKey, (Arc<Tile>, u64)>>,
+    /// Shared by the bands of a frame: a tile one band makes, the others read.
+    tiles: Mutex<HashMap<TileKey, (Arc<Tile>, u64)>>,
     frame_counter: u64,
     vignette: Vec<f32>,
     srgb_lut: Vec<u8>,
     colour: Vec<[f32; 3]>,
     depth: Vec<f32>,
+    noise: Vec<f32>,
+    band_rows: usize,
 }
 
 impl<'w> Renderer<'w> {
@@ -171,19 +173,21 @@ impl<'w> Renderer<'w> {
             world,
             camera,
             look: Look::default(),
-            tiles: RefCell::new(HashMap::new()),
+            tiles: Mutex::new(HashMap::new()),
             frame_counter: 0,
             vignette,
             srgb_lut,
             colour: vec![[0.0; 3]; w * h],
             depth: vec![f32::INFINITY; w * h],
+            noise: vec![0.0; w * h],
+            band_rows: BAND_ROWS,
         }
     }
 
     /// Paints with `look` instead of the default one.
     pub fn with_look(mut self, look: Look) -> Self {
         self.look = look;
-        self.tiles.get_mut().clear();
+        self.tiles.get_mut().unwrap_or_else(PoisonError::into_inner).clear();
         self
     }
 
@@ -223,36 +227,77 @@ impl<'w> Renderer<'w> {
         self.frame_counter += 1;
         let map_from_vehicle = vehicle_pose.to_isometry();
         let map_from_camera = map_from_vehicle * self.camera.vehicle_from_camera();
-        self.depth.fill(f32::INFINITY);
-        self.draw_objects(scene, &map_from_camera, illumination);
-        self.shade_background(&map_from_camera, illumination);
+        let objects = self.objects(scene, &map_from_camera, illumination);
+        let background = Background::new(&self.camera, &map_from_camera, illumination);
+        self.fill_noise(frame_seed);
+        // Bands of rows on every core: each draws every object's rows in it, then its sky and
+        // ground, then encodes its pixels. A pixel's value depends on nothing of another row,
+        // so the frame is the same in bands or whole.
+        let w = self.camera.width() as usize;
+        let (mut colour, mut depth) = (std::mem::take(&mut self.colour), std::mem::take(&mut self.depth));
+        let mut bytes = vec![0u8; colour.len() * 3];
+        let span = self.band_rows.min(self.camera.height() as usize) * w;
+        let mut bands: Vec<Band<'_>> = colour
+            .chunks_mut(span)
+            .zip(depth.chunks_mut(span))
+            .zip(bytes.chunks_mut(span * 3))
+            .zip(self.noise.chunks(span))
+            .enumerate()
+            .map(|(k, (((colour, depth), bytes), noise))| Band { y0: k * self.band_rows, colour, depth, bytes, noise })
+            .collect();
+        let this = &*self;
+        crate::parallel::map_mut(&mut bands, |band| {
+            band.depth.fill(f32::INFINITY);
+            for triangle in &objects.triangles {
+                this.fill_triangle(band, triangle);
+            }
+            for crown in &objects.crowns {
+                this.fill_crown(band, crown);
+            }
+            this.shade_background(band, &background, illumination);
+            this.finish(band, illumination);
+        });
+        drop(bands);
+        (self.colour, self.depth) = (colour, depth);
         self.evict_tiles();
-        self.finish(illumination, frame_seed)
+        let (w, h) = (self.camera.width(), self.camera.height());
+        #[allow(clippy::expect_used, reason = "the buffer has the image's size")]
+        RgbImage::from_raw(w, h, bytes).expect("the buffer has the image's size")
     }
 
-    fn draw_objects(&mut self, scene: &Scene<'_>, map_from_camera: &Isometry3<f64>, ill: &Illumination) {
+    /// Renders in bands of `rows` rows (at least 1) instead of the default.
+    pub fn with_band_rows(mut self, rows: usize) -> Self {
+        self.band_rows = rows.max(1);
+        self
+    }
+
+    /// The objects of `scene` in view, as screen triangles and crowns.
+    fn objects(&self, scene: &Scene<'_>, map_from_camera: &Isometry3<f64>, ill: &Illumination) -> Objects {
         let camera_from_map = map_from_camera.inverse();
         let cam_pos = Point3::from(map_from_camera.translation.vector);
         let half_fov_tan = (self.camera.width() as f64 / 2.0) / self.camera.intrinsics().fx;
+        let mut objects = Objects { triangles: Vec::new(), crowns: Vec::new() };
         for prism in scene.prisms() {
             let c = camera_from_map * Point3::new(prism.centre.x, prism.centre.y, (prism.z0_m + prism.z1_m) / 2.0);
             let r = prism.radius_m + (prism.z1_m - prism.z0_m) / 2.0;
             if c.z < -r || c.x.abs() > c.z * half_fov_tan + r * 1.5 {
                 continue;
             }
-            self.draw_prism(prism, &camera_from_map, cam_pos, ill);
+            self.prism_triangles(prism, &camera_from_map, cam_pos, ill, &mut objects.triangles);
         }
         for crown in &scene.crowns {
-            self.draw_crown(crown, &camera_from_map, map_from_camera, ill);
+            objects.crowns.extend(self.crown_sprite(crown, &camera_from_map, map_from_camera, ill));
         }
+        objects
     }
 
-    fn draw_prism(
-        &mut self,
+    fn prism_triangles(
+        &self,
         prism: &Prism,
         camera_from_map: &Isometry3<f64>,
         cam_pos: Point3<f64>,
         ill: &Illumination,
+        out: &mut Vec<Triangle>,
     ) {
         let n = prism.footprint.len();
         for i in 0..n {
@@ -275,24 +320,25 @@ impl<'w> Renderer<'w> {
                 (Point3::new(a.x, a.y, prism.z1_m), [0.0, prism.z1_m]),
             ];
             let light = ill.irradiance([normal.x as f32, normal.y as f32, 0.0]);
-            self.draw_polygon(&quad, camera_from_map, prism, light, true);
+            self.polygon_triangles(&quad, camera_from_map, prism, light, true, out);
         }
         if prism.kind != ObjectKind::Building && cam_pos.z > prism.z1_m {
             let top: Vec<_> = prism.footprint.iter().map(|p| (Point3::new(p.x, p.y, prism.z1_m), [0.0, 0.0])).collect();
             let light = ill.irradiance([0.0, 0.0, 1.0]);
-            self.draw_polygon(&top, camera_from_map, prism, light, false);
+            self.polygon_triangles(&top, camera_from_map, prism, light, false, out);
         }
     }
 
     /// Clips a convex polygon (map-frame vertices with facade coordinates) against the near
-    /// plane, projects it and fills it.
-    fn draw_polygon(
-        &mut self,
+    /// plane, projects it and splits it into a fan of triangles.
+    fn polygon_triangles(
+        &self,
         poly: &[(Point3<f64>, [f64; 2])],
         camera_from_map: &Isometry3<f64>,
         prism: &Prism,
         light: [f32; 3],
         facade: bool,
+        out: &mut Vec<Triangle>,
     ) {
         let cam: Vec<(Point3<f64>, [f64; 2])> = poly.iter().map(|(p, st)| (camera_from_map * p, *st)).collect();
         let clipped = clip_near(&cam);
@@ -311,38 +357,21 @@ impl<'w> Renderer<'w> {
             })
             .collect();
         let albedo = prism.rgb;
-        let windows = facade && prism.kind == ObjectKind::Building;
-        let base = [albedo[0] * light[0], albedo[1] * light[1], albedo[2] * light[2]];
-        let glass = [0.05 + 0.35 * light[0] * 0.3, 0.07 + 0.35 * light[1] * 0.3, 0.1 + 0.4 * light[2] * 0.3];
-        let shade = |s: f32, h: f32| -> [f32; 3] {
-            if windows {
-                // Bays 3.2 m wide, storeys 3 m high; each panel and window varies a little.
-                let (bay, storey) = (floor_i32(s * (1.0 / 3.2)), floor_i32(h * (1.0 / 3.0)));
-                let (column, floor) = (s - bay as f32 * 3.2, h - storey as f32 * 3.0);
-                let cell = lattice(bay, storey, 11);
-                if h > 1.0 && (0.7..2.5).contains(&column) && (0.8..2.3).contains(&floor) {
-                    let g = 0.75 + 0.5 * cell;
-                    return [glass[0] * g, glass[1] * g, glass[2] * g];
-                }
-                let grime = 0.9 + 0.1 * cell;
-                return [base[0] * grime, base[1] * grime, base[2] * grime];
-            }
-            base
+        let shader = Shader {
+            windows: facade && prism.kind == ObjectKind::Building,
+            base: [albedo[0] * light[0], albedo[1] * light[1], albedo[2] * light[2]],
+            glass: [0.05 + 0.35 * light[0] * 0.3, 0.07 + 0.35 * light[1] * 0.3, 0.1 + 0.4 * light[2] * 0.3],
         };
         for k in 1..verts.len() - 1 {
-            self.fill_triangle(&verts[0], &verts[k], &verts[k + 1], &shade);
+            out.push(Triangle { vertices: [verts[0], verts[k], verts[k + 1]], shader });
         }
     }
 
-    /// Fills a screen triangle with perspective-correct attributes, one exact span per row
-    /// (edge functions solved for the row's first and last covered pixel centre).
-    fn fill_triangle<F: Fn(f32, f32) -> [f32; 3]>(
-        &mut self,
-        a: &ScreenVertex,
-        b: &ScreenVertex,
-        c: &ScreenVertex,
-        shade: &F,
-    ) {
+    /// Fills the rows of `band` that a screen triangle covers, with perspective-correct
+    /// attributes, one exact span per row (edge functions solved for the row's first and last
+    /// covered pixel centre).
+    fn fill_triangle(&self, band: &mut Band<'_>, triangle: &Triangle) {
+        let [a, b, c] = &triangle.vertices;
         let (w, h) = (self.camera.width() as i32, self.camera.height() as i32);
         let area = (b.x - a.x) * (c.y - a.y) - (b.y - a.y) * (c.x - a.x);
         if area.abs() < 1e-6 {
@@ -353,8 +382,9 @@ impl<'w> Renderer<'w> {
         let (a0, b0, c0) = ((b.y - c.y) * inv, (c.x - b.x) * inv, (b.x * c.y - b.y * c.x) * inv);
         let (a1, b1, c1) = ((c.y - a.y) * inv, (a.x - c.x) * inv, (c.x * a.y - c.y * a.x) * inv);
         let (a2, b2, c2) = (-a0 - a1, -b0 - b1, 1.0 - c0 - c1);
-        let y0 = (a.y.min(b.y).min(c.y).floor() as i32).max(0);
-        let y1 = (a.y.max(b.y).max(c.y).ceil() as i32).min(h - 1);
+        let (band_y0, band_y1) = band.rows(w as usize);
+        let y0 = (a.y.min(b.y).min(c.y).floor() as i32).max(0).max(band_y0 as i32);
+        let y1 = (a.y.max(b.y).max(c.y).ceil() as i32).min(h - 1).min(band_y1 as i32 - 1);
         let (xmin, xmax) = (a.x.min(b.x).min(c.x).floor().max(0.0), a.x.max(b.x).max(c.x).ceil().min((w - 1) as f32));
         for y in y0..=y1 {
             let py = y as f32 + 0.5;
@@ -373,7 +403,7 @@ impl<'w> Renderer<'w> {
                 continue;
             }
             let (x_lo, x_hi) = ((lo - 0.5).ceil() as i32, (hi - 0.5).floor() as i32);
-            let row = (y * w) as usize;
+            let row = (y as usize - band.y0) * w as usize;
             for x in x_lo.max(0)..=x_hi.min(w - 1) {
                 let px = x as f32 + 0.5;
                 let w0 = a0 * px + b0 * py + c0;
@@ -382,28 +412,29 @@ impl<'w> Renderer<'w> {
                 let inv_z = w0 * a.inv_z + w1 * b.inv_z + w2 * c.inv_z;
                 let z = 1.0 / inv_z;
                 let idx = row + x as usize;
-                if z.is_nan() || z >= self.depth[idx] {
+                if z.is_nan() || z >= band.depth[idx] {
                     continue;
                 }
                 let s = (w0 * a.s_over_z + w1 * b.s_over_z + w2 * c.s_over_z) * z;
                 let hgt = (w0 * a.h_over_z + w1 * b.h_over_z + w2 * c.h_over_z) * z;
-                self.depth[idx] = z;
-                self.colour[idx] = shade(s, hgt);
+                band.depth[idx] = z;
+                band.colour[idx] = triangle.shader.shade(s, hgt);
             }
         }
     }
 
-    fn draw_crown(
-        &mut self,
+    /// A crown's place on the screen and its light, if it is in view.
+    fn crown_sprite(
+        &self,
         crown: &Crown,
         camera_from_map: &Isometry3<f64>,
         map_from_camera: &Isometry3<f64>,
         ill: &Illumination,
-    ) {
+    ) -> Option<CrownSprite> {
         let c = camera_from_map * crown.centre;
         let r = crown.radius_m;
         if c.z - r < NEAR_M * 10.0 {
-            return;
+            return None;
         }
         let i = *self.camera.intrinsics();
         let (cu, cv) = (i.fx * c.x / c.z + i.cx, i.fy * c.y / c.z + i.cy);
@@ -414,7 +445,7 @@ impl<'w> Renderer<'w> {
         let y0 = ((cv - ry).floor() as i32).max(0);
         let y1 = ((cv + ry).ceil() as i32).min(h - 1);
         if x0 > x1 || y0 > y1 {
-            return;
+            return None;
         }
         // Sun direction in the camera frame, for shading the sphere.
         let s = ill.sun_direction();
@@ -422,6 +453,26 @@ impl<'w> Renderer<'w> {
             map_from_camera.inverse_transform_vector(&Vector3::new(f64::from(s[0]), f64::from(s[1]), f64::from(s[2])));
         let seed =
             hash32((crown.centre.x * 10.0) as i32 as u32 ^ ((crown.centre.y * 10.0) as i32 as u32).rotate_left(16));
+        Some(CrownSprite {
+            centre: (cu, cv, c.z),
+            radius: (rx, ry, r),
+            pixels: (x0, x1, y0, y1),
+            sun_cam,
+            seed,
+            rgb: crown.rgb,
+            light: (ill.ambient_rgb, ill.sun_rgb),
+        })
+    }
+
+    /// Draws the rows of `band` that `crown` covers.
+    fn fill_crown(&self, band: &mut Band<'_>, crown: &CrownSprite) {
+        let w = self.camera.width() as i32;
+        let (cu, cv, cz) = crown.centre;
+        let (rx, ry, r) = crown.radius;
+        let (x0, x1, y0, y1) = crown.pixels;
+        let (band_y0, band_y1) = band.rows(w as usize);
+        let (y0, y1) = (y0.max(band_y0 as i32), y1.min(band_y1 as i32 - 1));
+        let (sun_cam, seed, (ambient, sun)) = (&crown.sun_cam, crown.seed, crown.light);
         for y in y0..=y1 {
             for x in x0..=x1 {
                 let dx = ((x as f64 + 0.5) - cu) / rx;
@@ -433,64 +484,52 @@ impl<'w> Renderer<'w> {
                     continue;
                 }
                 let nz = (1.0 - rho2.min(1.0)).sqrt();
-                let z = (c.z - r * nz) as f32;
-                let idx = (y * w + x) as usize;
-                if z >= self.depth[idx] {
+                let z = (cz - r * nz) as f32;
+                let idx = (y as usize - band.y0) * w as usize + x as usize;
+                if z >= band.depth[idx] {
                     continue;
                 }
                 let lambert = (dx * sun_cam.x + dy * sun_cam.y - nz * sun_cam.z).max(0.0) as f32;
                 let leaf = 0.55 + 0.7 * fractal_noise((dx * 9.0) as f32, (dy * 9.0) as f32, seed);
                 let sky = 0.6 + 0.4 * (-dy as f32).max(0.0);
-                self.depth[idx] = z;
-                self.colour[idx] =
-                    [0, 1, 2].map(|k| crown.rgb[k] * leaf * (ill.ambient_rgb[k] * sky + ill.sun_rgb[k] * lambert));
+                band.depth[idx] = z;
+                band.colour[idx] = [0, 1, 2].map(|k| crown.rgb[k] * leaf * (ambient[k] * sky + sun[k] * lambert));
             }
         }
     }
 
-    /// Sky and ground for every pixel no object covered, then fog on everything.
-    fn shade_background(&mut self, map_from_camera: &Isometry3<f64>, ill: &Illumination) {
-        let intr = *self.camera.intrinsics();
-        let rot = map_from_camera.rotation.to_rotation_matrix();
-        let m = rot.matrix();
-        // Ray direction in the map frame is affine in (u, v): d = A u + B v + D.
-        let col = |j: usize| Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)]);
-        let a = col(0) / intr.fx;
-        let b = col(1) / intr.fy;
-        let d = col(2) - a * intr.cx - b * intr.cy;
-        let origin = map_from_camera.translation.vector;
-        let (w, h) = (self.camera.width() as usize, self.camera.height() as usize);
-        let inv_fx = 1.0 / intr.fx as f32;
-        let cam_h = origin.z as f32;
-        let ground_light = ill.irradiance([0.0, 0.0, 1.0]);
-        let inv_vis = 1.0 / ill.visibility_m.max(1.0);
-        // Beyond the visibility the ground melts into the horizon sky, not into a line.
-        let haze = [0, 1, 2].map(|k| 0.5 * (ill.fog_rgb[k] + ill.sky_horizon_rgb[k]));
-        let sky = SkyGrid::new(ill, &a, &b, &d, w, h);
+    /// Sky and ground for every pixel of `band` that no object covered, then fog on everything.
+    fn shade_background(&self, band: &mut Band<'_>, bg: &Background, ill: &Illumination) {
+        let w = self.camera.width() as usize;
+        let (a, b, d) = (&bg.a, &bg.b, &bg.d);
+        let origin = bg.origin;
         let (ax, ay, az) = (a.x as f32, a.y as f32, a.z as f32);
+        let (inv_fx, cam_h, inv_vis) = (bg.inv_fx, origin.z as f32, bg.inv_vis);
+        let (ground_light, haze, sky) = (bg.ground_light, bg.haze, &bg.sky);
         let mut slots: [Option<(TileKey, Arc<Tile>)>; 2] = [None, None];
-        for y in 0..h {
+        let (y_first, y_end) = band.rows(w);
+        for y in y_first..y_end {
             let row = b * (y as f64 + 0.5) + d;
             // Ray components at u = 0.5, then stepped by A per pixel (f32 is ample here).
             let (mut dx, mut dy, mut dz) =
                 ((row.x + a.x * 0.5) as f32, (row.y + a.y * 0.5) as f32, (row.z + a.z * 0.5) as f32);
             for x in 0..w {
-                let idx = y * w + x;
+                let idx = (y - y_first) * w + x;
                 let (rx, ry, rz) = (dx, dy, dz);
                 dx += ax;
                 dy += ay;
                 dz += az;
                 let len = (rx * rx + ry * ry + rz * rz).sqrt();
-                let object_depth = self.depth[idx];
+                let object_depth = band.depth[idx];
                 if object_depth.is_finite() {
                     let f = fast_exp_neg(-object_depth * len * inv_vis);
-                    let c = &mut self.colour[idx];
+                    let c = &mut band.colour[idx];
                     let fog = ill.fog_rgb;
                     *c = [c[0] * f + fog[0] * (1.0 - f), c[1] * f + fog[1] * (1.0 - f), c[2] * f + fog[2] * (1.0 - f)];
                     continue;
                 }
                 if rz >= -1e-4 {
-                    self.colour[idx] = sky.at(x, y);
+                    band.colour[idx] = sky.at(x, y);
                     continue;
                 }
                 let t = -cam_h / rz;
@@ -527,7 +566,7 @@ impl<'w> Renderer<'w> {
                     let lit = texel[k] * ground_light[k] * dim + reflect * ill.sky_horizon_rgb[k];
                     lit * f + haze[k] * (1.0 - f)
                 };
-                self.colour[idx] = [shade(0), shade(1), shade(2)];
+                band.colour[idx] = [shade(0), shade(1), shade(2)];
             }
         }
     }
@@ -582,18 +621,19 @@ impl<'w> Renderer<'w> {
     }
 
     fn tile(&self, key: TileKey, tile_m: f64, texel_m: f64) -> Arc<Tile> {
-        let mut tiles = self.tiles.borrow_mut();
-        if let Some((tile, stamp)) = tiles.get_mut(&key) {
+        let lock = || self.tiles.lock().unwrap_or_else(PoisonError::into_inner);
+        if let Some((tile, stamp)) = lock().get_mut(&key) {
             *stamp = self.frame_counter;
             return tile.clone();
         }
-        let tile = Arc::new(rasterise_tile(&self.world, &self.look.ground, key, tile_m, texel_m));
-        tiles.insert(key, (tile.clone(), self.frame_counter));
-        tile
+        // Made outside the lock, so other bands go on meanwhile; where two bands made the
+        // same tile at once, both are the same and the first one kept serves.
+        let made = Arc::new(rasterise_tile(&self.world, &self.look.ground, key, tile_m, texel_m));
+        lock().entry(key).or_insert((made, self.frame_counter)).0.clone()
     }
 
     fn evict_tiles(&mut self) {
-        let tiles = self.tiles.get_mut();
+        let tiles = self.tiles.get_mut().unwrap_or_else(PoisonError::into_inner);
         if tiles.len() <= CACHE_TILES {
             return;
         }
@@ -603,39 +643,160 @@ impl<'w> Renderer<'w> {
         tiles.retain(|_, (_, s)| *s >= cutoff);
     }
 
-    #[allow(clippy::expect_used, reason = "the buffer has the image's size; the sRGB table has 4096 entries")]
-    fn finish(&self, ill: &Illumination, frame_seed: u32) -> RgbImage {
-        let (w, h) = (self.camera.width(), self.camera.height());
-        let mut bytes = vec![0u8; self.colour.len() * 3];
-        let seed = hash32(frame_seed.wrapping_add(0x51ed));
-        let lut: &[u8; 4096] = self.srgb_lut.as_slice().try_into().expect("the sRGB table has 4096 entries");
-        let mut state = seed | 1;
+    /// Per-pixel sensor noise of the frame seeded by `frame_seed`: a xorshift stream in pixel
+    /// order (a pure function of the seed), made before the bands share out the frame.
+    fn fill_noise(&mut self, frame_seed: u32) {
+        let mut state = hash32(frame_seed.wrapping_add(0x51ed)) | 1;
         let response = &self.look.image;
-        let exposure = ill.exposure * response.exposure_gain;
-        let balance = response.white_balance_rgb;
         let noise_step = 2.0 * response.noise_amplitude / 255.0;
-        for ((px, c), vignette) in bytes.chunks_exact_mut(3).zip(&self.colour).zip(&self.vignette) {
-            let g = exposure * vignette;
-            // Sensor noise: a xorshift stream seeded per frame (a pure function of the seed).
+        for v in &mut self.noise {
             state ^= state << 13;
             state ^= state >> 17;
             state ^= state << 5;
-            let noise = (state >> 24) as f32 * noise_step - response.noise_amplitude;
+            *v = (state >> 24) as f32 * noise_step - response.noise_amplitude;
+        }
+    }
+
+    /// Exposure, vignette, white balance, noise and sRGB: `band`'s pixels as bytes.
+    #[allow(clippy::expect_used, reason = "the sRGB table has 4096 entries")]
+    fn finish(&self, band: &mut Band<'_>, ill: &Illumination) {
+        let lut: &[u8; 4096] = self.srgb_lut.as_slice().try_into().expect("the sRGB table has 4096 entries");
+        let response = &self.look.image;
+        let exposure = ill.exposure * response.exposure_gain;
+        let balance = response.white_balance_rgb;
+        let start = band.y0 * self.camera.width() as usize;
+        let vignette = &self.vignette[start..start + band.colour.len()];
+        for (((px, c), vignette), noise) in
+            band.bytes.chunks_exact_mut(3).zip(&*band.colour).zip(vignette).zip(band.noise)
+        {
+            let g = exposure * vignette;
             let encode = |k: usize| lut[((c[k] * balance[k] * g + noise).clamp(0.0, 1.0) * 4095.0) as usize & 4095];
             px[0] = encode(0);
             px[1] = encode(1);
             px[2] = encode(2);
         }
-        RgbImage::from_raw(w, h, bytes).expect("the buffer has the image's size")
     }
 }
 
+#[derive(Debug, Clone, Copy)]
 struct ScreenVertex {
     x: f32,
     y: f32,
     inv_z: f32,
     s_over_z: f32,
     h_over_z: f32,
+}
+
+/// Rows per band of a frame that the cores share out.
+const BAND_ROWS: usize = 16;
+
+/// Rows `y0..` of the frame's buffers, as one core draws them.
+struct Band<'a> {
+    y0: usize,
+    colour: &'a mut [[f32; 3]],
+    depth: &'a mut [f32],
+    bytes: &'a mut [u8],
+    noise: &'a [f32],
+}
+
+impl Band<'_> {
+    /// Its first row and the row after its last, for rows `width` pixels wide.
+    fn rows(&self, width: usize) -> (usize, usize) {
+        (self.y0, self.y0 + self.depth.len() / width)
+    }
+}
+
+/// A frame's objects in view: screen triangles (buildings, cars, poles) and tree crowns.
+struct Objects {
+    triangles: Vec<Triangle>,
+    crowns: Vec<CrownSprite>,
+}
+
+/// A screen triangle and how its pixels are shaded.
+struct Triangle {
+    vertices: [ScreenVertex; 3],
+    shader: Shader,
+}
+
+/// The colour of a lit surface: plain, or a facade with windows.
+#[derive(Debug, Clone, Copy)]
+struct Shader {
+    windows: bool,
+    base: [f32; 3],
+    glass: [f32; 3],
+}
+
+impl Shader {
+    /// The colour at facade coordinates (`s` metres along, `h` metres up).
+    #[inline]
+    fn shade(&self, s: f32, h: f32) -> [f32; 3] {
+        let (base, glass) = (self.base, self.glass);
+        if self.windows {
+            // Bays 3.2 m wide, storeys 3 m high; each panel and window varies a little.
+            let (bay, storey) = (floor_i32(s * (1.0 / 3.2)), floor_i32(h * (1.0 / 3.0)));
+            let (column, floor) = (s - bay as f32 * 3.2, h - storey as f32 * 3.0);
+            let cell = lattice(bay, storey, 11);
+            if h > 1.0 && (0.7..2.5).contains(&column) && (0.8..2.3).contains(&floor) {
+                let g = 0.75 + 0.5 * cell;
+                return [glass[0] * g, glass[1] * g, glass[2] * g];
+            }
+            let grime = 0.9 + 0.1 * cell;
+            return [base[0] * grime, base[1] * grime, base[2] * grime];
+        }
+        base
+    }
+}
+
+/// A tree crown on the screen: its centre (u, v, camera depth), radii (pixels across and down,
+/// metres), the pixels it may cover (x0, x1, y0, y1), the sun in the camera frame, its noise
+/// seed, colour and light (ambient, sun).
+struct CrownSprite {
+    centre: (f64, f64, f64),
+    radius: (f64, f64, f64),
+    pixels: (i32, i32, i32, i32),
+    sun_cam: Vector3<f64>,
+    seed: u32,
+    rgb: [f32; 3],
+    light: ([f32; 3], [f32; 3]),
+}
+
+/// What the sky and ground of a frame share: the ray of each pixel, affine in (u, v) as
+/// d = A u + B v + D (map frame), the camera's position, the light and haze, the sky grid.
+struct Background {
+    a: Vector3<f64>,
+    b: Vector3<f64>,
+    d: Vector3<f64>,
+    origin: Vector3<f64>,
+    inv_fx: f32,
+    inv_vis: f32,
+    ground_light: [f32; 3],
+    haze: [f32; 3],
+    sky: SkyGrid,
+}
+
+impl Background {
+    fn new(camera: &Camera, map_from_camera: &Isometry3<f64>, ill: &Illumination) -> Self {
+        let intr = *camera.intrinsics();
+        let rot = map_from_camera.rotation.to_rotation_matrix();
+        let m = rot.matrix();
+        let col = |j: usize| Vector3::new(m[(0, j)], m[(1, j)], m[(2, j)]);
+        let a = col(0) / intr.fx;
+        let b = col(1) / intr.fy;
+        let d = col(2) - a * intr.cx - b * intr.cy;
+        let (w, h) = (camera.width() as usize, camera.height() as usize);
+        Self {
+            sky: SkyGrid::new(ill, &a, &b, &d, w, h),
+            a,
+            b,
+            d,
+            origin: map_from_camera.translation.vector,
+            inv_fx: 1.0 / intr.fx as f32,
+            inv_vis: 1.0 / ill.visibility_m.max(1.0),
+            ground_light: ill.irradiance([0.0, 0.0, 1.0]),
+            // Beyond the visibility the ground melts into the horizon sky, not into a line.
+            haze: [0, 1, 2].map(|k| 0.5 * (ill.fog_rgb[k] + ill.sky_horizon_rgb[k])),
+        }
+    }
 }
 
 /// Sutherland–Hodgman clip of a camera-frame polygon against z ≥ NEAR_M.
@@ -729,7 +890,7 @@ fn rasterise_tile(world: &World, palette: &GroundPalette, key: TileKey, tile_m: 
     let (kx, ky, _) = key;
     let x0 = f64::from(kx) * tile_m;
     let y0 = f64::from(ky) * tile_m;
-    let mut texels = Vec::with_capacity(TILE_TEXELS * TILE_TEXELS);
+    let mut texels = vec![[0u8; 4]; TILE_TEXELS * TILE_TEXELS];
     let grain_scale = (1.0 / texel_m.max(0.04)) as f32;
     // Fine grain fades out at coarse levels (it averages to its mean).
     let fine = (1.0 / (1.0 + texel_m as f32 * 6.0)).min(1.0);
@@ -738,8 +899,11 @@ fn rasterise_tile(world: &World, palette: &GroundPalette, key: TileKey, tile_m: 
         [base[0] + (top[0] - base[0]) * t, base[1] + (top[1] - base[1]) * t, base[2] + (top[2] - base[2]) * t]
     };
     let q = |v: f32| (v.clamp(0.0, 1.0) * 255.0 + 0.5) as u8;
-    for j in 0..TILE_TEXELS {
-        for i in 0..TILE_TEXELS {
+    // Rows of texels on every core: a band that needs a new tile does not make it alone.
+    let mut rows: Vec<(usize, &mut [[u8; 4]])> = texels.chunks_mut(TILE_TEXELS).enumerate().collect();
+    crate::parallel::map_mut(&mut rows, |(j, row)| {
+        let j = *j;
+        for (i, texel) in row.iter_mut().enumerate() {
             let p = Point2::new(x0 + (i as f64 + 0.5) * texel_m, y0 + (j as f64 + 0.5) * texel_m);
             let s = world.ground_sample(p, texel_m);
             let (px, py) = (p.x as f32, p.y as f32);
@@ -771,9 +935,9 @@ fn rasterise_tile(world: &World, palette: &GroundPalette, key: TileKey, tile_m: 
                 c = mix(c, palette.marking_rgb.map(|k| k * wear), s.marking);
             }
             let wet = (s.asphalt + 0.5 * (s.sidewalk - s.asphalt).max(0.0)).min(1.0);
-            texels.push([q(c[0]), q(c[1]), q(c[2]), q(wet)]);
+            *texel = [q(c[0]), q(c[1]), q(c[2]), q(wet)];
         }
-    }
+    });
     Tile { texels }
 }
 
@@ -811,6 +975,31 @@ mod tests {
         let bottom = a.get_pixel(324, 310).0;
         assert!(top[2] > top[0], "sky is bluish: {top:?}");
         assert_ne!(top, bottom);
+    }
+
+    #[test]
+    fn a_frame_in_bands_is_the_frame_whole() {
+        let map = grid_layout(&GridSpec::default());
+        let world = World::build(&map, &WorldConfig::default(), 5);
+        let seg = &world.segments[3];
+        let heading = (seg.b - seg.a).y.atan2((seg.b - seg.a).x);
+        let ill = super::super::illumination::Preset::Evening.illumination();
+        let frames = |rows: usize| {
+            let mut r = Renderer::new(&world, Camera::default_front()).with_band_rows(rows);
+            // Along the segment, so later frames read tiles the earlier ones made.
+            (0..3)
+                .map(|k| {
+                    let p = seg.a + (seg.b - seg.a) * (0.2 * k as f64);
+                    let pose = Pose3::planar(crate::geometry::Pose2::new(p.x, p.y, heading));
+                    r.render(&pose, k as f64, &ill, k)
+                })
+                .collect::<Vec<_>>()
+        };
+        let whole = frames(usize::MAX);
+        assert!(whole[0].pixels().any(|p| p.0 != whole[0].get_pixel(0, 0).0), "a frame with something in it");
+        for rows in [1, 7, BAND_ROWS] {
+            assert!(frames(rows) == whole, "bands of {rows} rows paint another frame");
+        }
     }
 
     #[test]
