@@ -1,32 +1,27 @@
 //! Live drive mode: the simulated city driven from the GUI. Frames are rendered by
-//! `core::sim` on the fly at the vehicle's pose, the network, score map and curves run on
-//! them, and the vehicle moves on by the chosen curvature (auto-steer) or the arrow keys.
+//! `core::sim` on the fly at the vehicle's pose and go through the live pipeline
+//! (`core::pipeline::live`: the network on the route near the vehicle, the junction probe, the
+//! e2e net, score map and curves), and the vehicle moves on by the chosen curvature
+//! (auto-steer) or the arrow keys.
 //! A goal clicked on the map plans a new route (A* on the road graph) that the network sees.
 //!
 //! Runs on its own thread natively: the UI sends [`LiveControl`]s and takes the newest
 //! [`LiveFrame`].
 
-use std::collections::VecDeque;
 use std::sync::mpsc::{Receiver, Sender, channel};
 use std::sync::{Arc, Mutex, PoisonError, Weak};
 use web_time::Instant;
 
 use deepgoal_core::geometry::{Pose2, Pose3};
 use deepgoal_core::map::RoadMap;
-use deepgoal_core::motion::{MotionConfig, arc_point};
-use deepgoal_core::net::Generator;
-use deepgoal_core::net::input::{planes, probability_image};
-use deepgoal_core::net::ops::Tensor;
-use deepgoal_core::net::stream::StreamingGenerator;
-use deepgoal_core::pipeline::frame::{self, Planners, Viewpoint};
-use deepgoal_core::route::fake::JunctionSet;
-use deepgoal_core::route::local::{LocalRouteConfig, RoadLayer};
+use deepgoal_core::motion::arc_point;
+use deepgoal_core::pipeline::live::{LiveInput, LivePipeline, LiveRequest};
 use deepgoal_core::sim::illumination::Preset;
 use deepgoal_core::sim::world::{World, WorldConfig};
 use deepgoal_core::sim::{FrameRenderer, SimConfig};
 use nalgebra::Point2;
 
-use super::engine::{FrameView, Request, RouteChoice, Stage, threshold};
+use super::engine::{FrameView, Models, Stage};
 
 /// Milliseconds since `start`.
 fn ms_since(start: Instant) -> f64 {
@@ -48,11 +43,21 @@ pub struct LiveControl {
     pub resolution_n: usize,
     /// Steps per second of simulated time (1 = real time at 0.3 s a frame).
     pub time_scale: f64,
+    /// Whether to run the junction probe (when the probe pane shows).
+    pub probe: bool,
 }
 
 impl Default for LiveControl {
     fn default() -> Self {
-        Self { auto_steer: true, curvature_per_m: 0.0, speed_mps: 5.0, goal: None, resolution_n: 7, time_scale: 1.0 }
+        Self {
+            auto_steer: true,
+            curvature_per_m: 0.0,
+            speed_mps: 5.0,
+            goal: None,
+            resolution_n: 7,
+            time_scale: 1.0,
+            probe: false,
+        }
     }
 }
 
@@ -83,16 +88,11 @@ fn world(map: &Arc<RoadMap>) -> Arc<World> {
     world
 }
 
-/// The live drive's state.
+/// The live drive's state: the simulator, and the pipeline its frames go through.
 pub struct LiveSim {
     map: Arc<RoadMap>,
-    junctions: JunctionSet,
-    roads: RoadLayer,
     renderer: FrameRenderer<'static>,
-    generator: Option<StreamingGenerator>,
-    inputs: VecDeque<(usize, Tensor)>,
-    planners: Planners,
-    camera: deepgoal_core::geometry::Camera,
+    pipeline: LivePipeline,
     laser: deepgoal_core::geometry::Laser,
     pose: Pose2,
     route_m: Arc<Vec<Point2<f64>>>,
@@ -102,25 +102,15 @@ pub struct LiveSim {
 }
 
 impl LiveSim {
-    /// A live drive on `map` from `pose` along `route_m`, with `generator`.
-    pub fn new(
-        map: Arc<RoadMap>,
-        generator: Option<Generator>,
-        pose: Pose2,
-        route_m: Vec<Point2<f64>>,
-    ) -> anyhow::Result<Self> {
+    /// A live drive on `map` from `pose` along `route_m`, with `models`.
+    pub fn new(map: Arc<RoadMap>, models: Models, pose: Pose2, route_m: Vec<Point2<f64>>) -> anyhow::Result<Self> {
         let config = SimConfig::default();
         let (camera, laser) = config.sensors()?;
         let renderer = FrameRenderer::new(world(&map), camera.clone(), laser.clone()).with_ego(config.vehicle);
         Ok(Self {
-            junctions: JunctionSet::new(&map),
-            roads: RoadLayer::new(&map),
+            pipeline: LivePipeline::new(map.clone(), models, camera),
             map,
             renderer,
-            generator: generator.map(StreamingGenerator::new),
-            inputs: VecDeque::new(),
-            planners: Planners::new(camera.clone(), MotionConfig::default()),
-            camera,
             laser,
             pose,
             route_m: Arc::new(route_m),
@@ -137,16 +127,13 @@ impl LiveSim {
         points.extend(route.points_m);
         self.route_m = Arc::new(super::map_view::resample(&points, 1.0));
         self.route_index = 0;
-        self.inputs.clear();
-        if let Some(g) = &mut self.generator {
-            g.clear();
-        }
+        self.pipeline.route_changed();
         Ok(())
     }
 
-    /// The route near the vehicle: from 10 m behind to 60 m ahead of the nearest route point
-    /// (searched forward from the last one, so a route crossing itself is followed in order).
-    fn route_piece(&mut self) -> Vec<Point2<f64>> {
+    /// Moves `route_index` to the route point nearest the vehicle (searched forward from the
+    /// last one, so a route crossing itself is followed in order).
+    fn follow_route(&mut self) {
         let here = self.pose.position();
         let route = &self.route_m;
         let end = (self.route_index + 80).min(route.len());
@@ -158,53 +145,38 @@ impl LiveSim {
         {
             self.route_index += k;
         }
-        let config = LocalRouteConfig::default();
-        deepgoal_core::route::local::route_window(route, self.route_index, config.route_behind_m, config.route_ahead_m)
-            .to_vec()
     }
 
-    /// Renders the frame at the current pose, runs the network and motion generation, then
-    /// moves the vehicle on by one frame period.
+    /// Renders the frame at the current pose, runs it through the pipeline (the network on
+    /// the route near the vehicle, the junction probe when asked, the e2e net, motion
+    /// generation), then moves the vehicle on by one frame period.
     pub fn step(&mut self, control: &LiveControl) -> anyhow::Result<LiveFrame> {
         let started = Instant::now();
         let t = self.tick;
         let pose3 = Pose3::planar(self.pose);
         let frame =
             self.renderer.render(&pose3, t as f64 * self.frame_period_s, &Preset::Noon.illumination(), t as u32);
-        let mut stages = vec![(Stage::Camera, ms_since(started))];
-        // The route near the vehicle, drawn as the pipeline draws a route fixed in the map.
-        let piece = RouteChoice::Fake { name: "live".into(), points_m: Arc::new(self.route_piece()) };
-        let at = Viewpoint::Pose(self.pose);
-        let route_image = frame::route_image(&self.roads, &piece, &at, &LocalRouteConfig::default())?;
-        stages.push((Stage::RouteImages, ms_since(started) - stages[0].1));
-        let mut probability = None;
-        if let Some(generator) = &mut self.generator {
-            let (kind, config) = (generator.generator().kind(), generator.generator().config().clone());
-            let camera_planes = planes(&frame.image, config.input_height, config.input_width);
-            self.inputs.push_back((t, frame::generator_input(kind, &config, &camera_planes, &route_image)));
-            while self.inputs.len() > generator.generator().window() {
-                self.inputs.pop_front();
-            }
-            let inputs = &self.inputs;
-            let p = generator.predict(t, |f| -> Result<Tensor, String> {
-                // Frames before the first live one repeat it.
-                Ok(inputs.iter().find(|(g, _)| *g == f).unwrap_or(&inputs[0]).1.clone())
-            });
-            probability =
-                Some(probability_image(&p.map_err(anyhow::Error::msg)?, self.camera.width(), self.camera.height()));
-        }
-        let lap = |stages: &Vec<(Stage, f64)>| ms_since(started) - stages.iter().map(|(_, ms)| ms).sum::<f64>();
-        stages.push((Stage::Networks, lap(&stages)));
         let points = frame.scan.points_vehicle(&self.laser);
-        let plan = match &probability {
-            Some(p) => Some(self.planners.get(control.resolution_n)?.plan(&threshold(p), &points)?),
-            None => None,
+        let render_ms = ms_since(started);
+        self.follow_route();
+        let input = LiveInput { frame: t, image: frame.image, pose: self.pose, points };
+        let request = LiveRequest {
+            route_m: self.route_m.clone(),
+            route_index: self.route_index,
+            resolution_n: control.resolution_n,
+            probe: control.probe,
         };
-        let laser_uv = frame::laser_in_image(&self.camera, &points);
-        let junction = frame::branches_at(&self.map, &self.junctions, &self.pose, &[]);
-        stages.push((Stage::Motion, lap(&stages)));
+        let mut view = self.pipeline.compute(input, &request);
+        // The simulator's frame is this drive's camera stage.
+        if let Some((_, ms)) = view.stages.iter_mut().find(|(stage, _)| *stage == Stage::Camera) {
+            *ms += render_ms;
+        }
+        view.latency_ms += render_ms;
+        if let Some(e) = view.errors.first() {
+            anyhow::bail!("{e}");
+        }
         // Move on.
-        let curvature = match (&plan, control.auto_steer) {
+        let curvature = match (&view.plan, control.auto_steer) {
             (Some(plan), true) => plan.command.curvature_per_m,
             _ => control.curvature_per_m,
         };
@@ -215,35 +187,6 @@ impl LiveSim {
         self.pose = Pose2::new(moved.x, moved.y, self.pose.yaw_rad + heading);
         self.tick += 1;
         let at_end = self.route_index + 2 >= self.route_m.len();
-        let view = FrameView {
-            request: Request {
-                frame: t,
-                route: RouteChoice::Fake { name: "live".into(), points_m: self.route_m.clone() },
-                resolution_n: control.resolution_n,
-                delay_frames: 0,
-                probe: false,
-                dropout_samples: None,
-            },
-            camera: Arc::new(frame.image),
-            label: None,
-            label_corrected: false,
-            probability: probability.map(Arc::new),
-            spread: None,
-            route_image: Some(Arc::new(route_image)),
-            plan,
-            delay_track_m: Vec::new(),
-            human_curvature_per_m: None,
-            e2e_curvature_per_m: None,
-            laser_uv,
-            junction,
-            probe: Vec::new(),
-            scores: None,
-            latency_ms: ms_since(started),
-            stages,
-            id: deepgoal_core::pipeline::next_view_id(),
-            errors: Vec::new(),
-            model: self.generator.as_ref().map(|g| g.generator().kind()),
-        };
         let message = at_end.then(|| "the route's end: click a goal on the map".to_string());
         Ok(LiveFrame { view, pose: rendered_at, route_m: self.route_m.clone(), message })
     }
@@ -306,14 +249,66 @@ impl LiveHandle {
 mod tests {
     use super::*;
 
+    /// The live pipeline streams what the live drive's own loop did (that loop, kept here:
+    /// each frame's input of its camera and the route image it was shown, the last k of them
+    /// through a streaming generator), and runs the probe and the e2e net at a junction.
+    #[test]
+    fn the_live_pipeline_predicts_what_the_live_loop_did_and_probes_junctions() {
+        use deepgoal_core::net::input::{generator_input, probability_image};
+        use deepgoal_core::net::stream::StreamingGenerator;
+        use std::collections::VecDeque;
+
+        let map = Arc::new(crate::demo::demo_map().unwrap());
+        let drive = Arc::new(crate::demo::demo_drive().unwrap());
+        let models = super::super::engine::shipped_models();
+        let recorded = super::super::engine::Pipeline::new(drive.clone(), Some(map.clone()), Models::default());
+        let t0 = (0..drive.len()).find(|&t| recorded.junction(t).len() >= 2).expect("a junction ahead somewhere");
+        let start = drive.poses()[t0].pose.to_pose2();
+        let route = super::super::map_view::resample(drive.route(), 1.0);
+        let mut sim = LiveSim::new(map, models.clone(), start, route).unwrap();
+        // Straight on at a walk, so the poses do not depend on the predictions.
+        let control = LiveControl { auto_steer: false, speed_mps: 1.0, probe: true, ..LiveControl::default() };
+
+        let generator = models.generator.unwrap();
+        let (kind, config) = (generator.kind(), generator.config().clone());
+        let k = generator.window();
+        let mut old = StreamingGenerator::new(generator);
+        let mut inputs: VecDeque<(usize, _)> = VecDeque::new();
+        let mut probed = 0;
+        for t in 0..6 {
+            let frame = sim.step(&control).unwrap();
+            let view = &frame.view;
+            let route_image = view.route_image.as_ref().expect("a route image");
+            inputs.push_back((t, generator_input(kind, &config, &view.camera, route_image)));
+            while inputs.len() > k {
+                inputs.pop_front();
+            }
+            let p = old
+                .predict(t, |f| Ok::<_, String>(inputs.iter().find(|(g, _)| *g == f).unwrap_or(&inputs[0]).1.clone()))
+                .unwrap();
+            let (w, h) = (view.camera.width(), view.camera.height());
+            assert!(
+                **view.probability.as_ref().unwrap() == probability_image(&p, w, h),
+                "frame {t}: another intention"
+            );
+            assert!(view.e2e_curvature_per_m.is_some(), "frame {t}: the e2e net's command");
+            if !view.junction.is_empty() {
+                assert_eq!(view.probe.len(), view.junction.len(), "frame {t}: a probe result per branch");
+                assert!(view.probe.iter().all(|r| r.mask.pixels().any(|p| p.0[0] != 0)), "frame {t}: masks");
+                probed += 1;
+            }
+        }
+        assert!(probed > 0, "a junction ahead of the live drive from frame {t0}'s pose");
+    }
+
     #[test]
     fn auto_steer_follows_the_road_ahead_of_a_demo_pose() {
         let map = Arc::new(crate::demo::demo_map().unwrap());
         let drive = crate::demo::demo_drive().unwrap();
-        let generator = super::super::engine::shipped_models().generator;
+        let models = super::super::engine::shipped_models();
         let start = drive.poses()[90].pose.to_pose2();
         let route = super::super::map_view::resample(drive.route(), 1.0);
-        let mut sim = LiveSim::new(map, generator, start, route).unwrap();
+        let mut sim = LiveSim::new(map, models, start, route).unwrap();
         let control = LiveControl::default();
         let mut last = None;
         for _ in 0..8 {
@@ -339,13 +334,13 @@ mod tests {
         let small = Arc::new(grid_layout(&GridSpec { blocks_x: 2, blocks_y: 2, ..GridSpec::default() }));
         let large = Arc::new(grid_layout(&GridSpec::default()));
         let start = |map: &RoadMap| Pose2::new(map.nodes[0].x, map.nodes[0].y, 0.0);
-        let first = LiveSim::new(small.clone(), None, start(&small), Vec::new()).unwrap();
-        let second = LiveSim::new(large.clone(), None, start(&large), Vec::new()).unwrap();
+        let first = LiveSim::new(small.clone(), Models::default(), start(&small), Vec::new()).unwrap();
+        let second = LiveSim::new(large.clone(), Models::default(), start(&large), Vec::new()).unwrap();
         let expected = World::build(&large, &WorldConfig::default(), 7);
         assert_eq!(second.renderer.world().segments, expected.segments, "the second map's roads");
         assert_ne!(first.renderer.world().segments, second.renderer.world().segments);
         // The same map again reuses its world.
-        let again = LiveSim::new(large.clone(), None, start(&large), Vec::new()).unwrap();
+        let again = LiveSim::new(large.clone(), Models::default(), start(&large), Vec::new()).unwrap();
         assert!(std::ptr::eq(again.renderer.world(), second.renderer.world()));
     }
 }

@@ -37,7 +37,7 @@ use deepgoal_core::drive::Drive;
 use deepgoal_core::route::align::gps_track_m;
 
 use commands::UiCommand;
-use engine::{Compute, FrameView, Job, Models, Pipeline, Request, RouteChoice, Worker, shipped_models};
+use engine::{Compute, FrameView, Job, Models, Pipeline, Request, RouteChoice, Worker};
 use layout::{Behavior, Pane, Views, default_layout};
 use map_view::MapData;
 use panels::{FrameMetrics, Markers};
@@ -232,8 +232,8 @@ impl App {
                 .min_by(|a, b| (a.1 - pose.position()).norm().total_cmp(&(b.1 - pose.position()).norm()))
                 .map_or(0, |(k, _)| k);
             let route = route[nearest.saturating_sub(10)..].to_vec();
-            let generator = shipped_models().generator;
-            match live::LiveSim::new(map, generator, pose, route.clone()) {
+            // The models the recorded drive runs (those loaded, else the shipped ones).
+            match live::LiveSim::new(map, self.models.clone(), pose, route.clone()) {
                 Ok(sim) => {
                     let control =
                         live::LiveControl { resolution_n: self.state.settings.resolution_n, ..Default::default() };
@@ -268,9 +268,11 @@ impl App {
 
     /// Takes in the live drive's newest frame.
     fn sync_live(&mut self) {
+        let probe = self.probe_visible();
         let Some(live) = &mut self.live else { return };
-        if live.control.resolution_n != self.state.settings.resolution_n {
+        if live.control.resolution_n != self.state.settings.resolution_n || live.control.probe != probe {
             live.control.resolution_n = self.state.settings.resolution_n;
+            live.control.probe = probe;
             live.handle.send(live.control.clone());
         }
         match live.handle.receive() {
@@ -286,6 +288,11 @@ impl App {
         }
     }
 
+    /// Whether the junction probe's pane is shown (then its predictions are asked for).
+    fn probe_visible(&self) -> bool {
+        self.tree.active_tiles().iter().any(|t| self.tree.tiles.get_pane(t) == Some(&Pane::Probe))
+    }
+
     /// The frame markers of the timeline.
     #[cfg(test)]
     pub fn markers(&self) -> &Markers {
@@ -299,7 +306,7 @@ impl App {
 
     /// The request the current state calls for.
     pub fn wanted(&self) -> Request {
-        let probe_visible = self.tree.active_tiles().iter().any(|t| self.tree.tiles.get_pane(t) == Some(&Pane::Probe));
+        let probe_visible = self.probe_visible();
         Request {
             frame: self.state.session.frame,
             route: self.state.session.route.clone(),

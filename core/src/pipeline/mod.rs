@@ -14,6 +14,8 @@
 
 pub mod cache;
 pub mod frame;
+pub mod live;
+mod networks;
 
 use std::sync::Arc;
 
@@ -27,16 +29,16 @@ use crate::eval::intention::{IntentionScores, score};
 use crate::label::{Class, LabelConfig, LabelMap, Source as LabelSource, label_frame, read_label};
 use crate::map::RoadMap;
 use crate::motion::delay::DelayedIntention;
-use crate::motion::{Layout, MotionConfig, Plan, human_curvature};
+use crate::motion::{Layout, MotionConfig, MotionPlanner, Plan, human_curvature};
 use crate::net::e2e::Control;
-use crate::net::input::{MASK_THRESHOLD, image_planes, planes, probability_image, sample_mean_spread};
-use crate::net::ops::Tensor;
-use crate::net::stream::{StreamingE2e, StreamingGenerator};
-use crate::net::{E2eNet, Generator, ModelKind, NetConfig, Weights};
+use crate::net::input::MASK_THRESHOLD;
+use crate::net::stream::StreamingGenerator;
+use crate::net::{E2eNet, Generator, ModelKind, Weights};
 use crate::route::align::{DriveAlignment, Source, Window, align_drive};
 use crate::route::fake::{Branch, JunctionSet};
 use crate::route::local::{LocalRouteConfig, RoadLayer, RouteOffset};
 pub use cache::{CacheSizes, Intention, RouteKey};
+use networks::{Job, Networks, e2e_control, e2e_input, generator_input_from, on_route};
 
 /// Which route the network is shown.
 #[derive(Debug, Clone, PartialEq)]
@@ -258,23 +260,6 @@ impl Models {
     }
 }
 
-/// A decoded camera frame and its planes at the networks' input sizes.
-struct CameraFrame {
-    image: Arc<RgbImage>,
-    /// (height, width, planes) per input size of the models.
-    planes: Vec<(usize, usize, Vec<f32>)>,
-}
-
-impl CameraFrame {
-    /// The planes at `config`'s input size, if computed.
-    fn planes_of(&self, config: &NetConfig) -> Option<&[f32]> {
-        self.planes
-            .iter()
-            .find(|(h, w, _)| (*h, *w) == (config.input_height, config.input_width))
-            .map(|(_, _, p)| p.as_slice())
-    }
-}
-
 /// How a pipeline is made.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Options {
@@ -292,31 +277,6 @@ impl Default for Options {
     }
 }
 
-/// One prediction a frame needs: the generator at `frame` on the stream `stream`, shown at
-/// each frame of the window the route that frame showed.
-struct Job {
-    /// The stream (and the intention's cache key): a route, or a probe branch's slot.
-    stream: RouteKey,
-    frame: usize,
-    samples: Option<usize>,
-    /// Per frame of the window, oldest first: the route shown and its key.
-    shown: Vec<(usize, RouteChoice, RouteKey)>,
-}
-
-impl Job {
-    /// `route` at every frame of the window ending at `frame`.
-    fn on_route(route: &RouteChoice, frame: usize, window: usize, samples: Option<usize>) -> Self {
-        let key = RouteKey::of(route);
-        let shown = (frame.saturating_sub(window - 1)..=frame).map(|f| (f, route.clone(), key)).collect();
-        Self { stream: key, frame, samples, shown }
-    }
-
-    /// The key of the route shown at frame `f`.
-    fn key_at(&self, f: usize) -> Option<RouteKey> {
-        self.shown.iter().find(|(g, _, _)| *g == f).map(|(_, _, k)| *k)
-    }
-}
-
 /// The per-drive pipeline.
 pub struct Pipeline {
     drive: Arc<Drive>,
@@ -328,14 +288,8 @@ pub struct Pipeline {
     route_error: Option<String>,
     route_config: LocalRouteConfig,
     planners: frame::Planners,
-    generator: Option<Arc<Generator>>,
-    e2e: Option<StreamingE2e>,
-    /// The route the e2e window was filled with.
-    e2e_route: Option<RouteKey>,
-    streams: LruCache<RouteKey, StreamingGenerator>,
-    cameras: LruCache<usize, CameraFrame>,
-    route_images: LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    intentions: LruCache<(RouteKey, usize, Option<usize>), Intention>,
+    /// The models and their caches of cameras, route images, streams and intentions.
+    nets: Networks,
     labels: LruCache<usize, (Arc<LabelMap>, bool)>,
     /// Labels saved since the drive was opened, by frame (corrected).
     saved_labels: std::collections::HashMap<usize, Arc<LabelMap>>,
@@ -367,7 +321,9 @@ impl Pipeline {
             _ => Vec::new(),
         };
         let planners = frame::Planners::new(drive.camera().clone(), MotionConfig::default());
-        let mut pipeline = Self {
+        let size = (drive.camera().width(), drive.camera().height());
+        Self {
+            nets: Networks::new(models, &sizes, size),
             drive,
             branches: Arc::new(branches),
             roads,
@@ -375,29 +331,14 @@ impl Pipeline {
             route_error,
             route_config,
             planners,
-            generator: None,
-            e2e: None,
-            e2e_route: None,
-            streams: cache::bounded(sizes.streams),
-            cameras: cache::bounded(sizes.cameras),
-            route_images: cache::bounded(sizes.route_images),
-            intentions: cache::bounded(sizes.intentions),
             labels: cache::bounded(sizes.labels),
             saved_labels: std::collections::HashMap::new(),
-        };
-        pipeline.set_models(models);
-        pipeline
+        }
     }
 
     /// Replaces the models (every cached prediction goes).
     pub fn set_models(&mut self, models: Models) {
-        self.generator = models.generator.map(Arc::new);
-        self.e2e = models.e2e.map(StreamingE2e::new);
-        self.e2e_route = None;
-        self.streams.clear();
-        self.intentions.clear();
-        // Their planes are of the old models' input sizes.
-        self.cameras.clear();
+        self.nets.set_models(models);
     }
 
     /// Takes in labels saved since the drive was opened (frame, corrected label): they stand
@@ -438,7 +379,7 @@ impl Pipeline {
 
     /// The generator's kind, if there is one.
     pub fn model(&self) -> Option<ModelKind> {
-        self.generator.as_ref().map(|g| g.kind())
+        self.nets.model()
     }
 
     fn last_frame(&self) -> usize {
@@ -447,151 +388,45 @@ impl Pipeline {
 
     /// The decoded camera frame `f` (cached).
     pub fn camera(&mut self, f: usize) -> Result<Arc<RgbImage>, String> {
-        if let Some(frame) = self.cameras.get(&f) {
+        if let Some(frame) = self.nets.cameras.get(&f) {
             return Ok(frame.image.clone());
         }
         let image = Arc::new(self.drive.frame_image(f).map_err(|e| e.to_string())?);
-        // The networks' input planes, once per frame (a resize each): every route shown reads them.
-        let mut sizes = Vec::new();
-        let configs = [self.generator.as_ref().map(|g| g.config()), self.e2e.as_ref().map(|e| e.net().config())];
-        for config in configs.into_iter().flatten() {
-            let size = (config.input_height, config.input_width);
-            if !sizes.iter().any(|(h, w, _)| (*h, *w) == size) {
-                sizes.push((size.0, size.1, planes(&image, size.0, size.1)));
-            }
-        }
-        self.cameras.put(f, CameraFrame { image: image.clone(), planes: sizes });
+        self.nets.put_camera(f, image.clone());
         Ok(image)
     }
 
     /// Renders the route image of frame `f` for `route` (uncached).
     fn render_route(&self, route: &RouteChoice, f: usize) -> Result<RgbImage, String> {
-        let alignment = self.alignment.as_ref().ok_or("the drive has no route to show")?;
-        let at = frame::Viewpoint::Drive { drive: &self.drive, alignment, frame: f };
-        frame::route_image(&self.roads, route, &at, &self.route_config).map_err(|e| e.to_string())
-    }
-
-    /// The route image of frame `f` for `route` (cached).
-    pub fn route_image(&mut self, route: &RouteChoice, f: usize) -> Result<Arc<RgbImage>, String> {
-        let key = (RouteKey::of(route), f);
-        if let Some(image) = self.route_images.get(&key) {
-            return Ok(image.clone());
-        }
-        let image = Arc::new(self.render_route(route, f)?);
-        self.route_images.put(key, image.clone());
-        Ok(image)
+        render_route(&self.roads, self.alignment.as_ref(), &self.drive, &self.route_config, route, f)
     }
 
     /// Renders, on every core, the route images `jobs` need over their windows that are not
     /// cached yet.
     fn ensure_route_images(&mut self, jobs: &[Job]) -> Vec<String> {
-        let mut missing: Vec<(&RouteChoice, RouteKey, usize)> = Vec::new();
-        for (f, route, key) in jobs.iter().flat_map(|j| &j.shown) {
-            if !self.route_images.contains(&(*key, *f)) && !missing.iter().any(|m| m.1 == *key && m.2 == *f) {
-                missing.push((route, *key, *f));
-            }
-        }
-        let rendered = crate::parallel::map(&missing, |(route, _, f)| self.render_route(route, *f));
-        let mut errors = Vec::new();
-        for ((_, key, f), image) in missing.iter().zip(rendered) {
-            match image {
-                Ok(image) => {
-                    self.route_images.put((*key, *f), Arc::new(image));
-                }
-                Err(e) => errors.push(e),
-            }
-        }
-        errors
+        let (roads, alignment, drive, config) = (&self.roads, self.alignment.as_ref(), &self.drive, &self.route_config);
+        self.nets.ensure_route_images(jobs, |route, f| render_route(roads, alignment, drive, config, route, f))
     }
 
-    /// The generator's window length (1 without one or for a single-frame model).
-    fn window(&self) -> usize {
-        self.generator.as_ref().map_or(1, |g| g.window()).max(self.e2e.as_ref().map_or(1, |e| e.net().config().frames))
-    }
-
-    /// Runs the generator on each job and, given `e2e_at` (a route and frame), the e2e net
-    /// there, all at once on the cores there are (cameras and route images of their windows
-    /// cached), and caches the intentions. Returns each job's intention or error, and the e2e
-    /// curvature (none without an e2e net).
-    #[allow(clippy::type_complexity, reason = "the two results of one parallel run")]
-    fn networks(
-        &mut self,
-        jobs: &[Job],
-        e2e_at: Option<(RouteKey, usize)>,
-    ) -> (Vec<Result<Intention, String>>, Option<Result<Option<f64>, String>>) {
-        // Each job not cached yet, with its route's stream taken out of the cache while it works
-        // (two jobs of one route, now and a delay ago, share its stream in turn).
-        let mut results: Vec<Option<Result<Intention, String>>> = Vec::new();
-        let mut owners: Vec<(usize, StreamingGenerator)> = Vec::new();
-        let mut sharers: Vec<usize> = Vec::new();
-        for (i, job) in jobs.iter().enumerate() {
-            if let Some(hit) = self.intentions.get(&(job.stream, job.frame, job.samples)) {
-                results.push(Some(Ok(hit.clone())));
-                continue;
-            }
-            results.push(None);
-            let Some(generator) = &self.generator else { continue };
-            if owners.iter().any(|(k, _)| jobs[*k].stream == job.stream) {
-                sharers.push(i);
-            } else {
-                let stream =
-                    self.streams.pop(&job.stream).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
-                owners.push((i, stream));
-            }
+    /// The route image of frame `f` for `route` (cached).
+    pub fn route_image(&mut self, route: &RouteChoice, f: usize) -> Result<Arc<RgbImage>, String> {
+        let key = (RouteKey::of(route), f);
+        if let Some(image) = self.nets.route_images.get(&key) {
+            return Ok(image.clone());
         }
-        let mut e2e = e2e_at.and_then(|_| self.e2e.take());
-        if let (Some(e2e), Some((key, _))) = (&mut e2e, e2e_at) {
-            on_route(e2e, &mut self.e2e_route, key);
-        }
-        let (w, h) = (self.drive.camera().width(), self.drive.camera().height());
-        let (cameras, route_images) = (&self.cameras, &self.route_images);
-        // Every kernel forks on its own too: one prediction per core was measured slower
-        // (ARCHITECTURE.md, "One per-frame pipeline").
-        let predict = |stream: &mut StreamingGenerator, job: &Job| predict(stream, job, cameras, route_images, (w, h));
-        let (owned, e2e_result) = crate::parallel::join(
-            || crate::parallel::map_mut(&mut owners, |(i, stream)| predict(stream, &jobs[*i])),
-            || match (e2e.as_mut(), e2e_at) {
-                (Some(e), Some((key, t))) => Some(e2e_curvature(e, cameras, route_images, key, t)),
-                _ => None,
-            },
-        );
-        for ((i, _), result) in owners.iter().zip(owned) {
-            results[*i] = Some(result);
-        }
-        for i in sharers {
-            let job = &jobs[i];
-            if let Some((_, stream)) = owners.iter_mut().find(|(k, _)| jobs[*k].stream == job.stream) {
-                results[i] = Some(predict(stream, job));
-            }
-        }
-        if e2e.is_some() {
-            self.e2e = e2e;
-        }
-        for (i, stream) in owners {
-            self.streams.put(jobs[i].stream, stream);
-        }
-        let intentions = jobs
-            .iter()
-            .zip(results)
-            .map(|(job, result)| {
-                let result = result.unwrap_or_else(|| Err("no generator".into()));
-                if let Ok(intention) = &result {
-                    self.intentions.put((job.stream, job.frame, job.samples), intention.clone());
-                }
-                result
-            })
-            .collect();
-        (intentions, e2e_result)
+        let image = Arc::new(self.render_route(route, f)?);
+        self.nets.route_images.put(key, image.clone());
+        Ok(image)
     }
 
     /// The intention of frame `t` shown `route` and nothing else (no label, laser or motion):
     /// what `deepgoal predict` writes. `None` without a generator; an error where the drive
     /// has no route or a frame of the window cannot be read.
     pub fn intention(&mut self, t: usize, route: &RouteChoice) -> Result<Option<Intention>, String> {
-        if self.generator.is_none() {
+        if self.nets.generator.is_none() {
             return Ok(None);
         }
-        let job = Job::on_route(route, t, self.window(), None);
+        let job = Job::on_route(route, t, self.nets.window(), None);
         self.predict_one(job).map(Some)
     }
 
@@ -608,20 +443,20 @@ impl Pipeline {
         if let Some(e) = self.ensure_route_images(std::slice::from_ref(&job)).into_iter().next() {
             return Err(e);
         }
-        let (mut intentions, _) = self.networks(std::slice::from_ref(&job), None);
+        let (mut intentions, _) = self.nets.run(std::slice::from_ref(&job), None);
         intentions.remove(0)
     }
 
     /// The e2e net's command of frame `t` shown `route` (`None` without an e2e net).
     pub fn e2e_command(&mut self, t: usize, route: &RouteChoice) -> Result<Option<Control>, String> {
-        if self.e2e.is_none() {
+        if self.nets.e2e.is_none() {
             return Ok(None);
         }
         self.ready_window(t, route)?;
         let key = RouteKey::of(route);
-        let Some(e2e) = &mut self.e2e else { return Ok(None) };
-        on_route(e2e, &mut self.e2e_route, key);
-        e2e_control(e2e, &self.cameras, &self.route_images, key, t).map(Some)
+        let Some(e2e) = &mut self.nets.e2e else { return Ok(None) };
+        on_route(e2e, &mut self.nets.e2e_route, key);
+        e2e_control(e2e, &self.nets.cameras, &self.nets.route_images, key, t).map(Some)
     }
 
     /// Decodes and renders what the window ending at `t` needs for `route`.
@@ -629,7 +464,7 @@ impl Pipeline {
         if self.alignment.is_none() {
             return Err("the drive has no route to show".into());
         }
-        let job = Job::on_route(route, t, self.window(), None);
+        let job = Job::on_route(route, t, self.nets.window(), None);
         for f in job.shown.iter().map(|(f, _, _)| *f) {
             self.camera(f)?;
         }
@@ -643,7 +478,7 @@ impl Pipeline {
     /// shown the branch as that frame saw it (the same junction's same branch; else `t`'s).
     fn branch_job(&self, t: usize, branch: &BranchRoute) -> Job {
         let now = branch.route();
-        let shown = (t.saturating_sub(self.window() - 1)..=t)
+        let shown = (t.saturating_sub(self.nets.window() - 1)..=t)
             .map(|f| {
                 let then = self.branches.get(f).and_then(|bs| bs.iter().find(|b| b.same_slot(branch)));
                 let route = then.map_or_else(|| now.clone(), BranchRoute::route);
@@ -665,21 +500,22 @@ impl Pipeline {
         }
         let t = request.frame.min(self.last_frame());
         let key = RouteKey::of(&request.route);
-        if !self.intentions.contains(&(key, t, request.dropout_samples))
-            && let Some(generator) = self.generator.clone()
+        if !self.nets.intentions.contains(&(key, t, request.dropout_samples))
+            && let Some(generator) = self.nets.generator.clone()
         {
-            let mut stream = self.streams.pop(&key).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
+            let mut stream =
+                self.nets.streams.pop(&key).unwrap_or_else(|| StreamingGenerator::shared(generator.clone()));
             let mut done = false;
             if let Some(f) = stream.missing_frames(t).first().copied()
                 && self.camera(f).is_ok()
                 && self.route_image(&request.route, f).is_ok()
             {
                 let (kind, config) = (generator.kind(), generator.config().clone());
-                let (cameras, route_images) = (&self.cameras, &self.route_images);
+                let (cameras, route_images) = (&self.nets.cameras, &self.nets.route_images);
                 done =
                     stream.warm(t, |g| generator_input_from(kind, &config, cameras, route_images, key, g)) == Ok(true);
             }
-            self.streams.put(key, stream);
+            self.nets.streams.put(key, stream);
             if done {
                 return true;
             }
@@ -689,15 +525,15 @@ impl Pipeline {
 
     /// Encodes one frame of the e2e net's window ending at `t` that is not cached yet.
     fn warm_e2e(&mut self, route: &RouteChoice, key: RouteKey, t: usize) -> bool {
-        let Some(e2e) = &mut self.e2e else { return false };
-        on_route(e2e, &mut self.e2e_route, key);
+        let Some(e2e) = &mut self.nets.e2e else { return false };
+        on_route(e2e, &mut self.nets.e2e_route, key);
         let Some(f) = e2e.missing_frames(t).first().copied() else { return false };
         if self.camera(f).is_err() || self.route_image(route, f).is_err() {
             return false;
         }
-        let Some(e2e) = &mut self.e2e else { return false };
+        let Some(e2e) = &mut self.nets.e2e else { return false };
         let config = e2e.net().config().clone();
-        let (cameras, route_images) = (&self.cameras, &self.route_images);
+        let (cameras, route_images) = (&self.nets.cameras, &self.nets.route_images);
         e2e.warm(t, |f| e2e_input(&config, cameras, route_images, key, f)) == Ok(true)
     }
 
@@ -712,7 +548,7 @@ impl Pipeline {
         let mut clock = Clock::new();
         let t = request.frame.min(self.last_frame());
         let mut errors = Vec::new();
-        let window = self.window();
+        let window = self.nets.window();
         let delay = request.delay_frames.min(t);
 
         // Cameras of every window this frame reads: now's and, with a delay, then's.
@@ -761,7 +597,7 @@ impl Pipeline {
                 jobs.push(Job::on_route(&request.route, t - delay, window, request.dropout_samples));
             }
         }
-        let probing = request.probe && has_route && self.generator.is_some();
+        let probing = request.probe && has_route && self.nets.generator.is_some();
         if probing {
             for branch in &junction {
                 jobs.push(self.branch_job(t, branch));
@@ -770,10 +606,10 @@ impl Pipeline {
         let main = || {
             let clock = Instant::now();
             let errors = self.ensure_route_images(&jobs);
-            let route_image = if has_route { self.route_images.peek(&(key, t)).cloned() } else { None };
+            let route_image = if has_route { self.nets.route_images.peek(&(key, t)).cloned() } else { None };
             let route_ms = clock.elapsed().as_secs_f64() * 1e3;
-            let predicted = if self.generator.is_some() { &jobs[..] } else { &[] };
-            let networks = if has_route { self.networks(predicted, Some((key, t))) } else { (Vec::new(), None) };
+            let predicted = if self.nets.generator.is_some() { &jobs[..] } else { &[] };
+            let networks = if has_route { self.nets.run(predicted, Some((key, t))) } else { (Vec::new(), None) };
             (errors, route_image, route_ms, networks, clock.elapsed().as_secs_f64() * 1e3 - route_ms)
         };
         let (
@@ -843,32 +679,12 @@ impl Pipeline {
                     plan = result.map_err(|e| errors.push(e)).ok();
                 }
                 if probing {
-                    let shown: Vec<Option<RouteKey>> =
-                        jobs[jobs.len() - junction.len()..].iter().map(|j| j.key_at(t)).collect();
-                    let branches: Vec<_> = junction.iter().zip(branch_intentions).zip(shown).collect();
-                    let route_images = &self.route_images;
-                    let results = crate::parallel::map(&branches, |((branch, intention), shown)| {
-                        let intention = intention.as_ref().map_err(Clone::clone)?;
-                        let mask = threshold(&intention.probability);
-                        let plan = planner.plan(&mask, &points).ok();
-                        let route_image = shown
-                            .and_then(|key| route_images.peek(&(key, t)))
-                            .cloned()
-                            .ok_or_else(|| "no route image".to_string())?;
-                        Ok::<_, String>(ProbeResult {
-                            branch: branch.branch,
-                            on_road: branch.on_road,
-                            mask: Arc::new(mask),
-                            route_image,
-                            plan,
-                        })
-                    });
-                    for (result, branch) in results.into_iter().zip(&junction) {
-                        match result {
-                            Ok(r) => probe.push(r),
-                            Err(e) => errors.push(format!("probe {}: {e}", branch.branch.name())),
-                        }
-                    }
+                    let branch_jobs = &jobs[jobs.len() - junction.len()..];
+                    let route_images = &self.nets.route_images;
+                    probe = probe_results(planner, &junction, branch_intentions, branch_jobs, route_images, &points)
+                        .into_iter()
+                        .filter_map(|r| r.map_err(|e| errors.push(e)).ok())
+                        .collect();
                 }
             }
             Err(e) => errors.push(e),
@@ -914,14 +730,14 @@ impl Pipeline {
         points: &[nalgebra::Point3<f64>],
         n: usize,
     ) -> Result<Option<ProbeResult>, String> {
-        if self.generator.is_none() {
+        if self.nets.generator.is_none() {
             return Ok(None);
         }
         let job = self.branch_job(t, branch);
         let key = job.key_at(t).ok_or("an empty window")?;
         let intention = self.predict_one(job)?;
         let mask = threshold(&intention.probability);
-        let route_image = self.route_images.peek(&(key, t)).cloned().ok_or("no route image")?;
+        let route_image = self.nets.route_images.peek(&(key, t)).cloned().ok_or("no route image")?;
         let plan = self.planners.get(n).map_err(|e| e.to_string())?.plan(&mask, points).ok();
         Ok(Some(ProbeResult {
             branch: branch.branch,
@@ -933,116 +749,44 @@ impl Pipeline {
     }
 }
 
-/// The generator's intention of `job` at camera size `(w, h)`, its inputs from the caches.
-fn predict(
-    stream: &mut StreamingGenerator,
-    job: &Job,
-    cameras: &LruCache<usize, CameraFrame>,
+/// The junction probe's results at the last frame of `jobs` (one a branch of `junction`, with
+/// its intention or why it has none): each branch's mask, planned with the laser `points`,
+/// beside the route image the branch was shown.
+fn probe_results(
+    planner: &MotionPlanner,
+    junction: &[BranchRoute],
+    intentions: Vec<Result<Intention, String>>,
+    jobs: &[Job],
     route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    (w, h): (u32, u32),
-) -> Result<Intention, String> {
-    let generator = stream.generator();
-    let (kind, config) = (generator.kind(), generator.config().clone());
-    let input = |f| {
-        let key = job.key_at(f).ok_or_else(|| format!("frame {f}: outside the job's window"))?;
-        generator_input_from(kind, &config, cameras, route_images, key, f)
-    };
-    let (probability, spread) = match job.samples {
-        None => (stream.predict(job.frame, input)?, None),
-        Some(n) => {
-            let samples = stream.predict_samples(job.frame, input, n.max(1), DROPOUT_SEED)?;
-            let (mean, spread) = sample_mean_spread(&samples).ok_or("no dropout samples")?;
-            (mean, Some(spread))
-        }
-    };
-    // 0.5, the largest spread of a probability, shows as 255.
-    let spread = spread.map(|mut s| {
-        s.data.iter_mut().for_each(|v| *v *= 2.0);
-        Arc::new(probability_image(&s, w, h))
-    });
-    Ok(Intention { probability: Arc::new(probability_image(&probability, w, h)), spread })
+    points: &[nalgebra::Point3<f64>],
+) -> Vec<Result<ProbeResult, String>> {
+    let branches: Vec<_> = junction.iter().zip(intentions).zip(jobs).collect();
+    crate::parallel::map(&branches, |((branch, intention), job)| {
+        let failed = |e: &str| format!("probe {}: {e}", branch.branch.name());
+        let intention = intention.as_ref().map_err(|e| failed(e))?;
+        let mask = threshold(&intention.probability);
+        let plan = planner.plan(&mask, points).ok();
+        let route_image = job
+            .key_at(job.frame)
+            .and_then(|key| route_images.peek(&(key, job.frame)))
+            .cloned()
+            .ok_or_else(|| failed("no route image"))?;
+        Ok(ProbeResult { branch: branch.branch, on_road: branch.on_road, mask: Arc::new(mask), route_image, plan })
+    })
 }
 
-/// The generator's input of frame `f` shown the route `key`, from the caches.
-fn generator_input_from(
-    kind: ModelKind,
-    config: &NetConfig,
-    cameras: &LruCache<usize, CameraFrame>,
-    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    key: RouteKey,
+/// The route image of frame `f` of `drive` for `route` (with `alignment`, the drive's route).
+fn render_route(
+    roads: &RoadLayer,
+    alignment: Option<&DriveAlignment>,
+    drive: &Drive,
+    config: &LocalRouteConfig,
+    route: &RouteChoice,
     f: usize,
-) -> Result<Tensor, String> {
-    let camera = window_camera(cameras, f)?;
-    // pix2pix reads no route.
-    let route = if kind == ModelKind::Pix2pix { &*camera.image } else { route_of(route_images, key, f)? };
-    let (h, w) = (config.input_height, config.input_width);
-    match camera.planes_of(config) {
-        Some(camera_planes) => Ok(frame::generator_input(kind, config, camera_planes, route)),
-        None => Ok(frame::generator_input(kind, config, &planes(&camera.image, h, w), route)),
-    }
-}
-
-/// The e2e command's curvature of frame `t` shown the route `key`, its inputs from the caches.
-fn e2e_curvature(
-    e2e: &mut StreamingE2e,
-    cameras: &LruCache<usize, CameraFrame>,
-    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    key: RouteKey,
-    t: usize,
-) -> Result<Option<f64>, String> {
-    Ok(e2e_control(e2e, cameras, route_images, key, t)?.curvature_per_m().map(f64::from))
-}
-
-/// The e2e command of frame `t` shown the route `key`, its inputs from the caches.
-fn e2e_control(
-    e2e: &mut StreamingE2e,
-    cameras: &LruCache<usize, CameraFrame>,
-    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    key: RouteKey,
-    t: usize,
-) -> Result<Control, String> {
-    let config = e2e.net().config().clone();
-    e2e.predict(t, |f| e2e_input(&config, cameras, route_images, key, f))
-}
-
-/// Points the e2e window at the route `key`: its features of another route go.
-fn on_route(e2e: &mut StreamingE2e, shown: &mut Option<RouteKey>, key: RouteKey) {
-    if *shown != Some(key) {
-        e2e.clear();
-        *shown = Some(key);
-    }
-}
-
-/// The camera image a window reads for frame `f`: its own, or where it did not decode, the next
-/// frame's that did (a few frames on at most).
-fn window_camera(cameras: &LruCache<usize, CameraFrame>, f: usize) -> Result<&CameraFrame, String> {
-    (f..f + 8).find_map(|g| cameras.peek(&g)).ok_or_else(|| format!("frame {f}: no camera image"))
-}
-
-/// The cached route image of frame `f` on the route `key`.
-fn route_of(
-    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    key: RouteKey,
-    f: usize,
-) -> Result<&RgbImage, String> {
-    route_images.peek(&(key, f)).map(|r| &**r).ok_or_else(|| format!("frame {f}: no route image"))
-}
-
-/// The e2e net's (camera, route) planes of frame `f` from the caches.
-fn e2e_input(
-    config: &NetConfig,
-    cameras: &LruCache<usize, CameraFrame>,
-    route_images: &LruCache<(RouteKey, usize), Arc<RgbImage>>,
-    key: RouteKey,
-    f: usize,
-) -> Result<(Tensor, Tensor), String> {
-    let camera = window_camera(cameras, f)?;
-    let route = route_of(route_images, key, f)?;
-    let camera = match camera.planes_of(config) {
-        Some(planes) => Tensor::from_data(3, config.input_height, config.input_width, planes.to_vec()),
-        None => image_planes(&camera.image, config),
-    };
-    Ok((camera, image_planes(route, config)))
+) -> Result<RgbImage, String> {
+    let alignment = alignment.ok_or("the drive has no route to show")?;
+    let at = frame::Viewpoint::Drive { drive, alignment, frame: f };
+    frame::route_image(roads, route, &at, config).map_err(|e| e.to_string())
 }
 
 /// The laser points of frame `t` of `drive`, vehicle frame (none where it has no scan).
