@@ -134,7 +134,7 @@ where
                 for (k, &wt) in weights.iter().enumerate() {
                     t += input[(left + k) * c + ch] * wt;
                 }
-                output[x * c + ch] = t.clamp(0.0, 255.0).round() as u8;
+                output[x * c + ch] = round_byte(t.clamp(0.0, 255.0));
             }
         }
     }
@@ -146,9 +146,18 @@ where
 pub fn probability_image(probability: &Tensor, width: u32, height: u32) -> GrayImage {
     let small = GrayImage::from_fn(probability.width as u32, probability.height as u32, |x, y| {
         let p = probability.data[y as usize * probability.width + x as usize];
-        Luma([(p.clamp(0.0, 1.0) * 255.0).round() as u8])
+        Luma([round_byte(p.clamp(0.0, 1.0) * 255.0)])
     });
     resize_triangle(&small, width, height)
+}
+
+/// `v.round() as u8` for `v` in [0, 255], without the call to `roundf` that `round` is on a
+/// target without SSE4.1: the sum `v + 0.5` may round up past the half in floating point,
+/// which the comparison (exact in f64) undoes.
+#[inline]
+fn round_byte(v: f32) -> u8 {
+    let r = (v + 0.5) as u8;
+    if f64::from(r) - f64::from(v) > 0.5 { r - 1 } else { r }
 }
 
 /// The per-pixel mean and standard deviation of dropout samples of the same frame's intention
@@ -180,6 +189,18 @@ pub fn intention_mask(probability: &Tensor, width: u32, height: u32) -> GrayImag
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn round_byte_is_round_on_every_value_near_a_half_and_the_ends() {
+        let mut values = vec![0.0f32, 255.0, 254.9999, 0.49999997, 0.5, 0.50000006];
+        for k in 0..255u16 {
+            let half = f32::from(k) + 0.5;
+            values.extend([half, f32::from_bits(half.to_bits() - 1), f32::from_bits(half.to_bits() + 1), f32::from(k)]);
+        }
+        for v in values {
+            assert_eq!(round_byte(v), v.round() as u8, "{v:e}");
+        }
+    }
 
     #[test]
     fn the_triangle_resize_gives_the_image_crates_bytes() {

@@ -138,6 +138,28 @@ fn concat_size(parts: &[&Tensor]) -> (usize, usize, usize) {
     (parts.iter().map(|p| p.channels).sum(), first.height, first.width)
 }
 
+thread_local! {
+    /// Scratch for a gemm's right-hand side that is written whole before it is read: reused
+    /// from layer to layer and frame to frame, so it is neither allocated nor zeroed each time.
+    static SCRATCH: std::cell::RefCell<Vec<f32>> = const { std::cell::RefCell::new(Vec::new()) };
+}
+
+/// `f` on `len` values of this thread's scratch (what an earlier call left there: `f` writes
+/// every value before it reads it).
+fn with_scratch<R>(len: usize, f: impl FnOnce(&mut [f32]) -> R) -> R {
+    SCRATCH.with(|cell| match cell.try_borrow_mut() {
+        Ok(mut buffer) => {
+            if buffer.len() < len {
+                buffer.resize(len, 0.0);
+            }
+            f(&mut buffer[..len])
+        }
+        // In use further up this thread's stack (a task run while it waits on another): a
+        // buffer of its own.
+        Err(_) => f(&mut vec![0.0; len]),
+    })
+}
+
 /// `out (m×n) = a (m×k) · b (k×n)`, all row-major, on threads when the product is large enough.
 pub fn matmul(m: usize, n: usize, k: usize, a: &[f32], b: &[f32], out: &mut [f32]) {
     assert!(a.len() == m * k && b.len() == k * n, "matmul sizes");
@@ -376,6 +398,13 @@ impl Conv2d {
     /// built by 16·C contiguous copies (im2col's strided gather happens once, in the split); the
     /// extra column is computed and dropped.
     fn forward_polyphase(&self, x: &Tensor, taps: &[f32]) -> Tensor {
+        let n = (x.height / 2) * (x.width / 2 + 1);
+        with_scratch(16 * x.channels * n, |cols| self.polyphase_gemm(x, taps, cols))
+    }
+
+    /// [`Conv2d::forward_polyphase`] with its gemm's columns in `cols` (each value written
+    /// before it is read).
+    fn polyphase_gemm(&self, x: &Tensor, taps: &[f32], cols: &mut [f32]) -> Tensor {
         let (h, w) = (x.height, x.width);
         let (out_h, out_w) = (h / 2, w / 2);
         let (grid_h, grid_w) = (out_h + 1, out_w + 1);
@@ -383,7 +412,6 @@ impl Conv2d {
         let plane_len = grid_h * grid_w + 1;
         let n = out_h * grid_w;
         let mut q = vec![0.0f32; 4 * x.channels * plane_len];
-        let mut cols = vec![0.0f32; 16 * x.channels * n];
         let lower = |((c, planes), cols): ((usize, &mut [f32]), &mut [f32])| {
             let src = x.plane(c);
             for (phase, dst) in planes.chunks_exact_mut(plane_len).enumerate() {
@@ -413,7 +441,7 @@ impl Conv2d {
         q.chunks_exact_mut(4 * plane_len).enumerate().zip(cols.chunks_exact_mut(16 * n)).for_each(lower);
 
         let mut grid = vec![0.0f32; self.out_channels * n];
-        matmul(self.out_channels, n, 16 * x.channels, taps, &cols, &mut grid);
+        matmul(self.out_channels, n, 16 * x.channels, taps, cols, &mut grid);
         let mut out = Tensor::zeros(self.out_channels, out_h, out_w);
         for (dst, src) in out.data.chunks_exact_mut(out_w).zip(grid.chunks_exact(grid_w)) {
             dst.copy_from_slice(&src[..out_w]);
