@@ -161,7 +161,10 @@ impl eframe::App for WebApp {
         match &mut self.phase {
             Phase::Fetching(receive) => {
                 match receive.try_recv() {
-                    Ok(Ok(fetched)) => next = Some(Phase::Preparing(Box::new(fetched))),
+                    Ok(Ok(fetched)) => {
+                        set_data("fetched-ms", &format!("{:.0}", now_ms()));
+                        next = Some(Phase::Preparing(Box::new(fetched)));
+                    }
                     Ok(Err(e)) => next = Some(Phase::Failed(e)),
                     Err(_) => {}
                 }
@@ -180,6 +183,7 @@ impl eframe::App for WebApp {
                         let mut app = App::new(&ctx, frame.storage(), setup, Compute::Sliced);
                         app.start(&ctx, &self.start);
                         set_data("state", "ready");
+                        set_data("ready-ms", &format!("{:.0}", now_ms()));
                         Phase::Ready(Box::new(app))
                     }
                     Err(e) => Phase::Failed(e),

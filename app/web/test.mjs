@@ -131,6 +131,10 @@ try {
   let state = await waitFor("the first frame", (s) => s.shownFrame === String(FRAME) && s.cameraRect, 240_000);
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
   report.downloaded_mb = transferred / 1e6;
+  // Where the first frame's time went, page time: the files fetched, the drive, map and
+  // models prepared (the pipeline made), the first result shown.
+  report.fetched_ms_in_page = Number(state.fetchedMs);
+  report.ready_ms_in_page = Number(state.readyMs);
   report.first_frame_ms_in_page = Number(state.firstFrameMs);
   report.inference_ms_first = Number(state.inferenceMs);
   // The junction probe follows a branch per UI frame: left (no road), straight, right.
@@ -202,6 +206,9 @@ report.problems = problems;
 writeFileSync(join(out, "report.json"), JSON.stringify(report, null, 2));
 console.log(JSON.stringify({
   time_to_first_frame_s: report.time_to_first_frame_s,
+  fetched_ms_in_page: report.fetched_ms_in_page,
+  ready_ms_in_page: report.ready_ms_in_page,
+  first_frame_ms_in_page: report.first_frame_ms_in_page,
   inference_hz_playing: report.inference_hz_playing,
   probe_share_playing: report.probe_share_playing,
   downloaded_mb: report.downloaded_mb,

@@ -40,6 +40,11 @@ pub struct BenchEngineArgs {
     /// Leave the e2e net out (what its command costs is the difference).
     #[arg(long)]
     pub no_e2e: bool,
+    /// Also play the live drive: the simulator renders each frame from the drive's pose at
+    /// `--start` on along its route (auto-steer), through the live pipeline with the probe; its
+    /// camera stage is the simulator's frame.
+    #[arg(long)]
+    pub live: bool,
 }
 
 /// One run's frame times: each stage's and the whole frame's, milliseconds.
@@ -100,6 +105,27 @@ fn play(
     times
 }
 
+/// Plays `frames` frames of the live drive from frame `start`'s pose along `drive`'s route.
+fn play_live(
+    drive: &Drive,
+    map: Option<&Arc<deepgoal_core::map::RoadMap>>,
+    models: &Models,
+    start: usize,
+    frames: usize,
+) -> anyhow::Result<Times> {
+    use crate::gui::live::{LiveControl, LiveSim};
+    let map = map.ok_or_else(|| anyhow::anyhow!("--live needs the drive's road map (--map)"))?;
+    let pose = drive.poses()[start].pose.to_pose2();
+    let route = crate::gui::map_view::resample(drive.route(), 1.0);
+    let mut sim = LiveSim::new(map.clone(), models.clone(), pose, route)?;
+    let control = LiveControl { probe: true, ..LiveControl::default() };
+    let mut times = Times::new("live drive: probe on, simulator as camera");
+    for _ in 0..frames {
+        times.add(&sim.step(&control)?.view);
+    }
+    Ok(times)
+}
+
 /// Runs `deepgoal bench-engine`.
 pub fn run(args: &BenchEngineArgs) -> anyhow::Result<()> {
     let (drive, map) = match &args.drive {
@@ -130,6 +156,10 @@ pub fn run(args: &BenchEngineArgs) -> anyhow::Result<()> {
         }
         let single = Request::recorded;
         runs.push(play("predict-style: recorded route only", &drive, &map, &models, frames.clone(), &options, single));
+    }
+
+    if args.live {
+        runs.push(play_live(&drive, map.as_ref(), &models, first, played)?);
     }
 
     let threads = std::thread::available_parallelism().map_or(1, usize::from);

@@ -2,7 +2,8 @@
 //! [`Worker`] runs it on a thread natively (latest request wins, stale ones are dropped), inline
 //! in tests, and in slices spread over UI frames where there are no threads (wasm):
 //! [`Pipeline::slice`] does one piece of a frame's work at a time, and `compute` runs once the
-//! window is warm; the junction probe follows a branch per UI frame.
+//! window is warm; the junction probe follows a branch at a time. Each UI frame does pieces for
+//! up to [`SLICE_BUDGET_MS`].
 
 use deepgoal_core::label::LabelMap;
 #[cfg(not(target_arch = "wasm32"))]
@@ -10,6 +11,7 @@ use deepgoal_core::net::{E2eNet, Generator};
 pub use deepgoal_core::pipeline::{
     BranchRoute, FrameView, Models, Pipeline, Request, RouteChoice, Stage, stored_label, threshold,
 };
+use web_time::Instant;
 
 /// The shipped models embedded in the binary: cgan_lstm (else cgan_basic) and e2e.
 #[cfg(not(target_arch = "wasm32"))]
@@ -37,10 +39,15 @@ pub enum Compute {
     /// On the UI thread, at once (tests).
     #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
     Inline,
-    /// On the UI thread, one slice per UI frame (the browser: no threads).
+    /// On the UI thread, in slices between UI frames (the browser: no threads).
     #[cfg_attr(not(any(test, target_arch = "wasm32")), allow(dead_code))]
     Sliced,
 }
+
+/// How long a sliced worker's [`Worker::receive`] goes on with pieces of work, milliseconds: the
+/// browser draws a UI frame between calls, which costs more than a piece (a software WebGL),
+/// so a frame finishes in fewer UI frames when each does a few pieces.
+pub const SLICE_BUDGET_MS: f64 = 40.0;
 
 /// Runs the engine: on a thread natively, inline in tests, in slices where there are no threads.
 pub enum Worker {
@@ -58,7 +65,8 @@ pub enum Worker {
         /// The result of the last request.
         ready: Option<Box<FrameView>>,
     },
-    /// Computed a slice per [`Worker::receive`] call, on the caller's thread.
+    /// Computed in slices at each [`Worker::receive`] call (for [`SLICE_BUDGET_MS`]), on the
+    /// caller's thread.
     Sliced {
         /// The engine.
         engine: Box<Pipeline>,
@@ -66,6 +74,8 @@ pub enum Worker {
         pending: Option<Request>,
         /// A frame shown without its junction probe yet, with the probe's next branch.
         probing: Option<(Box<FrameView>, usize)>,
+        /// How long a poll goes on with pieces of work, milliseconds (0: one piece a poll).
+        budget_ms: f64,
     },
 }
 
@@ -129,7 +139,12 @@ impl Worker {
 
     /// A worker that computes a slice of the newest request each time it is polled.
     pub fn sliced(engine: Pipeline) -> Self {
-        Worker::Sliced { engine: Box::new(engine), pending: None, probing: None }
+        Self::sliced_for(engine, SLICE_BUDGET_MS)
+    }
+
+    /// [`Worker::sliced`], each poll going on with pieces for `budget_ms` (0: one piece).
+    pub fn sliced_for(engine: Pipeline, budget_ms: f64) -> Self {
+        Worker::Sliced { engine: Box::new(engine), pending: None, probing: None, budget_ms }
     }
 
     /// Whether a request is still being worked on in slices (the caller should poll again
@@ -150,7 +165,7 @@ impl Worker {
                     *ready = Some(Box::new(engine.compute(&request)));
                 }
             }
-            Worker::Sliced { engine, pending, probing } => {
+            Worker::Sliced { engine, pending, probing, .. } => {
                 *probing = None;
                 if let Some(request) = job.apply(engine) {
                     *pending = Some(request);
@@ -164,9 +179,14 @@ impl Worker {
         match self {
             Worker::Thread { from, .. } => from.try_iter().last(),
             Worker::Inline { ready, .. } => ready.take().map(|v| *v),
-            Worker::Sliced { engine, pending, probing } => {
-                if let Some((view, next)) = probing {
-                    // One branch of the probe per slice; the frame was shown meanwhile.
+            Worker::Sliced { engine, pending, probing, budget_ms } => {
+                // Pieces of work until the UI frame's share is spent: a piece is a decode, a
+                // route image or an encoder pass, or one branch of the probe.
+                let started = Instant::now();
+                let budget = *budget_ms;
+                let spent = || started.elapsed().as_secs_f64() * 1e3 >= budget;
+                while let Some((view, next)) = probing {
+                    // The frame was shown meanwhile.
                     let Some(branch) = view.junction.get(*next).cloned() else {
                         return probing.take().map(|(v, _)| *v);
                     };
@@ -178,10 +198,14 @@ impl Worker {
                         Ok(None) => {}
                         Err(e) => view.errors.push(format!("probe {}: {e}", branch.branch.name())),
                     }
-                    return None;
+                    if spent() {
+                        return None;
+                    }
                 }
-                if engine.slice(pending.as_ref()?) {
-                    return None;
+                while engine.slice(pending.as_ref()?) {
+                    if spent() {
+                        return None;
+                    }
                 }
                 let request = pending.take()?;
                 // The frame without the probe first, then the probe a branch at a time.

@@ -286,14 +286,15 @@ fn a_bad_folder_or_weights_file_gives_a_message_and_keeps_the_drive() {
 
 #[test]
 fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() {
-    // The web build's path (no threads): one slice of work per UI frame.
+    // The web build's path (no threads), one piece of work per UI frame.
     use super::engine::{Job, Pipeline, Request, Worker, shipped_models};
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
     let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
     let request = Request::recorded;
     let mut inline = Worker::inline(Pipeline::new(drive.clone(), map.clone(), shipped_models()));
-    let mut sliced = Worker::sliced(Pipeline::new(drive, map, shipped_models()));
+    let mut sliced = Worker::sliced_for(Pipeline::new(drive.clone(), map.clone(), shipped_models()), 0.0);
+    let mut budgeted = Worker::sliced_for(Pipeline::new(drive, map, shipped_models()), 1e9);
     let polls_for = |worker: &mut Worker, frame| {
         worker.send(Job::Frame(request(frame)));
         let mut polls = 1;
@@ -310,6 +311,10 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
     let (polls, b) = polls_for(&mut sliced, 40);
     // An lstm window of 4 frames and the e2e net's window, each frame encoded in its own slice.
     assert!(polls >= 5, "the first frame came after {polls} polls: not sliced");
+    // With time to spare, one poll does every piece.
+    let (polls, whole) = polls_for(&mut budgeted, 40);
+    assert_eq!(polls, 1, "pieces within the budget wait for the next poll");
+    assert_eq!(whole.probability, b.probability);
     inline.send(Job::Frame(request(40)));
     let a = inline.receive().expect("inline computes at once");
     assert_eq!(b.request.frame, 40);
