@@ -108,6 +108,7 @@ impl WebApp {
             ctx.request_repaint();
         });
         set_data("state", "fetching");
+        set_data("started-ms", &format!("{:.0}", now_ms()));
         Self { phase: Phase::Fetching(receive), start: start_from_url(), first_frame_reported: false }
     }
 
@@ -197,6 +198,8 @@ impl eframe::App for WebApp {
             Phase::Ready(app) => {
                 app.frame_ui(ui);
                 report(app, &mut self.first_frame_reported);
+                // The time between UI frames: the page's drawing and the pieces of work.
+                set_data("ui-frame-ms", &format!("{:.0}", ctx.input(|i| i.unstable_dt) * 1e3));
             }
             Phase::Failed(message) => {
                 let message = message.clone();

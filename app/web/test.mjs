@@ -133,6 +133,7 @@ try {
   report.downloaded_mb = transferred / 1e6;
   // Where the first frame's time went, page time: the files fetched, the drive, map and
   // models prepared (the pipeline made), the first result shown.
+  report.started_ms_in_page = Number(state.startedMs);
   report.fetched_ms_in_page = Number(state.fetchedMs);
   report.ready_ms_in_page = Number(state.readyMs);
   report.first_frame_ms_in_page = Number(state.firstFrameMs);
@@ -180,12 +181,16 @@ try {
   const p0 = Date.now();
   // Sampled through the run: how many of the shown frames carried the junction probe.
   let probed = 0, samples = 0;
+  const uiFrames = [];
   while (Date.now() - p0 < 15_000) {
     await page.waitForTimeout(250);
     const s = await page.evaluate(() => ({ ...document.body.dataset }));
     samples++;
     if (Number(s.probe) > 0) probed++;
+    uiFrames.push(Number(s.uiFrameMs));
   }
+  uiFrames.sort((a, b) => a - b);
+  report.ui_frame_ms_playing_p50 = uiFrames.length ? uiFrames[Math.floor(uiFrames.length / 2)] : null;
   state = await page.evaluate(() => ({ ...document.body.dataset }));
   report.inference_hz_playing = (Number(state.results) - r0) / ((Date.now() - p0) / 1000);
   report.probe_share_playing = samples ? probed / samples : 0;
@@ -206,11 +211,13 @@ report.problems = problems;
 writeFileSync(join(out, "report.json"), JSON.stringify(report, null, 2));
 console.log(JSON.stringify({
   time_to_first_frame_s: report.time_to_first_frame_s,
+  started_ms_in_page: report.started_ms_in_page,
   fetched_ms_in_page: report.fetched_ms_in_page,
   ready_ms_in_page: report.ready_ms_in_page,
   first_frame_ms_in_page: report.first_frame_ms_in_page,
   inference_hz_playing: report.inference_hz_playing,
   probe_share_playing: report.probe_share_playing,
+  ui_frame_ms_playing_p50: report.ui_frame_ms_playing_p50,
   downloaded_mb: report.downloaded_mb,
 }));
 process.exit(problems.length ? 1 : 0);
