@@ -13,7 +13,8 @@ pub use deepgoal_core::pipeline::{
 };
 use web_time::Instant;
 
-/// The shipped models embedded in the binary: cgan_lstm (else cgan_basic) and e2e.
+/// The shipped models embedded in the binary: cgan_lstm (else cgan_basic) and e2e. (The web
+/// build embeds none: it fetches them.)
 #[cfg(not(target_arch = "wasm32"))]
 pub fn shipped_models() -> Models {
     let generator = ["lstm", "basic"]
@@ -23,12 +24,6 @@ pub fn shipped_models() -> Models {
         .and_then(|w| Generator::from_weights(&w).ok());
     let e2e = crate::demo::shipped_weights("e2e").and_then(Result::ok).and_then(|w| E2eNet::from_weights(&w).ok());
     Models { generator, e2e }
-}
-
-/// None: the web build embeds no weights (it fetches them).
-#[cfg(target_arch = "wasm32")]
-pub fn shipped_models() -> Models {
-    Models::default()
 }
 
 /// How the app runs its engine.
