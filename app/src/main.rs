@@ -23,6 +23,7 @@ fn main() -> anyhow::Result<()> {
             branch: args.branch.map(cli::BranchArg::branch),
             weights: args.weights,
             live: args.live,
+            speed: args.speed,
         }),
         Some(command) => cli::run(command),
     }

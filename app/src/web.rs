@@ -239,6 +239,7 @@ fn start_from_url() -> Start {
     for pair in search.trim_start_matches('?').split('&') {
         match pair.split_once('=') {
             Some(("frame", v)) => start.frame = v.parse().ok(),
+            Some(("speed", v)) => start.speed = v.parse().ok(),
             Some(("branch", v)) => {
                 start.branch = [Branch::Left, Branch::Straight, Branch::Right].into_iter().find(|b| b.name() == v)
             }

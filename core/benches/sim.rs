@@ -49,42 +49,31 @@ fn bench_frame(c: &mut Criterion) {
             criterion::BatchSize::LargeInput,
         )
     });
-    group.bench_function("camera frame only", |b| {
-        b.iter_batched_ref(
-            || {
-                let mut r = deepgoal_core::sim::render::Renderer::new(&world, Camera::default_front());
-                for k in warm.clone() {
-                    r.render(&poses[k], times[k], &illumination, k as u32);
-                }
-                r
-            },
-            |r| {
-                for k in measured.clone() {
-                    black_box(r.render(&poses[k], times[k], &illumination, k as u32));
-                }
-            },
-            criterion::BatchSize::LargeInput,
-        )
-    });
-    // The same on one core: the frame as one band (the peer of the run above).
-    group.bench_function("camera frame only, one band", |b| {
-        b.iter_batched_ref(
-            || {
-                let mut r = deepgoal_core::sim::render::Renderer::new(&world, Camera::default_front())
-                    .with_band_rows(usize::MAX);
-                for k in warm.clone() {
-                    r.render(&poses[k], times[k], &illumination, k as u32);
-                }
-                r
-            },
-            |r| {
-                for k in measured.clone() {
-                    black_box(r.render(&poses[k], times[k], &illumination, k as u32));
-                }
-            },
-            criterion::BatchSize::LargeInput,
-        )
-    });
+    // The camera alone in bands (as rendered), and as one band: the peer of the first (its new
+    // ground tiles are still made by rows on every core).
+    for (name, band_rows) in [("camera frame only", None), ("camera frame only, one band", Some(usize::MAX))] {
+        group.bench_function(name, |b| {
+            b.iter_batched_ref(
+                || {
+                    let r = deepgoal_core::sim::render::Renderer::new(&world, Camera::default_front());
+                    let mut r = match band_rows {
+                        Some(rows) => r.with_band_rows(rows),
+                        None => r,
+                    };
+                    for k in warm.clone() {
+                        r.render(&poses[k], times[k], &illumination, k as u32);
+                    }
+                    r
+                },
+                |r| {
+                    for k in measured.clone() {
+                        black_box(r.render(&poses[k], times[k], &illumination, k as u32));
+                    }
+                },
+                criterion::BatchSize::LargeInput,
+            )
+        });
+    }
     let laser = Laser::vlp16();
     group.bench_function("laser scan only", |b| {
         b.iter(|| {

@@ -44,6 +44,9 @@ pub struct Cli {
     /// Start a live drive through the simulated city from --frame's pose.
     #[arg(long)]
     pub live: bool,
+    /// Playback speed, 0.25–4 (kept from the last session when not given).
+    #[arg(long)]
+    pub speed: Option<f32>,
     #[command(subcommand)]
     pub command: Option<Subcommand>,
 }

@@ -181,6 +181,9 @@ impl App {
             Some(frame) => self.state.apply(Action::Seek(frame)),
             None => self.state.apply(Action::SetPlaying(true)),
         };
+        if let Some(speed) = start.speed {
+            let _ = self.state.apply(Action::SetSpeed(speed));
+        }
         if start.live {
             self.live_action(ctx, LiveAction::Toggle);
         }

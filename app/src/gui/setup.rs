@@ -28,7 +28,8 @@ pub fn app_data_dir() -> Option<PathBuf> {
     eframe::storage_dir(APP_ID)
 }
 
-/// How the GUI starts (the web demo takes only `frame` and `branch`, from the page's query).
+/// How the GUI starts (the web demo takes only `frame`, `branch` and `speed`, from the page's
+/// query).
 #[derive(Debug, Clone, Default)]
 #[cfg_attr(target_arch = "wasm32", allow(dead_code))]
 pub struct Start {
@@ -44,6 +45,8 @@ pub struct Start {
     pub weights: Option<PathBuf>,
     /// Start a live drive from `frame`'s pose.
     pub live: bool,
+    /// Playback speed (else the saved setting).
+    pub speed: Option<f32>,
 }
 
 /// Opens the GUI as `start` says: a drive folder (roads from its map when given) or the
