@@ -348,6 +348,24 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
 }
 
 #[test]
+fn a_start_speed_sets_playback_speed_within_its_range() {
+    let dir = tempfile::tempdir().unwrap();
+    let setup = Setup::demo(Some(dir.path().to_path_buf())).expect("the embedded demo");
+    let mut h = Harness::builder()
+        .with_size(vec2(1400.0, 860.0))
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Sliced));
+    let ctx = h.ctx.clone();
+    assert_eq!(h.state().state.settings.speed, 1.0);
+    h.state_mut().start(&ctx, &super::Start { speed: Some(4.0), ..Default::default() });
+    assert_eq!(h.state().state.settings.speed, 4.0);
+    assert!(h.state().state.session.playing, "no frame given: it plays");
+    h.state_mut().start(&ctx, &super::Start { speed: Some(100.0), frame: Some(3), ..Default::default() });
+    assert_eq!(h.state().state.settings.speed, 4.0, "clamped to 4x");
+    h.state_mut().start(&ctx, &super::Start { speed: Some(f32::NAN), frame: Some(3), ..Default::default() });
+    assert_eq!(h.state().state.settings.speed, 1.0, "not a number: 1x");
+}
+
+#[test]
 fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
     let dir = tempfile::tempdir().unwrap();
     let setup = Setup::demo(Some(dir.path().to_path_buf())).expect("the embedded demo");
