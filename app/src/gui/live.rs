@@ -172,10 +172,8 @@ impl LiveSim {
             *ms += render_ms;
         }
         view.latency_ms += render_ms;
-        if let Some(e) = view.errors.first() {
-            anyhow::bail!("{e}");
-        }
-        // Move on.
+        // Move on (what went wrong stays in the view's errors; without a plan the manual
+        // curvature steers).
         let curvature = match (&view.plan, control.auto_steer) {
             (Some(plan), true) => plan.command.curvature_per_m,
             _ => control.curvature_per_m,
