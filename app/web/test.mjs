@@ -43,12 +43,17 @@ try {
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
   // What the page downloads, in bytes: every response's body as served (python's static
   // server sends no gzip; build-web.sh's sizes.txt has the gzipped transfer).
+  // Counted from the network layer (a preloaded response's body cannot be read back), with
+  // how often each file came, so a preload the app's fetch does not reuse shows twice.
   let transferred = 0;
-  page.on("response", async (r) => {
+  const fetchedFiles = {};
+  page.on("requestfinished", async (request) => {
     try {
-      transferred += (await r.body()).length;
+      transferred += (await request.sizes()).responseBodySize;
+      const path = new URL(request.url()).pathname;
+      fetchedFiles[path] = (fetchedFiles[path] ?? 0) + 1;
     } catch {
-      // A redirect or an aborted response has no body.
+      // A request the page went away from.
     }
   });
 
@@ -131,6 +136,9 @@ try {
   let state = await waitFor("the first frame", (s) => s.shownFrame === String(FRAME) && s.cameraRect, 240_000);
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
   report.downloaded_mb = transferred / 1e6;
+  report.fetched_files = { ...fetchedFiles };
+  const twice = Object.entries(fetchedFiles).filter(([, n]) => n > 1).map(([f]) => f);
+  check(twice.length === 0, `every file downloaded once${twice.length ? ` (twice: ${twice.join(", ")})` : ""}`);
   // Where the first frame's time went, page time: the files fetched, the drive, map and
   // models prepared (the pipeline made), the first result shown.
   report.started_ms_in_page = Number(state.startedMs);

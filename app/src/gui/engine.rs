@@ -44,6 +44,9 @@ pub enum Compute {
 /// so a frame finishes in fewer UI frames when each does a few pieces.
 pub const SLICE_BUDGET_MS: f64 = 40.0;
 
+/// [`SLICE_BUDGET_MS`] until the first result: only a spinner is drawn meanwhile.
+pub const FIRST_SLICE_BUDGET_MS: f64 = 400.0;
+
 /// Runs the engine: on a thread natively, inline in tests, in slices where there are no threads.
 pub enum Worker {
     /// A thread; the newest request wins.
@@ -71,6 +74,8 @@ pub enum Worker {
         probing: Option<(Box<FrameView>, usize)>,
         /// How long a poll goes on with pieces of work, milliseconds (0: one piece a poll).
         budget_ms: f64,
+        /// The same until the first result is out (nothing is on screen to keep responsive).
+        first_budget_ms: Option<f64>,
     },
 }
 
@@ -134,12 +139,19 @@ impl Worker {
 
     /// A worker that computes a slice of the newest request each time it is polled.
     pub fn sliced(engine: Pipeline) -> Self {
-        Self::sliced_for(engine, SLICE_BUDGET_MS)
+        Worker::Sliced {
+            engine: Box::new(engine),
+            pending: None,
+            probing: None,
+            budget_ms: SLICE_BUDGET_MS,
+            first_budget_ms: Some(FIRST_SLICE_BUDGET_MS),
+        }
     }
 
-    /// [`Worker::sliced`], each poll going on with pieces for `budget_ms` (0: one piece).
+    /// [`Worker::sliced`], each poll going on with pieces for `budget_ms` (0: one piece), the
+    /// first result too.
     pub fn sliced_for(engine: Pipeline, budget_ms: f64) -> Self {
-        Worker::Sliced { engine: Box::new(engine), pending: None, probing: None, budget_ms }
+        Worker::Sliced { engine: Box::new(engine), pending: None, probing: None, budget_ms, first_budget_ms: None }
     }
 
     /// Whether a request is still being worked on in slices (the caller should poll again
@@ -174,11 +186,11 @@ impl Worker {
         match self {
             Worker::Thread { from, .. } => from.try_iter().last(),
             Worker::Inline { ready, .. } => ready.take().map(|v| *v),
-            Worker::Sliced { engine, pending, probing, budget_ms } => {
+            Worker::Sliced { engine, pending, probing, budget_ms, first_budget_ms } => {
                 // Pieces of work until the UI frame's share is spent: a piece is a decode, a
                 // route image or an encoder pass, or one branch of the probe.
                 let started = Instant::now();
-                let budget = *budget_ms;
+                let budget = first_budget_ms.unwrap_or(*budget_ms);
                 let spent = || started.elapsed().as_secs_f64() * 1e3 >= budget;
                 while let Some((view, next)) = probing {
                     // The frame was shown meanwhile.
@@ -203,6 +215,7 @@ impl Worker {
                     }
                 }
                 let request = pending.take()?;
+                *first_budget_ms = None;
                 // The frame without the probe first, then the probe a branch at a time.
                 let mut view = engine.compute(&Request { probe: false, ..request.clone() });
                 view.request = request.clone();
