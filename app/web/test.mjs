@@ -42,9 +42,9 @@ try {
   });
   page.on("pageerror", (e) => consoleErrors.push(`page error: ${e.message}`));
   // What the page downloads, in bytes: every response's body as served (python's static
-  // server sends no gzip; build-web.sh's sizes.txt has the gzipped transfer).
-  // Counted from the network layer (a preloaded response's body cannot be read back), with
-  // how often each file came, so a preload the app's fetch does not reuse shows twice.
+  // server sends no gzip; build-web.sh's sizes.txt has the gzipped transfer), counted from the
+  // network layer (a preloaded response's body cannot be read back), with how often each file
+  // came, so a preload that the app's own fetch does not reuse shows as a second download.
   let transferred = 0;
   const fetchedFiles = {};
   page.on("requestfinished", async (request) => {
