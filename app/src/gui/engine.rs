@@ -150,6 +150,7 @@ impl Worker {
 
     /// [`Worker::sliced`], each poll going on with pieces for `budget_ms` (0: one piece), the
     /// first result too.
+    #[cfg(test)]
     pub fn sliced_for(engine: Pipeline, budget_ms: f64) -> Self {
         Worker::Sliced { engine: Box::new(engine), pending: None, probing: None, budget_ms, first_budget_ms: None }
     }
