@@ -16,6 +16,26 @@ use std::hint::black_box;
 
 const FRAMES: usize = 40;
 
+/// Times `render` over the measured frames with a renderer from `make`, warmed on the frames
+/// before them (so its ground-tile cache is as it is along a drive).
+fn along_route<R, T>(b: &mut criterion::Bencher<'_>, make: impl Fn() -> R, render: impl Fn(&mut R, usize) -> T) {
+    b.iter_batched_ref(
+        || {
+            let mut r = make();
+            for k in 0..FRAMES {
+                render(&mut r, k);
+            }
+            r
+        },
+        |r| {
+            for k in FRAMES..2 * FRAMES {
+                black_box(render(r, k));
+            }
+        },
+        criterion::BatchSize::LargeInput,
+    )
+}
+
 fn bench_frame(c: &mut Criterion) {
     let map = grid_layout(&GridSpec::default());
     let config = SimConfig::default();
@@ -28,49 +48,31 @@ fn bench_frame(c: &mut Criterion) {
     assert_eq!(poses.len(), 2 * FRAMES, "the bench route is long enough");
     let times = &trajectory.times_s;
     let illumination = Preset::Noon.illumination();
-    let (warm, measured) = (0..FRAMES, FRAMES..2 * FRAMES);
+    let measured = FRAMES..2 * FRAMES;
 
     let mut group = c.benchmark_group("sim");
     group.sample_size(10).throughput(Throughput::Elements(FRAMES as u64));
     group.bench_function("frame 648x314 + VLP-16 scan", |b| {
-        b.iter_batched_ref(
-            || {
-                let mut r = FrameRenderer::new(&world, Camera::default_front(), Laser::vlp16());
-                for k in warm.clone() {
-                    r.render(&poses[k], times[k], &illumination, k as u32);
-                }
-                r
-            },
-            |r| {
-                for k in measured.clone() {
-                    black_box(r.render(&poses[k], times[k], &illumination, k as u32));
-                }
-            },
-            criterion::BatchSize::LargeInput,
+        along_route(
+            b,
+            || FrameRenderer::new(&world, Camera::default_front(), Laser::vlp16()),
+            |r, k| r.render(&poses[k], times[k], &illumination, k as u32),
         )
     });
     // The camera alone in bands (as rendered), and as one band: the peer of the first (its new
     // ground tiles are still made by rows on every core).
     for (name, band_rows) in [("camera frame only", None), ("camera frame only, one band", Some(usize::MAX))] {
         group.bench_function(name, |b| {
-            b.iter_batched_ref(
+            along_route(
+                b,
                 || {
                     let r = deepgoal_core::sim::render::Renderer::new(&world, Camera::default_front());
-                    let mut r = match band_rows {
+                    match band_rows {
                         Some(rows) => r.with_band_rows(rows),
                         None => r,
-                    };
-                    for k in warm.clone() {
-                        r.render(&poses[k], times[k], &illumination, k as u32);
-                    }
-                    r
-                },
-                |r| {
-                    for k in measured.clone() {
-                        black_box(r.render(&poses[k], times[k], &illumination, k as u32));
                     }
                 },
-                criterion::BatchSize::LargeInput,
+                |r, k| r.render(&poses[k], times[k], &illumination, k as u32),
             )
         });
     }

@@ -14,10 +14,15 @@ use super::state::Tool;
 use super::{App, Setup};
 
 fn harness(label_dir: &std::path::Path) -> Harness<'static, App> {
+    harness_computing(label_dir, super::engine::Compute::Inline)
+}
+
+/// The demo in a window, its engine run as `compute` says.
+fn harness_computing(label_dir: &std::path::Path, compute: super::engine::Compute) -> Harness<'static, App> {
     let setup = Setup::demo(Some(label_dir.to_path_buf())).expect("the embedded demo");
     Harness::builder()
         .with_size(vec2(1400.0, 860.0))
-        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Inline))
+        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, compute))
 }
 
 fn drag(h: &mut Harness<'_, App>, points: &[Pos2]) {
@@ -350,10 +355,7 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
 #[test]
 fn a_start_speed_sets_playback_speed_within_its_range() {
     let dir = tempfile::tempdir().unwrap();
-    let setup = Setup::demo(Some(dir.path().to_path_buf())).expect("the embedded demo");
-    let mut h = Harness::builder()
-        .with_size(vec2(1400.0, 860.0))
-        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Sliced));
+    let mut h = harness_computing(dir.path(), super::engine::Compute::Sliced);
     let ctx = h.ctx.clone();
     assert_eq!(h.state().state.settings.speed, 1.0);
     h.state_mut().start(&ctx, &super::Start { speed: Some(4.0), ..Default::default() });
@@ -368,10 +370,7 @@ fn a_start_speed_sets_playback_speed_within_its_range() {
 #[test]
 fn the_app_on_the_sliced_engine_shows_frames_and_reports_its_rate() {
     let dir = tempfile::tempdir().unwrap();
-    let setup = Setup::demo(Some(dir.path().to_path_buf())).expect("the embedded demo");
-    let mut h = Harness::builder()
-        .with_size(vec2(1400.0, 860.0))
-        .build_eframe(move |cc| App::new(&cc.egui_ctx, None, setup, super::engine::Compute::Sliced));
+    let mut h = harness_computing(dir.path(), super::engine::Compute::Sliced);
     let ctx = h.ctx.clone();
     h.state_mut().start(&ctx, &super::Start { frame: Some(40), ..Default::default() });
     h.run_steps(12);
