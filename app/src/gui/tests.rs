@@ -488,6 +488,19 @@ fn the_pipeline_serves_no_stale_intention_after_the_route_changes_or_a_step_back
         assert!(!view.probe.is_empty(), "a junction ahead of frame {frame}");
         assert_eq!(masks(&view), masks(&other), "frame {frame}");
     }
+    // Just after a junction comes into view: the frames before it, which saw no branch, are
+    // shown one that stays put as the window moves on, so the warm streams stay right.
+    let appears = (1..drive.len())
+        .find(|&t| t > 45 && pipeline.junction(t - 1).is_empty() && !pipeline.junction(t).is_empty())
+        .expect("a junction coming into view");
+    for frame in appears..appears + 3 {
+        let view = pipeline.compute(&probed(frame));
+        let other = fresh(&probed(frame));
+        let masks =
+            |v: &super::engine::FrameView| v.probe.iter().map(|p| (p.branch, p.mask.clone())).collect::<Vec<_>>();
+        assert!(!view.probe.is_empty(), "a junction ahead of frame {frame}");
+        assert_eq!(masks(&view), masks(&other), "frame {frame}, {appears} the first with the junction");
+    }
 }
 
 #[test]

@@ -15,7 +15,9 @@ use web_time::Instant;
 use super::cache::{CacheSizes, RouteKey};
 use super::frame::{self, Planners, Viewpoint};
 use super::networks::{Job, Networks};
-use super::{BranchRoute, FrameView, Models, Request, RouteChoice, Stage, next_view_id, probe_results, threshold};
+use super::{
+    BranchRoute, FrameView, Models, Request, RouteChoice, Stage, next_view_id, probe_results, slot_job, threshold,
+};
 use crate::geometry::{Camera, Pose2};
 use crate::map::RoadMap;
 use crate::motion::MotionConfig;
@@ -24,7 +26,8 @@ use crate::route::local::{LocalRouteConfig, RoadLayer, route_window};
 
 /// One frame rendered live.
 pub struct LiveInput {
-    /// Its index: 0, 1, 2, … along the live drive.
+    /// Its index: 0, 1, 2, … along the live drive, one after another (another index starts
+    /// the networks' windows afresh).
     pub frame: usize,
     /// The camera image.
     pub image: RgbImage,
@@ -124,13 +127,22 @@ impl LivePipeline {
         let behind = frame::route_behind(route, index, config.route_behind_m);
         let branches = frame::branches_at(&self.map, &self.junctions, &pose, behind);
         let key = live_key();
+        // Frames come one after another; any other frame starts the window afresh.
+        let restart = self.seen.back().is_some_and(|s| s.frame + 1 != t);
+        if restart {
+            self.seen.clear();
+            self.nets.streams.clear();
+            self.nets.intentions.clear();
+            self.nets.e2e_route = None;
+        }
         if std::mem::take(&mut self.new_route) {
-            // The window's frames are shown the new route from their poses.
+            // The window's frames are shown the new route and its branches from their poses.
             for seen in &mut self.seen {
                 seen.route = shown.clone();
+                seen.branches = branches.clone();
                 self.nets.route_images.pop(&(key, seen.frame));
             }
-            self.nets.streams.pop(&key);
+            self.nets.streams.clear();
             self.nets.e2e_route = None;
         }
         let window = self.nets.window();
@@ -221,20 +233,8 @@ impl LivePipeline {
         Job { stream: key, frame: t, samples: None, shown }
     }
 
-    /// The probe's job for `branch` at `t`: its slot's stream, each frame of the window shown the
-    /// branch as that frame saw it (the same junction's same branch; else `t`'s).
+    /// The probe's job for `branch` at `t` (as a recorded drive's: [`slot_job`]).
     fn branch_job(&self, t: usize, branch: &BranchRoute) -> Job {
-        let now = branch.route();
-        let shown = self
-            .seen
-            .iter()
-            .map(|s| {
-                let then = s.branches.iter().find(|b| b.same_slot(branch));
-                let route = then.map_or_else(|| now.clone(), BranchRoute::route);
-                let key = RouteKey::of(&route);
-                (s.frame, route, key)
-            })
-            .collect();
-        Job { stream: RouteKey::slot(branch.junction, branch.branch), frame: t, samples: None, shown }
+        slot_job(t, branch, self.seen.iter().map(|s| (s.frame, s.branches.as_slice())))
     }
 }

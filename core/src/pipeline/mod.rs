@@ -477,16 +477,9 @@ impl Pipeline {
     /// The probe's job for `branch` at frame `t`: its slot's stream, each frame of the window
     /// shown the branch as that frame saw it (the same junction's same branch; else `t`'s).
     fn branch_job(&self, t: usize, branch: &BranchRoute) -> Job {
-        let now = branch.route();
-        let shown = (t.saturating_sub(self.nets.window() - 1)..=t)
-            .map(|f| {
-                let then = self.branches.get(f).and_then(|bs| bs.iter().find(|b| b.same_slot(branch)));
-                let route = then.map_or_else(|| now.clone(), BranchRoute::route);
-                let key = RouteKey::of(&route);
-                (f, route, key)
-            })
-            .collect();
-        Job { stream: RouteKey::slot(branch.junction, branch.branch), frame: t, samples: None, shown }
+        let window = (t.saturating_sub(self.nets.window() - 1)..=t)
+            .map(|f| (f, self.branches.get(f).map_or(&[][..], Vec::as_slice)));
+        slot_job(t, branch, window)
     }
 
     /// Does one small piece of `request`'s work ahead of [`Pipeline::compute`]: one frame of
@@ -747,6 +740,31 @@ impl Pipeline {
             plan,
         }))
     }
+}
+
+/// The probe's job for `branch` at `t` over the window's frames (oldest first, each with the
+/// branches ahead of it): the slot's stream, each frame shown the branch as that frame saw it,
+/// and a frame that saw no such branch yet shown it as the nearest later frame that did. So
+/// what a frame is shown is fixed once the frames after it are past, and the stream's
+/// encodings stay right as the window moves on.
+fn slot_job<'a>(t: usize, branch: &BranchRoute, window: impl Iterator<Item = (usize, &'a [BranchRoute])>) -> Job {
+    let seen: Vec<(usize, Option<RouteChoice>)> = window
+        .map(|(f, branches)| (f, branches.iter().find(|b| b.same_slot(branch)).map(BranchRoute::route)))
+        .collect();
+    let mut later = branch.route();
+    let mut shown: Vec<_> = seen
+        .into_iter()
+        .rev()
+        .map(|(f, then)| {
+            if let Some(route) = then {
+                later = route;
+            }
+            let key = RouteKey::of(&later);
+            (f, later.clone(), key)
+        })
+        .collect();
+    shown.reverse();
+    Job { stream: RouteKey::slot(branch.junction, branch.branch), frame: t, samples: None, shown }
 }
 
 /// The junction probe's results at the last frame of `jobs` (one a branch of `junction`, with

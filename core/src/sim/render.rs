@@ -235,8 +235,12 @@ impl<'w> Renderer<'w> {
         // so the frame is the same in bands or whole.
         let w = self.camera.width() as usize;
         let (mut colour, mut depth) = (std::mem::take(&mut self.colour), std::mem::take(&mut self.depth));
-        let mut bytes = vec![0u8; colour.len() * 3];
-        let span = self.band_rows.min(self.camera.height() as usize) * w;
+        // Whole again even if an earlier frame's band panicked while they were taken.
+        let pixels = w * self.camera.height() as usize;
+        colour.resize(pixels, [0.0; 3]);
+        depth.resize(pixels, f32::INFINITY);
+        let mut bytes = vec![0u8; pixels * 3];
+        let span = (self.band_rows.min(self.camera.height() as usize) * w).max(1);
         let mut bands: Vec<Band<'_>> = colour
             .chunks_mut(span)
             .zip(depth.chunks_mut(span))
