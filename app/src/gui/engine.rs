@@ -204,7 +204,8 @@ impl Worker {
                     match engine.probe_branch(t, &branch, &points, n) {
                         Ok(Some(r)) => view.probe.push(r),
                         Ok(None) => {}
-                        Err(e) => view.errors.push(format!("probe {}: {e}", branch.branch.name())),
+                        // The error names its branch.
+                        Err(e) => view.errors.push(e),
                     }
                     if spent() {
                         return None;

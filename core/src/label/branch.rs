@@ -232,10 +232,8 @@ pub fn branch_route_points(
     centre_line: &[Point2<f64>],
     config: &LocalRouteConfig,
 ) -> Vec<Point2<f64>> {
-    let mut points =
-        route_window(&alignment.route_m, alignment.frame_route_index[at], config.route_behind_m, 0.0).to_vec();
-    points.extend(centre_line.iter().skip(1).copied());
-    points
+    let behind = route_window(&alignment.route_m, alignment.frame_route_index[at], config.route_behind_m, 0.0);
+    crate::route::fake::route_through(behind, centre_line)
 }
 
 #[cfg(test)]

@@ -19,7 +19,7 @@ use crate::net::input::generator_input_from_planes;
 use crate::net::ops::Tensor;
 use crate::net::{ModelKind, NetConfig};
 use crate::route::align::DriveAlignment;
-use crate::route::fake::{FakeRouteConfig, JunctionSet, junction_choice};
+use crate::route::fake::{FakeRouteConfig, JunctionSet, junction_choice, route_through};
 use crate::route::local::{
     LocalRouteConfig, LocalRouteError, RoadLayer, RouteOffset, frame_route_image, render_local_route, route_window,
 };
@@ -113,10 +113,11 @@ pub fn branches_at_with(
     choice
         .routes
         .into_iter()
-        .map(|r| {
-            let mut points = behind.to_vec();
-            points.extend(r.points_m.iter().skip(usize::from(!behind.is_empty())).copied());
-            BranchRoute { junction, branch: r.branch, on_road: r.on_road, points_m: Arc::new(points) }
+        .map(|r| BranchRoute {
+            junction,
+            branch: r.branch,
+            on_road: r.on_road,
+            points_m: Arc::new(route_through(behind, &r.points_m)),
         })
         .collect()
 }

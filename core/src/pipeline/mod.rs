@@ -427,11 +427,11 @@ impl Pipeline {
             return Ok(None);
         }
         let job = Job::on_route(route, t, self.nets.window(), None);
-        self.predict_one(job).map(Some)
+        self.predict_one(&job).map(Some)
     }
 
     /// Decodes and renders what `job` needs, then runs it.
-    fn predict_one(&mut self, job: Job) -> Result<Intention, String> {
+    fn predict_one(&mut self, job: &Job) -> Result<Intention, String> {
         for f in job.shown.iter().map(|(f, _, _)| *f) {
             // An earlier frame that does not decode is stood in for (`window_camera`).
             if let Err(e) = self.camera(f)
@@ -440,10 +440,10 @@ impl Pipeline {
                 return Err(e);
             }
         }
-        if let Some(e) = self.ensure_route_images(std::slice::from_ref(&job)).into_iter().next() {
+        if let Some(e) = self.ensure_route_images(std::slice::from_ref(job)).into_iter().next() {
             return Err(e);
         }
-        let (mut intentions, _) = self.nets.run(std::slice::from_ref(&job), None);
+        let (mut intentions, _) = self.nets.run(std::slice::from_ref(job), None);
         intentions.remove(0)
     }
 
@@ -715,7 +715,8 @@ impl Pipeline {
     }
 
     /// The prediction and chosen curve of frame `t` shown `branch` (none without a
-    /// generator): one branch of the probe, for callers that spread it over UI frames.
+    /// generator): one branch of the probe, for callers that spread it over UI frames. An
+    /// error names the branch ("probe left: …"), as the whole probe's do.
     pub fn probe_branch(
         &mut self,
         t: usize,
@@ -727,18 +728,18 @@ impl Pipeline {
             return Ok(None);
         }
         let job = self.branch_job(t, branch);
-        let key = job.key_at(t).ok_or("an empty window")?;
-        let intention = self.predict_one(job)?;
-        let mask = threshold(&intention.probability);
-        let route_image = self.nets.route_images.peek(&(key, t)).cloned().ok_or("no route image")?;
-        let plan = self.planners.get(n).map_err(|e| e.to_string())?.plan(&mask, points).ok();
-        Ok(Some(ProbeResult {
-            branch: branch.branch,
-            on_road: branch.on_road,
-            mask: Arc::new(mask),
-            route_image,
-            plan,
-        }))
+        let intention = self.predict_one(&job);
+        let planner = self.planners.get(n).map_err(|e| format!("probe {}: {e}", branch.branch.name()))?;
+        let jobs = std::slice::from_ref(&job);
+        let mut results = probe_results(
+            planner,
+            std::slice::from_ref(branch),
+            vec![intention],
+            jobs,
+            &self.nets.route_images,
+            points,
+        );
+        results.remove(0).map(Some)
     }
 }
 

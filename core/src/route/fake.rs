@@ -136,6 +136,15 @@ impl JunctionSet {
     }
 }
 
+/// A branch as a route the network is shown: `behind` (the route's last metres up to the
+/// vehicle), then the branch's points from its second on (its first is where `behind` ends);
+/// the whole branch without a route behind.
+pub fn route_through(behind: &[Point2<f64>], branch: &[Point2<f64>]) -> Vec<Point2<f64>> {
+    let mut points = behind.to_vec();
+    points.extend(branch.iter().skip(usize::from(!behind.is_empty())).copied());
+    points
+}
+
 /// Builds the straight/left/right alternatives at the first junction ahead of a vehicle at
 /// `pose` (map frame), or `None` when the vehicle is off the road graph or no junction lies
 /// within `max_ahead_m`.

@@ -781,17 +781,15 @@ fn off_road_shares(
     let route_config = LocalRouteConfig::default();
     let trials: Vec<(usize, RouteChoice)> = (0..test.drive.len())
         .step_by(2)
-        .filter_map(|t| {
+        .flat_map(|t| {
             let behind = frame::route_behind(
                 &test.alignment.route_m,
                 test.alignment.frame_route_index[t],
                 route_config.route_behind_m,
             );
             let branches = frame::branches_at_with(map, junction_set, &test.pose(t), behind, fake);
-            (!branches.is_empty())
-                .then(|| branches.into_iter().filter(|b| !b.on_road).map(|b| (t, b.route())).collect::<Vec<_>>())
+            branches.into_iter().filter(|b| !b.on_road).map(move |b| (t, b.route()))
         })
-        .flatten()
         .collect();
     let cam = test.drive.camera();
     let found = try_map(&trials, |(t, shown)| -> Result<Option<f64>, EvalError> {
