@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Builds the web demo (the GUI compiled to wasm32) into DIST, with the assets it fetches:
 #   DIST/index.html                   the page (app/web/index.html)
-#   DIST/pkg/deepgoal{.js,_bg.wasm}   wasm-bindgen's output, shrunk by wasm-opt -O3
+#   DIST/pkg/deepgoal{.js,_bg.wasm}   wasm-bindgen's output (not through wasm-opt: ARCHITECTURE.md)
 #   DIST/assets/demo.zip              a clip of the demo drive (frames $DEMO_FRAMES)
 #   DIST/assets/helsinki.osm.pbf      its road map
 #   DIST/assets/{lstm,e2e}.f16.safetensors   the shipped weights rounded to f16
@@ -17,9 +17,7 @@ dist="${1:-${CARGO_TARGET_DIR}/web}"
 # The clip: the demo drive's first junctions (a right turn, then a left) with the approach.
 frames="${DEMO_FRAMES:-0..100}"
 
-for tool in "${tools}/bin/wasm-bindgen" "${tools}/node_modules/.bin/wasm-opt"; do
-    [[ -x "${tool}" ]] || { echo "${tool} is missing: run scripts/install-web.sh" >&2; exit 1; }
-done
+[[ -x "${tools}/bin/wasm-bindgen" ]] || { echo "${tools}/bin/wasm-bindgen is missing: run scripts/install-web.sh" >&2; exit 1; }
 
 echo "== cargo build --release --target wasm32-unknown-unknown (the web app)"
 # SIMD128 (every current browser has it): the gemm crate's wasm kernels need it at compile time.
@@ -33,12 +31,6 @@ mkdir -p "${staging}/pkg" "${staging}/assets"
 echo "== wasm-bindgen"
 "${tools}/bin/wasm-bindgen" --target web --no-typescript --out-dir "${staging}/pkg" --out-name deepgoal \
     "${CARGO_TARGET_DIR}/wasm32-unknown-unknown/release/deepgoal.wasm"
-
-echo "== wasm-opt -O3"
-"${tools}/node_modules/.bin/wasm-opt" -O3 --enable-bulk-memory --enable-nontrapping-float-to-int \
-    --enable-sign-ext --enable-mutable-globals --enable-reference-types --enable-multivalue --enable-simd \
-    "${staging}/pkg/deepgoal_bg.wasm" -o "${staging}/pkg/deepgoal_bg.opt.wasm"
-mv "${staging}/pkg/deepgoal_bg.opt.wasm" "${staging}/pkg/deepgoal_bg.wasm"
 
 echo "== assets (the native deepgoal binary: zip-drive, convert-weights)"
 # The binary as `cargo test --workspace` (the README's test command) builds it: the tests'

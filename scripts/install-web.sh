@@ -4,7 +4,6 @@
 #   - rustup's wasm32-unknown-unknown target;
 #   - wasm-bindgen-cli from crates.io, at exactly the wasm-bindgen version in Cargo.lock
 #     (no --locked: a version it pins is missing from the registry mirror);
-#   - wasm-opt from npm `binaryen` (Debian's binaryen 108 breaks wasm-bindgen output);
 #   - npm `playwright-core` and Debian's `chromium` for the browser test.
 #
 # Usage: scripts/install-web.sh [DIR]   (default: $HOME/.cache/deepgoal-rs/web-tools)
@@ -12,7 +11,6 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-readonly BINARYEN_VERSION="132.0.0"
 readonly PLAYWRIGHT_VERSION="1.66.0"
 
 dir="${1:-${HOME}/.cache/deepgoal-rs/web-tools}"
@@ -30,13 +28,10 @@ if [[ "$("${dir}/bin/wasm-bindgen" --version 2>/dev/null)" != "wasm-bindgen ${bi
     cargo install --quiet --root "${dir}" --force wasm-bindgen-cli --version "=${bindgen_version}"
 fi
 
-if [[ ! -x "${dir}/node_modules/.bin/wasm-opt" \
-    || "$(node -p "require('${dir}/node_modules/binaryen/package.json').version" 2>/dev/null)" != "${BINARYEN_VERSION}" \
-    || "$(node -p "require('${dir}/node_modules/playwright-core/package.json').version" 2>/dev/null)" != "${PLAYWRIGHT_VERSION}" ]]; then
-    echo "== npm install binaryen@${BINARYEN_VERSION} playwright-core@${PLAYWRIGHT_VERSION}"
+if [[ "$(node -p "require('${dir}/node_modules/playwright-core/package.json').version" 2>/dev/null)" != "${PLAYWRIGHT_VERSION}" ]]; then
+    echo "== npm install playwright-core@${PLAYWRIGHT_VERSION}"
     (cd "${dir}" && [[ -f package.json ]] || echo '{"private": true}' > "${dir}/package.json")
-    npm install --prefix "${dir}" --no-audit --no-fund --silent \
-        "binaryen@${BINARYEN_VERSION}" "playwright-core@${PLAYWRIGHT_VERSION}"
+    npm install --prefix "${dir}" --no-audit --no-fund --silent "playwright-core@${PLAYWRIGHT_VERSION}"
 fi
 
 if [[ ! -x /usr/bin/chromium ]]; then
@@ -44,4 +39,4 @@ if [[ ! -x /usr/bin/chromium ]]; then
     apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium
 fi
 
-echo "web tools in ${dir}: $("${dir}/bin/wasm-bindgen" --version), wasm-opt $("${dir}/node_modules/.bin/wasm-opt" --version | head -1), $(/usr/bin/chromium --version)"
+echo "web tools in ${dir}: $("${dir}/bin/wasm-bindgen" --version), $(/usr/bin/chromium --version)"

@@ -1,11 +1,13 @@
 //! The web demo: the desktop [`App`] in a canvas, on a clip of the demo drive, the map and the
 //! weights fetched from the page's origin (scripts/build-web.sh puts them beside the page).
 //!
-//! No threads in a browser: the engine computes in slices, one per UI frame
-//! ([`Compute::Sliced`]). The page's `<body>` carries the app's state as `data-*` attributes
+//! No threads in a browser: the engine computes in slices ([`Compute::Sliced`]), which a pump
+//! runs in tasks of their own between UI frames, while the browser draws. The page's `<body>` carries the app's state as `data-*` attributes
 //! (`data-state`, `data-frame`, `data-results`, `data-hz`, `data-camera-rect`, `data-probe`, …) for the
 //! browser test (app/web/test.mjs) and anyone scripting the demo.
 
+use std::cell::{Cell, RefCell};
+use std::rc::{Rc, Weak};
 use std::sync::mpsc::{Receiver, channel};
 
 use deepgoal_core::drive::Drive;
@@ -15,7 +17,7 @@ use deepgoal_core::route::fake::Branch;
 use wasm_bindgen::JsCast;
 use wasm_bindgen_futures::JsFuture;
 
-use crate::gui::engine::{Compute, Models};
+use crate::gui::engine::{Compute, Models, Sliced};
 use crate::gui::{App, Setup, Start};
 
 /// The files the demo fetches, relative to the page.
@@ -34,16 +36,19 @@ pub fn start() {
             show_failure("the page has no <canvas id=\"deepgoal_canvas\">");
             return;
         };
-        let started = eframe::WebRunner::new()
-            .start(canvas, eframe::WebOptions::default(), Box::new(|cc| Ok(Box::new(WebApp::new(cc)))))
-            .await;
+        let options = eframe::WebOptions { renderer: eframe::Renderer::Glow, ..Default::default() };
+        let started =
+            eframe::WebRunner::new().start(canvas, options, Box::new(|cc| Ok(Box::new(WebApp::new(cc))))).await;
         match started {
             Ok(()) => {
                 if let Some(loading) = document.get_element_by_id("loading") {
                     loading.remove();
                 }
             }
-            Err(e) => show_failure(&format!("cannot start the app: {e:?}")),
+            Err(e) => show_failure(&format!(
+                "cannot start the app: {e:?} (it draws with WebGL: turn on hardware acceleration, or try a \
+                 recent Chrome, Edge or Firefox)"
+            )),
         }
     });
 }
@@ -96,6 +101,8 @@ struct WebApp {
     phase: Phase,
     start: Start,
     first_frame_reported: bool,
+    /// UI frames drawn since the demo was ready.
+    ui_frames: u64,
 }
 
 impl WebApp {
@@ -109,7 +116,7 @@ impl WebApp {
         });
         set_data("state", "fetching");
         set_data("started-ms", &format!("{:.0}", now_ms()));
-        Self { phase: Phase::Fetching(receive), start: start_from_url(), first_frame_reported: false }
+        Self { phase: Phase::Fetching(receive), start: start_from_url(), first_frame_reported: false, ui_frames: 0 }
     }
 
     /// The drive, map and models from the fetched bytes.
@@ -182,6 +189,9 @@ impl eframe::App for WebApp {
                 next = Some(match Self::setup(&fetched) {
                     Ok(setup) => {
                         let mut app = App::new(&ctx, frame.storage(), setup, Compute::Sliced);
+                        if let Some(sliced) = app.sliced_state() {
+                            install_pump(&sliced, &ctx);
+                        }
                         app.start(&ctx, &self.start);
                         set_data("state", "ready");
                         set_data("ready-ms", &format!("{:.0}", now_ms()));
@@ -198,8 +208,10 @@ impl eframe::App for WebApp {
             Phase::Ready(app) => {
                 app.frame_ui(ui);
                 report(app, &mut self.first_frame_reported);
-                // The time between UI frames: the page's drawing and the pieces of work.
+                // The time between UI frames, and how many there were.
                 set_data("ui-frame-ms", &format!("{:.0}", ctx.input(|i| i.unstable_dt) * 1e3));
+                self.ui_frames += 1;
+                set_data("ui-frames", &self.ui_frames.to_string());
             }
             Phase::Failed(message) => {
                 let message = message.clone();
@@ -221,6 +233,44 @@ impl eframe::App for WebApp {
         if let Phase::Ready(app) = &mut self.phase {
             eframe::App::save(app.as_mut(), storage);
         }
+    }
+}
+
+/// Runs the sliced worker between UI frames, in tasks of its slice budget queued one after the
+/// other while it has work, and wakes the UI when a result is ready. The browser draws a UI
+/// frame on the GPU process (on the CPU with a software WebGL) while the page's thread waits for
+/// it; the pieces of work fill that wait instead of running inside the UI frame.
+fn install_pump(sliced: &Rc<RefCell<Sliced>>, ctx: &egui::Context) {
+    let weak = Rc::downgrade(sliced);
+    let ctx = ctx.clone();
+    let queued = Rc::new(Cell::new(false));
+    sliced.borrow_mut().install_pump(move || queue_pump(weak.clone(), ctx.clone(), queued.clone()));
+}
+
+/// Queues a task of the pump, unless one is queued.
+fn queue_pump(sliced: Weak<RefCell<Sliced>>, ctx: egui::Context, queued: Rc<Cell<bool>>) {
+    if queued.replace(true) {
+        return;
+    }
+    let task = wasm_bindgen::closure::Closure::once_into_js(move || {
+        queued.set(false);
+        let Some(shared) = sliced.upgrade() else { return };
+        // Never taken while a task runs (the page's thread runs one task at a time).
+        let Ok(mut state) = shared.try_borrow_mut() else {
+            queue_pump(sliced, ctx, queued);
+            return;
+        };
+        if state.pump() {
+            crate::gui::wake(&ctx);
+        }
+        let more = state.has_work();
+        drop(state);
+        if more {
+            queue_pump(sliced, ctx, queued);
+        }
+    });
+    if let Some(window) = web_sys::window() {
+        let _ = window.set_timeout_with_callback_and_timeout_and_arguments_0(task.unchecked_ref(), 0);
     }
 }
 

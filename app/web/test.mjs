@@ -20,7 +20,10 @@ mkdirSync(out, { recursive: true });
 
 // A frame of the demo clip with a junction ahead that has a straight and a right branch.
 const FRAME = 40;
-const report = { url, frame: FRAME };
+// Playback speed: the demo drive has a frame every 0.3 s (the paper's rate), so 4× asks for
+// 13.3 frames a second, more than the browser computes: the rate measured is the pipeline's.
+const SPEED = 4;
+const report = { url, frame: FRAME, speed: SPEED };
 const problems = [];
 const consoleErrors = [];
 
@@ -132,7 +135,7 @@ try {
   const settle = () => page.waitForTimeout(500);
 
   const t0 = Date.now();
-  await page.goto(`${url}/?frame=${FRAME}`);
+  await page.goto(`${url}/?frame=${FRAME}&speed=${SPEED}`);
   let state = await waitFor("the first frame", (s) => s.shownFrame === String(FRAME) && s.cameraRect, 240_000);
   report.time_to_first_frame_s = (Date.now() - t0) / 1000;
   report.downloaded_mb = transferred / 1e6;
@@ -185,22 +188,30 @@ try {
   // Back to the recorded route and play: inference rate in this browser.
   await page.keyboard.press("Digit0");
   await page.keyboard.press("Space");
-  const r0 = Number((await waitFor("playback", (s) => s.playing === "1", 10_000)).results);
+  const playing = await waitFor("playback", (s) => s.playing === "1", 10_000);
+  const r0 = Number(playing.results);
+  const u0 = Number(playing.uiFrames);
   const p0 = Date.now();
   // Sampled through the run: how many of the shown frames carried the junction probe.
   let probed = 0, samples = 0;
   const uiFrames = [];
+  // Until the clip's end stops playback, or 15 s: the rate counts the time played.
+  let p1 = p0;
   while (Date.now() - p0 < 15_000) {
     await page.waitForTimeout(250);
     const s = await page.evaluate(() => ({ ...document.body.dataset }));
+    if (s.playing !== "1") break;
+    p1 = Date.now();
+    state = s;
     samples++;
     if (Number(s.probe) > 0) probed++;
     uiFrames.push(Number(s.uiFrameMs));
   }
   uiFrames.sort((a, b) => a - b);
   report.ui_frame_ms_playing_p50 = uiFrames.length ? uiFrames[Math.floor(uiFrames.length / 2)] : null;
-  state = await page.evaluate(() => ({ ...document.body.dataset }));
-  report.inference_hz_playing = (Number(state.results) - r0) / ((Date.now() - p0) / 1000);
+  report.played_s = (p1 - p0) / 1000;
+  report.inference_hz_playing = (Number(state.results) - r0) / Math.max(0.25, report.played_s);
+  report.ui_frames_per_result_playing = (Number(state.uiFrames) - u0) / Math.max(1, Number(state.results) - r0);
   report.probe_share_playing = samples ? probed / samples : 0;
   report.inference_ms_playing = Number(state.inferenceMs);
   check(Number(state.results) > r0, `playing computes new frames (${report.inference_hz_playing.toFixed(2)} Hz)`);
@@ -224,8 +235,10 @@ console.log(JSON.stringify({
   ready_ms_in_page: report.ready_ms_in_page,
   first_frame_ms_in_page: report.first_frame_ms_in_page,
   inference_hz_playing: report.inference_hz_playing,
+  played_s: report.played_s,
   probe_share_playing: report.probe_share_playing,
   ui_frame_ms_playing_p50: report.ui_frame_ms_playing_p50,
+  ui_frames_per_result_playing: report.ui_frames_per_result_playing,
   downloaded_mb: report.downloaded_mb,
 }));
 process.exit(problems.length ? 1 : 0);

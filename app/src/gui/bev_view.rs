@@ -89,7 +89,7 @@ impl BevView {
             }
         });
         let Some(view) = view else {
-            ui.spinner();
+            super::panels::working(ui, "computing");
             return;
         };
         let Some(plan) = &view.plan else {

@@ -133,7 +133,7 @@ impl CameraView {
             ui.small(format!("label of frame {frame}: {source}"));
         }
         let Some(view) = view else {
-            ui.centered_and_justified(|ui| ui.spinner());
+            ui.centered_and_justified(|ui| super::panels::working(ui, "computing the first frame"));
             return;
         };
         let id = view_id(view);

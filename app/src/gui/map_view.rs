@@ -302,7 +302,7 @@ impl MapView {
                 self.offset.dyaw_rad = yaw_deg.to_radians();
                 changed = true;
             }
-            egui::ComboBox::from_id_salt("offset level").selected_text(self.level.name()).show_ui(ui, |ui| {
+            egui::ComboBox::from_label("error level").selected_text(self.level.name()).show_ui(ui, |ui| {
                 for level in OffsetLevel::ALL {
                     ui.selectable_value(&mut self.level, level, level.name());
                 }

@@ -73,6 +73,8 @@ pub struct App {
     compute: Compute,
     live: Option<Live>,
     last_autosave: web_time::Instant,
+    /// The window's title as last set.
+    title: String,
     /// The session's `saved_revision` the pipeline's stored labels are of.
     labels_read: u64,
     /// A drive folder (or zip) being opened.
@@ -100,6 +102,12 @@ struct Live {
     message: Option<String>,
 }
 
+/// Asks for one UI frame, for a result that arrived: egui's `request_repaint` paints twice, and
+/// a UI frame costs the CPU where the drawing is software (lavapipe, SwiftShader).
+pub fn wake(ctx: &egui::Context) {
+    ctx.request_repaint_after(std::time::Duration::from_millis(1));
+}
+
 const SETTINGS_KEY: &str = "settings";
 const LAYOUT_KEY: &str = "layout";
 
@@ -123,7 +131,7 @@ impl App {
         let worker = match compute {
             Compute::Thread => {
                 let ctx = ctx.clone();
-                Worker::spawn(engine, move || ctx.request_repaint())
+                Worker::spawn(engine, move || wake(&ctx))
             }
             Compute::Inline => Worker::inline(engine),
             Compute::Sliced => Worker::sliced(engine),
@@ -164,6 +172,7 @@ impl App {
             compute,
             live: None,
             last_autosave: web_time::Instant::now(),
+            title: String::new(),
             labels_read: 0,
             opening: None,
             picked_weights: None,
@@ -241,7 +250,7 @@ impl App {
                     let control =
                         live::LiveControl { resolution_n: self.state.settings.resolution_n, ..Default::default() };
                     let wake = ctx.clone();
-                    let handle = live::LiveHandle::spawn(sim, control.clone(), move || wake.request_repaint());
+                    let handle = live::LiveHandle::spawn(sim, control.clone(), move || self::wake(&wake));
                     let _ = self.state.apply(Action::SetPlaying(false));
                     self.live = Some(Live {
                         handle,
@@ -278,16 +287,25 @@ impl App {
             live.control.probe = probe;
             live.handle.send(live.control.clone());
         }
-        match live.handle.receive() {
-            Some(Ok(frame)) => {
-                live.map.pose = frame.pose;
-                live.map.route_m = frame.route_m;
-                live.map.track_m.push(frame.pose.position());
-                live.message = frame.message;
-                live.view = Some(frame.view);
+        self.receive();
+    }
+
+    /// Takes in the results that arrived: the worker's, the live drive's.
+    fn receive(&mut self) {
+        if let Some(live) = &mut self.live {
+            match live.handle.receive() {
+                Some(Ok(frame)) => {
+                    live.map.pose = frame.pose;
+                    live.map.route_m = frame.route_m;
+                    live.map.track_m.push(frame.pose.position());
+                    live.message = frame.message;
+                    live.view = Some(frame.view);
+                }
+                Some(Err(e)) => live.message = Some(e),
+                None => {}
             }
-            Some(Err(e)) => live.message = Some(e),
-            None => {}
+        } else if let Some(view) = self.worker.receive() {
+            self.take(view);
         }
     }
 
@@ -300,6 +318,12 @@ impl App {
     #[cfg(test)]
     pub fn markers(&self) -> &Markers {
         &self.markers
+    }
+
+    /// The sliced worker's state (the browser's), for the pump that runs it between UI frames.
+    #[cfg(target_arch = "wasm32")]
+    pub fn sliced_state(&self) -> Option<std::rc::Rc<std::cell::RefCell<engine::Sliced>>> {
+        self.worker.sliced_state()
     }
 
     /// The branches of the junction ahead of frame `t`.
@@ -322,9 +346,7 @@ impl App {
 
     /// Sends the wanted request when it differs from the last, takes in results.
     pub fn sync(&mut self) {
-        if let Some(view) = self.worker.receive() {
-            self.take(view);
-        }
+        self.receive();
         if self.labels_read != self.state.session.saved_revision {
             // Saved labels: the pipeline's stored ones are stale; ask for the frame again.
             self.labels_read = self.state.session.saved_revision;
@@ -334,6 +356,9 @@ impl App {
         let wanted = self.wanted();
         if self.requested.as_ref() != Some(&wanted) {
             self.requested = Some(wanted.clone());
+            // Playing, a sliced worker gives each frame out once, with its probe: a UI frame per
+            // result. Paused, the frame shows before its probe.
+            self.worker.set_probe_after(!self.state.session.playing);
             self.worker.send(Job::Frame(wanted));
             if let Some(view) = self.worker.receive() {
                 // Inline: the result is there at once.
@@ -370,32 +395,34 @@ impl App {
             self.elapsed_s = 0.0;
             return;
         }
-        // Natively the time since the last UI frame as it was (the UI sleeps between playback
-        // frames). In the browser a UI frame's at most 0.1 s, as before: the sliced worker drops
-        // a frame half computed for a newer one, so playing at the drive's own rate there let
-        // few frames finish (0.2 a second in the browser test).
-        let dt = if cfg!(target_arch = "wasm32") {
-            ctx.input(|i| f64::from(i.stable_dt)).min(0.1)
-        } else {
-            ctx.input(|i| f64::from(i.unstable_dt)).min(1.0)
-        };
+        // The time since the last UI frame (the UI sleeps between playback frames), at most a
+        // second natively; in the browser at most a frame of the drive: a frame computes there
+        // in more than its period, and moving on by the time it took would drop the next
+        // frame's work half done for a later one.
         let speed = f64::from(self.state.settings.speed).max(1e-3);
-        self.elapsed_s += dt * speed;
         let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
-        let frames = (self.elapsed_s / period).floor();
+        let dt = ctx.input(|i| f64::from(i.unstable_dt)).min(1.0);
+        self.elapsed_s += if cfg!(target_arch = "wasm32") { (dt * speed).min(period) } else { dt * speed };
+        // (A frame's worth of time added to a remainder of nothing is a frame, rounding aside.)
+        let frames = (self.elapsed_s / period + 1e-9).floor();
         if frames >= 1.0 {
             self.elapsed_s -= frames * period;
             let _ = self.state.apply(Action::Advance(frames as usize));
         }
-        // Natively, paint again when the next frame is due, not at the display's rate: the
-        // pipeline shares the cores with the renderer (a result wakes the UI itself). In the
-        // browser every UI frame, as its slices need.
-        if cfg!(target_arch = "wasm32") {
-            ctx.request_repaint();
-        } else {
-            let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
-            ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
+    }
+
+    /// Playing, paints again when the next frame is due, not at the display's rate: the pipeline
+    /// shares the cores with the renderer (a result wakes the UI itself). While the browser's
+    /// pump works on a frame, its result wakes the UI: playback there moves on a frame per
+    /// result (at most 0.1 s a UI frame, in [`App::advance`]), and each UI frame costs CPU.
+    fn schedule_playback(&self, ctx: &egui::Context) {
+        if !self.state.session.playing || self.worker.pumping() {
+            return;
         }
+        let speed = f64::from(self.state.settings.speed).max(1e-3);
+        let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
+        let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
+        ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
     }
 
     /// Asks before closing with unsaved labels.
@@ -519,6 +546,9 @@ impl App {
         self.poll_open(&ctx);
         self.poll_picked();
         self.advance(&ctx);
+        // What arrived since the last UI frame is drawn in this one (a result wakes one UI
+        // frame); requests go out at the end, after this frame's commands.
+        self.receive();
         egui::Panel::top("menu").show(ui, |ui| self.menu_bar_ui(ui, &mut ui_commands, &mut commands));
         self.help_ui(&ctx, &mut commands);
         let status = self.state.status.clone();
@@ -585,8 +615,9 @@ impl App {
         if self.live.is_none() {
             self.sync();
         }
+        self.schedule_playback(&ctx);
         if self.worker.busy() {
-            // Sliced computation: the next slice runs next frame.
+            // Sliced computation without a pump: the next slice runs next frame.
             ctx.request_repaint();
         }
         if self.last_autosave.elapsed() >= AUTOSAVE_EVERY {
@@ -597,10 +628,12 @@ impl App {
         }
         self.close_prompt(&ctx);
         let dirty = if self.state.session.dirty_frames().is_empty() { "" } else { " •" };
-        ctx.send_viewport_cmd(egui::ViewportCommand::Title(format!(
-            "DeepGoal — {}{dirty}",
-            self.state.session.drive.source_name()
-        )));
+        // Only a new title: a viewport command asks for another UI frame.
+        let title = format!("DeepGoal — {}{dirty}", self.state.session.drive.source_name());
+        if self.title != title {
+            ctx.send_viewport_cmd(egui::ViewportCommand::Title(title.clone()));
+            self.title = title;
+        }
     }
 }
 

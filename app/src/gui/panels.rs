@@ -62,7 +62,7 @@ impl ProbeView {
     /// The view.
     pub fn ui(&mut self, ui: &mut egui::Ui, view: Option<&FrameView>) {
         let Some(view) = view else {
-            ui.spinner();
+            working(ui, "computing");
             return;
         };
         if view.junction.is_empty() {
@@ -74,7 +74,7 @@ impl ProbeView {
             return;
         }
         if view.probe.is_empty() {
-            ui.spinner();
+            working(ui, "following the branches");
             return;
         }
         let id = super::camera_view::view_id(view);
@@ -191,6 +191,16 @@ impl Profile {
             })
             .collect();
         points.into()
+    }
+}
+
+/// Work under way: a spinner natively; in the browser a still label, since a spinner asks for
+/// every UI frame and a UI frame there (a software WebGL) costs the CPU the work needs.
+pub fn working(ui: &mut egui::Ui, what: &str) {
+    if cfg!(target_arch = "wasm32") {
+        ui.weak(format!("{what}…"));
+    } else {
+        ui.spinner();
     }
 }
 

@@ -353,6 +353,70 @@ fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() 
 }
 
 #[test]
+fn a_pumped_sliced_worker_works_between_polls_and_gives_a_playing_frame_once_with_its_probe() {
+    // The browser's pump: work arrives, the pump is told; polls only take its results.
+    use super::engine::{Job, Pipeline, Request, Worker, shipped_models};
+    use std::cell::Cell;
+    use std::rc::Rc;
+    use std::sync::Arc;
+    let drive = Arc::new(crate::demo::demo_drive().unwrap());
+    let map = Some(Arc::new(crate::demo::demo_map().unwrap()));
+    let mut inline = Worker::inline(Pipeline::new(drive.clone(), map.clone(), shipped_models()));
+    let mut worker = Worker::sliced_for(Pipeline::new(drive, map, shipped_models()), 0.0);
+    let state = worker.sliced_state().expect("a sliced worker shares its state");
+    let told = Rc::new(Cell::new(0));
+    let counter = told.clone();
+    state.borrow_mut().install_pump(move || counter.set(counter.get() + 1));
+    assert_eq!(told.get(), 0, "no work yet");
+    let probed = Request { probe: true, ..Request::recorded(42) };
+    inline.send(Job::Frame(probed.clone()));
+    let a = inline.receive().unwrap();
+    assert!(a.probe.len() >= 2, "a junction with branches ahead of frame 42");
+
+    // Playing: the frame comes out once, with its probe.
+    worker.set_probe_after(false);
+    worker.send(Job::Frame(probed.clone()));
+    assert_eq!(told.get(), 1, "the pump is told of the work");
+    assert!(worker.pumping() && !worker.busy(), "the pump works, the UI need not poll");
+    for _ in 0..5 {
+        assert!(worker.receive().is_none(), "a poll does no work with a pump");
+    }
+    let mut pumps = 0;
+    while !state.borrow_mut().pump() {
+        pumps += 1;
+        assert!(pumps < 100, "no result after {pumps} pumps");
+    }
+    assert!(pumps >= 5, "one piece a pump with no budget ({pumps} pumps)");
+    assert!(!state.borrow().busy(), "done with the frame and its probe");
+    let view = worker.receive().expect("the pump's result");
+    assert!(worker.receive().is_none(), "given out once");
+    assert_eq!(view.request, probed);
+    assert_eq!(view.probability, a.probability);
+    let masks = |v: &super::engine::FrameView| v.probe.iter().map(|p| (p.branch, p.mask.clone())).collect::<Vec<_>>();
+    assert_eq!(masks(&view), masks(&a), "the probe came with the frame");
+
+    // Meanwhile the pump does the next frame's pieces.
+    assert!(state.borrow().has_work(), "the next frame's pieces are done ahead");
+    let mut ahead = 0;
+    while state.borrow().has_work() {
+        assert!(!state.borrow_mut().pump(), "no result for a frame nobody asked for");
+        ahead += 1;
+        assert!(ahead < 50, "pieces ahead for ever");
+    }
+    assert!(ahead >= 2, "the next frame's decode, route image and encoder passes ({ahead} pumps)");
+
+    // Paused: the next frame shows before its probe, its pieces done already.
+    worker.set_probe_after(true);
+    worker.send(Job::Frame(Request { probe: true, ..Request::recorded(43) }));
+    assert_eq!(told.get(), 2);
+    assert!(state.borrow_mut().pump(), "one pump finishes a frame whose pieces were done ahead");
+    let early = worker.receive().unwrap();
+    assert!(early.probe.is_empty() && state.borrow().busy(), "the frame first, its probe to come");
+    while !state.borrow_mut().pump() {}
+    assert!(!worker.receive().unwrap().probe.is_empty());
+}
+
+#[test]
 fn a_start_speed_sets_playback_speed_within_its_range() {
     let dir = tempfile::tempdir().unwrap();
     let mut h = harness_computing(dir.path(), super::engine::Compute::Sliced);
