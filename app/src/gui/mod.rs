@@ -395,34 +395,43 @@ impl App {
             self.elapsed_s = 0.0;
             return;
         }
-        // The time since the last UI frame (the UI sleeps between playback frames), at most a
-        // second natively; in the browser at most a frame of the drive: a frame computes there
-        // in more than its period, and moving on by the time it took would drop the next
-        // frame's work half done for a later one.
+        // The time since the last UI frame, at most a second. Playback moves on a frame at a
+        // time and waits for the frame it asked for: a frame skipped would cost the next one
+        // its streaming encodings (every route's window encoded afresh), so a pipeline slower
+        // than playback slows playback instead of falling further behind. Time waited is kept
+        // up to a frame, so a pipeline faster than playback keeps its pace.
         let speed = f64::from(self.state.settings.speed).max(1e-3);
         let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
         let dt = ctx.input(|i| f64::from(i.unstable_dt)).min(1.0);
-        self.elapsed_s += if cfg!(target_arch = "wasm32") { (dt * speed).min(period) } else { dt * speed };
+        self.elapsed_s = (self.elapsed_s + dt * speed).min(2.0 * period);
+        if self.waiting() || self.worker.pumping() {
+            return;
+        }
         // (A frame's worth of time added to a remainder of nothing is a frame, rounding aside.)
-        let frames = (self.elapsed_s / period + 1e-9).floor();
-        if frames >= 1.0 {
-            self.elapsed_s -= frames * period;
-            let _ = self.state.apply(Action::Advance(frames as usize));
+        if self.elapsed_s / period + 1e-9 >= 1.0 {
+            self.elapsed_s -= period;
+            let _ = self.state.apply(Action::Advance(1));
         }
     }
 
-    /// Playing, paints again when the next frame is due, not at the display's rate: the pipeline
-    /// shares the cores with the renderer (a result wakes the UI itself). While the browser's
-    /// pump works on a frame, its result wakes the UI: playback there moves on a frame per
-    /// result (at most 0.1 s a UI frame, in [`App::advance`]), and each UI frame costs CPU.
+    /// Playing, paints again when the next frame is due, not at the display's rate, unless a
+    /// result is on its way: it wakes the UI itself. A UI frame costs CPU that the pipeline
+    /// shares (lavapipe and SwiftShader draw on the CPU).
     fn schedule_playback(&self, ctx: &egui::Context) {
-        if !self.state.session.playing || self.worker.pumping() {
+        if !self.state.session.playing || self.worker.pumping() || self.waiting() {
             return;
         }
         let speed = f64::from(self.state.settings.speed).max(1e-3);
         let period = self.state.session.drive.meta().frame_period_s.max(1e-3);
         let due_s = ((period - self.elapsed_s) / speed).clamp(0.0, 1.0);
         ctx.request_repaint_after(std::time::Duration::from_secs_f64(due_s));
+    }
+
+    /// Whether the frame last asked for has not come back yet from the worker thread (the
+    /// browser's pump: [`Worker::pumping`]).
+    fn waiting(&self) -> bool {
+        matches!(self.worker, Worker::Thread { .. })
+            && self.requested.as_ref().is_some_and(|r| self.view.as_ref().map(|v| &v.request) != Some(r))
     }
 
     /// Asks before closing with unsaved labels.
@@ -545,10 +554,11 @@ impl App {
         }
         self.poll_open(&ctx);
         self.poll_picked();
-        self.advance(&ctx);
         // What arrived since the last UI frame is drawn in this one (a result wakes one UI
-        // frame); requests go out at the end, after this frame's commands.
+        // frame), and playback moves on from it; requests go out at the end, after this frame's
+        // commands.
         self.receive();
+        self.advance(&ctx);
         egui::Panel::top("menu").show(ui, |ui| self.menu_bar_ui(ui, &mut ui_commands, &mut commands));
         self.help_ui(&ctx, &mut commands);
         let status = self.state.status.clone();

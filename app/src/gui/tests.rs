@@ -417,6 +417,40 @@ fn a_pumped_sliced_worker_works_between_polls_and_gives_a_playing_frame_once_wit
 }
 
 #[test]
+fn playback_waits_for_each_frame_it_asked_for_instead_of_skipping() {
+    // The desktop's worker thread, playing at 4x with the harness's steps of 1/4 s: a step is a
+    // second of the drive (3.3 frames), far more than the worker computes between steps.
+    let dir = tempfile::tempdir().unwrap();
+    let mut h = harness_computing(dir.path(), super::engine::Compute::Thread);
+    let ctx = h.ctx.clone();
+    h.state_mut().start(&ctx, &super::Start { frame: Some(40), speed: Some(4.0), ..Default::default() });
+    h.key_press(Key::Space);
+    let mut shown: Vec<usize> = Vec::new();
+    let started = std::time::Instant::now();
+    while shown.len() < 5 && started.elapsed() < std::time::Duration::from_secs(120) {
+        h.step();
+        std::thread::sleep(std::time::Duration::from_millis(5));
+        let app = h.state();
+        assert!(app.state.session.playing);
+        // (The app's first request, frame 0, may come back first.)
+        if let Some(v) = &app.view
+            && v.request.frame >= 40
+            && shown.last() != Some(&v.request.frame)
+        {
+            shown.push(v.request.frame);
+        }
+        let last = shown.last().copied().unwrap_or(40);
+        assert!(
+            app.state.session.frame <= last + 1,
+            "playback at {} ran ahead of frame {last}",
+            app.state.session.frame
+        );
+    }
+    assert!(shown.len() >= 5, "playback moved on: {shown:?}");
+    assert!(shown.windows(2).all(|w| w[1] == w[0] + 1), "every frame shown, none skipped: {shown:?}");
+}
+
+#[test]
 fn a_start_speed_sets_playback_speed_within_its_range() {
     let dir = tempfile::tempdir().unwrap();
     let mut h = harness_computing(dir.path(), super::engine::Compute::Sliced);
