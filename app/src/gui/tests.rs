@@ -291,7 +291,7 @@ fn a_bad_folder_or_weights_file_gives_a_message_and_keeps_the_drive() {
 
 #[test]
 fn the_sliced_engine_spreads_a_frame_over_polls_and_computes_what_inline_does() {
-    // The web build's path (no threads), one piece of work per UI frame.
+    // The web build's path (no threads) without its pump, one piece of work per poll.
     use super::engine::{Job, Pipeline, Request, Worker, shipped_models};
     use std::sync::Arc;
     let drive = Arc::new(crate::demo::demo_drive().unwrap());
