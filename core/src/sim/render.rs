@@ -289,6 +289,8 @@ impl<'w> Renderer<'w> {
             }
             self.prism_triangles(prism, &camera_from_map, cam_pos, ill, &mut objects.triangles);
         }
+        let nearest = |t: &Triangle| t.vertices.iter().map(|v| v.inv_z).fold(f32::NEG_INFINITY, f32::max);
+        objects.triangles.sort_by(|p, q| nearest(q).total_cmp(&nearest(p)));
         for crown in &scene.crowns {
             objects.crowns.extend(self.crown_sprite(crown, &camera_from_map, map_from_camera, ill));
         }
@@ -482,6 +484,12 @@ impl<'w> Renderer<'w> {
                 let dx = ((x as f64 + 0.5) - cu) / rx;
                 let dy = ((y as f64 + 0.5) - cv) / ry;
                 let rho2 = dx * dx + dy * dy;
+                let idx = (y as usize - band.y0) * w as usize + x as usize;
+                // Outside the outline's widest reach, or behind what is there at the crown's
+                // nearest point: no need for the outline's noise.
+                if rho2 >= 1.0 || (cz - r) as f32 >= band.depth[idx] {
+                    continue;
+                }
                 // A ragged outline: leaves, not a ball.
                 let edge = 0.82 + 0.18 * f64::from(value_noise((dx * 5.0) as f32, (dy * 5.0) as f32, seed));
                 if rho2 >= edge * edge {
@@ -489,7 +497,6 @@ impl<'w> Renderer<'w> {
                 }
                 let nz = (1.0 - rho2.min(1.0)).sqrt();
                 let z = (cz - r * nz) as f32;
-                let idx = (y as usize - band.y0) * w as usize + x as usize;
                 if z >= band.depth[idx] {
                     continue;
                 }
@@ -503,46 +510,38 @@ impl<'w> Renderer<'w> {
     }
 
     /// Sky and ground for every pixel of `band` that no object covered, then fog on everything.
+    ///
+    /// A row at a time: first its rays, their lengths, fog factors and ground footprints for
+    /// every pixel in straight loops the compiler vectorises ([`RowRays`]), then each pixel's
+    /// case (object, sky or ground) and the ground's texture reads one by one. Each pixel gets
+    /// the same operations in the same order as when it was worked out alone, so the same bits.
     fn shade_background(&self, band: &mut Band<'_>, bg: &Background, ill: &Illumination) {
         let w = self.camera.width() as usize;
         let (a, b, d) = (&bg.a, &bg.b, &bg.d);
-        let origin = bg.origin;
         let (ax, ay, az) = (a.x as f32, a.y as f32, a.z as f32);
-        let (inv_fx, cam_h, inv_vis) = (bg.inv_fx, origin.z as f32, bg.inv_vis);
         let (ground_light, haze, sky) = (bg.ground_light, bg.haze, &bg.sky);
         let mut slots: [Option<(TileKey, Arc<Tile>)>; 2] = [None, None];
+        let mut rays = RowRays::new(w);
         let (y_first, y_end) = band.rows(w);
         for y in y_first..y_end {
             let row = b * (y as f64 + 0.5) + d;
             // Ray components at u = 0.5, then stepped by A per pixel (f32 is ample here).
-            let (mut dx, mut dy, mut dz) =
-                ((row.x + a.x * 0.5) as f32, (row.y + a.y * 0.5) as f32, (row.z + a.z * 0.5) as f32);
-            for x in 0..w {
-                let idx = (y - y_first) * w + x;
-                let (rx, ry, rz) = (dx, dy, dz);
-                dx += ax;
-                dy += ay;
-                dz += az;
-                let len = (rx * rx + ry * ry + rz * rz).sqrt();
-                let object_depth = band.depth[idx];
+            let start = ((row.x + a.x * 0.5) as f32, (row.y + a.y * 0.5) as f32, (row.z + a.z * 0.5) as f32);
+            let first = (y - y_first) * w;
+            let (depth, colour) = (&band.depth[first..first + w], &mut band.colour[first..first + w]);
+            rays.trace(start, (ax, ay, az), depth, bg);
+            for (x, (c, &object_depth)) in colour.iter_mut().zip(depth).enumerate() {
                 if object_depth.is_finite() {
-                    let f = fast_exp_neg(-object_depth * len * inv_vis);
-                    let c = &mut band.colour[idx];
+                    let f = rays.object_fog[x];
                     let fog = ill.fog_rgb;
                     *c = [c[0] * f + fog[0] * (1.0 - f), c[1] * f + fog[1] * (1.0 - f), c[2] * f + fog[2] * (1.0 - f)];
                     continue;
                 }
-                if rz >= -1e-4 {
-                    band.colour[idx] = sky.at(x, y);
+                if rays.rz[x] >= -1e-4 {
+                    *c = sky.at(x, y);
                     continue;
                 }
-                let t = -cam_h / rz;
-                let gx = origin.x + f64::from(t * rx);
-                let gy = origin.y + f64::from(t * ry);
-                let dist = t * len;
-                let grazing = (-rz / len).max(1e-3);
-                let footprint = dist * inv_fx / grazing.sqrt();
-                let level = fast_log2((footprint * (1.0 / BASE_TEXEL_M)).max(1.0)).min(MAX_LEVEL as f32);
+                let (gx, gy, level, grazing) = (rays.gx[x], rays.gy[x], rays.level[x], rays.grazing[x]);
                 // "Brilinear": blend two levels only in the middle half between them, where
                 // a seam would show; elsewhere the nearer level alone (half the texel reads).
                 let l0 = level as usize;
@@ -565,12 +564,12 @@ impl<'w> Renderer<'w> {
                 let wet = ill.wetness * texel[3];
                 let dim = 1.0 - 0.5 * wet;
                 let reflect = 0.35 * wet * (1.0 - grazing) * (1.0 - grazing);
-                let f = fast_exp_neg(-dist * inv_vis);
+                let f = rays.ground_fog[x];
                 let shade = |k: usize| {
                     let lit = texel[k] * ground_light[k] * dim + reflect * ill.sky_horizon_rgb[k];
                     lit * f + haze[k] * (1.0 - f)
                 };
-                band.colour[idx] = [shade(0), shade(1), shade(2)];
+                *c = [shade(0), shade(1), shade(2)];
             }
         }
     }
@@ -762,6 +761,68 @@ struct CrownSprite {
     seed: u32,
     rgb: [f32; 3],
     light: ([f32; 3], [f32; 3]),
+}
+
+/// One row of rays of the background pass, each pixel's value in a column of its own so the
+/// loops over them vectorise: the ray, its length, the fog factor at the object depth, and where
+/// the ray meets the ground (the point, the grazing cosine, the texture level, the fog factor).
+/// Sky pixels get ground values too; they are not read.
+struct RowRays {
+    rx: Vec<f32>,
+    ry: Vec<f32>,
+    rz: Vec<f32>,
+    object_fog: Vec<f32>,
+    gx: Vec<f64>,
+    gy: Vec<f64>,
+    grazing: Vec<f32>,
+    level: Vec<f32>,
+    ground_fog: Vec<f32>,
+}
+
+impl RowRays {
+    fn new(w: usize) -> Self {
+        let column = || vec![0.0f32; w];
+        Self {
+            rx: column(),
+            ry: column(),
+            rz: column(),
+            object_fog: column(),
+            gx: vec![0.0; w],
+            gy: vec![0.0; w],
+            grazing: column(),
+            level: column(),
+            ground_fog: column(),
+        }
+    }
+
+    /// The row's rays from `start`, stepped by `step` per pixel, with `depth` the objects'
+    /// depths along it.
+    fn trace(&mut self, start: (f32, f32, f32), step: (f32, f32, f32), depth: &[f32], bg: &Background) {
+        let (mut dx, mut dy, mut dz) = start;
+        for ((rx, ry), rz) in self.rx.iter_mut().zip(&mut self.ry).zip(&mut self.rz) {
+            (*rx, *ry, *rz) = (dx, dy, dz);
+            dx += step.0;
+            dy += step.1;
+            dz += step.2;
+        }
+        let (inv_fx, cam_h, inv_vis, origin) = (bg.inv_fx, bg.origin.z as f32, bg.inv_vis, bg.origin);
+        let rays = self.rx.iter().zip(&self.ry).zip(&self.rz).map(|((&x, &y), &z)| (x, y, z));
+        let ground = self.gx.iter_mut().zip(&mut self.gy).zip(&mut self.grazing).zip(&mut self.level);
+        for (((((rx, ry, rz), &object_depth), object_fog), ground_fog), (((gx, gy), grazing), level)) in
+            rays.zip(depth).zip(&mut self.object_fog).zip(&mut self.ground_fog).zip(ground)
+        {
+            let len = (rx * rx + ry * ry + rz * rz).sqrt();
+            *object_fog = fast_exp_neg(-object_depth * len * inv_vis);
+            let t = -cam_h / rz;
+            *gx = origin.x + f64::from(t * rx);
+            *gy = origin.y + f64::from(t * ry);
+            let dist = t * len;
+            *grazing = (-rz / len).max(1e-3);
+            let footprint = dist * inv_fx / grazing.sqrt();
+            *level = fast_log2((footprint * (1.0 / BASE_TEXEL_M)).max(1.0)).min(MAX_LEVEL as f32);
+            *ground_fog = fast_exp_neg(-dist * inv_vis);
+        }
+    }
 }
 
 /// What the sky and ground of a frame share: the ray of each pixel, affine in (u, v) as
