@@ -15,6 +15,30 @@ use super::{ModelKind, NamedTensor, NetConfig, NetError, Weights};
 
 pub use models::{Discriminator, TorchE2e, TorchGenerator};
 
+/// Keeps the memory libtorch frees in this process for its next tensors (glibc: no `mmap` per
+/// large tensor, no trimming of the heap). By default glibc gives every block over its mmap
+/// threshold its own mapping and unmaps it on free, so each batch's activations and gradients
+/// come back as fresh pages the kernel zeroes and faults in: on the 2-core VM the kernel took
+/// 18 % of the trainer's CPU, and a demo basic batch goes from 0.69–0.83 s to 0.53–0.55 s with
+/// it (docs/benchmarks.md, "Training"). It changes no value. Called before a trainer is made
+/// (once per process); elsewhere than glibc it does nothing.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        static ONCE: std::sync::Once = std::sync::Once::new();
+        ONCE.call_once(|| {
+            // 1 GB: above any tensor of a training batch here, so none is mapped on its own.
+            const LIMIT: libc::c_int = 1_000_000_000;
+            // SAFETY: mallopt only sets two of glibc's malloc parameters; it is called once,
+            // before libtorch allocates anything of a trainer.
+            unsafe {
+                libc::mallopt(libc::M_MMAP_THRESHOLD, LIMIT);
+                libc::mallopt(libc::M_TRIM_THRESHOLD, LIMIT);
+            }
+        });
+    }
+}
+
 /// The variables of `vs` whose names start with `prefix`, as named f32 tensors.
 pub fn export(vs: &nn::VarStore, prefix: &str) -> Vec<NamedTensor> {
     let mut out: Vec<NamedTensor> = vs

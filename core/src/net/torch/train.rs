@@ -199,6 +199,7 @@ impl Trainer {
         device: TrainDevice,
     ) -> Result<Self, NetError> {
         config.validate()?;
+        super::keep_freed_memory();
         tch::set_num_threads(config.threads as i32);
         tch::manual_seed(config.seed as i64);
         let device = device.tch();
