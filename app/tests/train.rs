@@ -285,3 +285,19 @@ fn training_killed_at_random_points_resumes_to_the_weights_of_an_uninterrupted_r
     let resumed = weights(&fx.path("killed"));
     assert!(same_tensors(&resumed, &straight), "resumed after {kills} kills ≠ the uninterrupted run");
 }
+
+/// A trainer keeps the memory libtorch frees for its next tensors: once
+/// `keep_freed_memory` ran, a block larger than glibc's largest automatic mmap threshold
+/// (32 MB) comes from the heap, not from a mapping of its own that the kernel zeroes again.
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[test]
+fn a_trainer_gives_large_blocks_no_mapping_of_their_own() {
+    deepgoal_core::net::torch::keep_freed_memory();
+    // SAFETY: mallinfo2 only reads malloc's statistics.
+    let mapped = || unsafe { libc::mallinfo2() }.hblks;
+    let before = mapped();
+    let block = std::hint::black_box(vec![1u8; 40 << 20]);
+    let during = mapped();
+    drop(block);
+    assert_eq!(during, before, "a 40 MB block was mapped on its own");
+}
