@@ -76,6 +76,23 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     ] {
         assert!(report.contains(expected), "{expected} in\n{report}\n{log}");
     }
+    // The better arm's files, as assets/weights keeps them, naming the recipe by its hash.
+    let shipped_arm = ["demonstrations", "branches"]
+        .into_iter()
+        .find(|arm| report.contains(&format!("`weights/` holds arm {arm}'s generators")))
+        .unwrap_or_else(|| panic!("no shipped arm in\n{report}"));
+    let recipe_sha256: String = {
+        use sha2::Digest;
+        sha2::Sha256::digest(std::fs::read(&recipe).unwrap()).iter().map(|b| format!("{b:02x}")).collect()
+    };
+    for kind in ["basic", "lstm", "pix2pix", "e2e"] {
+        let shipped = Weights::read(&straight.join(format!("weights/{kind}.safetensors"))).unwrap();
+        let dir = if kind == "e2e" { "e2e".to_string() } else { format!("{shipped_arm}/{kind}") };
+        let trained = Weights::read(&straight.join(format!("models/{dir}/weights.safetensors"))).unwrap();
+        assert!(shipped.sorted() == trained.sorted() && shipped.extra == trained.extra, "{kind}");
+        assert_eq!(shipped.extra.get("deepgoal.recipe_sha256"), Some(&recipe_sha256), "{kind}");
+        assert!(straight.join(format!("weights/logs/{kind}.log.csv")).is_file(), "{kind}");
+    }
     let weights = all_weights(&straight);
     assert_eq!(
         weights.len(),

@@ -297,8 +297,19 @@ pub struct Recipe {
     pub split: WorldSplit,
     /// The split file's text (its changes re-run the stages that read it).
     pub split_text: String,
+    /// SHA-256 of the recipe file's bytes and of the split file's, in hex (what `sha256sum`
+    /// prints): the weight files name the recipe they came from by them.
+    pub sha256: (String, String),
     /// Each model's network config.
     pub nets: BTreeMap<ModelKind, NetConfig>,
+}
+
+fn sha256_hex(bytes: &[u8]) -> String {
+    use sha2::Digest;
+    sha2::Sha256::digest(bytes).iter().fold(String::with_capacity(64), |mut hex, b| {
+        let _ = std::fmt::Write::write_fmt(&mut hex, format_args!("{b:02x}"));
+        hex
+    })
 }
 
 fn valid_name(name: &str) -> bool {
@@ -320,7 +331,8 @@ impl Recipe {
             let net = net_config(&base, &section.config).map_err(|e| error(format!("models.{kind}.config: {e}")))?;
             nets.insert(kind, net);
         }
-        let recipe = Recipe { path: path.to_path_buf(), file, split, split_text, nets };
+        let sha256 = (sha256_hex(text.as_bytes()), sha256_hex(split_text.as_bytes()));
+        let recipe = Recipe { path: path.to_path_buf(), file, split, split_text, sha256, nets };
         recipe.check().map_err(error)?;
         Ok(recipe)
     }
@@ -541,6 +553,10 @@ mod tests {
         assert_eq!(recipe.input_size(), (128, 256));
         assert_eq!(recipe.eval_drives().map(|d| d.frames), Some(20));
         assert_eq!(recipe.e2e_arm().name, "demo");
+        // What `sha256sum` prints for the two files; a comment changes the recipe's.
+        assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
+        assert_eq!(recipe.sha256, (sha256_hex(RECIPE.as_bytes()), sha256_hex(SPLIT.as_bytes())));
+        assert_ne!(read(&format!("# a comment\n{RECIPE}")).unwrap().sha256.0, recipe.sha256.0);
     }
 
     #[test]

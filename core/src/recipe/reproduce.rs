@@ -218,6 +218,8 @@ fn train(
         Budget { batches: section.budget.div_ceil(config.batch_size * frames), checkpoint_batches: CHECKPOINT_BATCHES };
     let provenance = BTreeMap::from([
         ("deepgoal.recipe".to_string(), portable(&recipe.path.to_string_lossy())),
+        ("deepgoal.recipe_sha256".to_string(), recipe.sha256.0.clone()),
+        ("deepgoal.split_sha256".to_string(), recipe.sha256.1.clone()),
         ("deepgoal.stage".to_string(), name.clone()),
         ("deepgoal.budget_samples".to_string(), section.budget.to_string()),
         ("deepgoal.version".to_string(), env!("CARGO_PKG_VERSION").to_string()),

@@ -244,6 +244,7 @@ pub fn eval(
         drives.frames,
         section.every
     );
+    let mut arm_rows = Vec::new();
     for arm in &recipe.file.arms {
         let models: Vec<_> = recipe
             .file
@@ -258,6 +259,7 @@ pub fn eval(
         let table = evaluate_models(&eval, &worlds, &models, &label, progress, on_line)?;
         let _ = write!(md, "\n## Arm {} ({kind}{share})\n\n{}", arm.name, table.markdown);
         write_csv(&run.join("eval").join(format!("{}.csv", arm.name)), &table.rows)?;
+        arm_rows.push((arm, table.rows));
         for (variant, kind, section) in recipe.variants_of(arm) {
             let models = [(kind, section, variant_dir(run, kind, arm, Some(&variant.name)))];
             let label = format!("variant {}", variant.name);
@@ -274,6 +276,161 @@ pub fn eval(
             write_csv(&run.join("eval").join(format!("{}-{}.csv", arm.name, variant.name)), &table.rows)?;
         }
     }
+    if let Some(choice) = choose_arm(&arm_rows) {
+        let arm = arm_rows[choice.index].0;
+        ship(recipe, run, arm)?;
+        md.push_str(&choice.markdown(&arm_rows));
+    }
     let path = run.join("report.md");
     write_atomic(&path, md.as_bytes()).map_err(|e| RecipeError::new(&path, e))
+}
+
+/// `RUN/weights`: the weight files a run ships, as `assets/weights/` keeps them.
+pub fn shipped_dir(run: &Path) -> PathBuf {
+    run.join("weights")
+}
+
+/// The arm that ships, and by what.
+#[derive(Debug, Clone, PartialEq)]
+struct Choice {
+    /// Its index among the evaluated arms.
+    index: usize,
+    /// The generator the arms were compared by.
+    judged: ModelKind,
+    /// Per arm: the mean branch-following and the mean IoU of that generator over the held-out
+    /// worlds, dropout off and on.
+    scores: Vec<(f64, f64)>,
+}
+
+impl Choice {
+    fn markdown(&self, arms: &[(&Arm, Vec<WorldRow>)]) -> String {
+        let mut md = format!(
+            "\n## Shipped\n\n`weights/` holds arm {}'s generators and e2e, with their logs: its {} \
+             follows the route shown most often on the held-out worlds (mean over worlds, dropout off \
+             and on; IoU breaks a tie).\n\n| arm | branch-following | IoU |\n|---|---|---|\n",
+            arms[self.index].0.name,
+            paper_name(self.judged)
+        );
+        for ((arm, _), (followed, iou)) in arms.iter().zip(&self.scores) {
+            let _ = writeln!(md, "| {} | {:.1} % | {:.1} % |", arm.name, followed * 100.0, iou * 100.0);
+        }
+        md
+    }
+}
+
+/// The arm to ship: the one whose cgan_lstm (cgan_basic where no arm has one) has the highest
+/// mean branch-following over the held-out worlds, dropout off and on, each world counting the
+/// same; a tie goes to the higher mean IoU, then to the earlier arm. `None` without a held-out
+/// row of either generator.
+fn choose_arm(arms: &[(&Arm, Vec<WorldRow>)]) -> Option<Choice> {
+    let judged = [ModelKind::Lstm, ModelKind::Basic]
+        .into_iter()
+        .find(|&kind| arms.iter().any(|(_, rows)| rows.iter().any(|r| r.held_out && r.model == Some(kind))))?;
+    let mean =
+        |values: Vec<f64>| if values.is_empty() { 0.0 } else { values.iter().sum::<f64>() / values.len() as f64 };
+    let scores: Vec<(f64, f64)> = arms
+        .iter()
+        .map(|(_, rows)| {
+            let judged: Vec<&WorldRow> = rows.iter().filter(|r| r.held_out && r.model == Some(judged)).collect();
+            let iou = judged.iter().filter_map(|r| r.intention.map(|(iou, _, _)| iou)).collect();
+            (mean(judged.iter().map(|r| r.branches.0).collect()), mean(iou))
+        })
+        .collect();
+    let mut index = 0;
+    for (i, score) in scores.iter().enumerate() {
+        if score.0 > scores[index].0 || (score.0 == scores[index].0 && score.1 > scores[index].1) {
+            index = i;
+        }
+    }
+    Some(Choice { index, judged, scores })
+}
+
+/// Writes `arm`'s weight files (e2e's, which trains once) into [`shipped_dir`] as
+/// `KIND.safetensors`, and each run's `log.csv` and `losses.png` as `logs/KIND.log.csv` and
+/// `logs/KIND.losses.png`; what the folder held before goes.
+fn ship(recipe: &Recipe, run: &Path, arm: &Arm) -> Result<(), RecipeError> {
+    let out = shipped_dir(run);
+    super::run::remove(&out)?;
+    let logs = out.join("logs");
+    std::fs::create_dir_all(&logs).map_err(|e| RecipeError::new(&logs, e))?;
+    for (kind, _) in recipe.file.models.given() {
+        let dir = model_dir(run, kind, arm);
+        let files = [
+            ("weights.safetensors", out.join(format!("{kind}.safetensors"))),
+            ("log.csv", logs.join(format!("{kind}.log.csv"))),
+            ("losses.png", logs.join(format!("{kind}.losses.png"))),
+        ];
+        for (name, to) in files {
+            let from = dir.join(name);
+            if name != "weights.safetensors" && !from.is_file() {
+                continue;
+            }
+            let bytes = std::fs::read(&from).map_err(|e| RecipeError::new(&from, e))?;
+            write_atomic(&to, &bytes).map_err(|e| RecipeError::new(&to, e))?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn arm(name: &str) -> Arm {
+        Arm { name: name.into(), branches: false, junction_share: None }
+    }
+
+    fn row(world: &str, held_out: bool, model: Option<ModelKind>, followed: f64, iou: f64) -> WorldRow {
+        WorldRow {
+            world: world.into(),
+            held_out,
+            model,
+            dropout: false,
+            intention: model.map(|_| (iou, 0.9, 5.0)),
+            branches: (followed, 0.4, 100),
+        }
+    }
+
+    #[test]
+    fn the_arm_whose_lstm_follows_held_out_routes_best_ships() {
+        let (a, b) = (arm("a"), arm("b"));
+        let lstm = Some(ModelKind::Lstm);
+        let basic = Some(ModelKind::Basic);
+        // a's basic is better everywhere and its lstm is better on the trained-on world, but b's
+        // lstm follows more routes on the held-out ones.
+        let rows_a = vec![
+            row("train", false, lstm, 0.99, 0.9),
+            row("x", true, None, 1.0, 0.0),
+            row("x", true, basic, 0.95, 0.9),
+            row("x", true, lstm, 0.80, 0.9),
+            row("y", true, lstm, 0.70, 0.9),
+        ];
+        let rows_b = vec![
+            row("train", false, lstm, 0.50, 0.5),
+            row("x", true, basic, 0.60, 0.5),
+            row("x", true, lstm, 0.90, 0.5),
+            row("y", true, lstm, 0.70, 0.5),
+        ];
+        let arms = [(&a, rows_a.clone()), (&b, rows_b)];
+        let choice = choose_arm(&arms).unwrap();
+        assert_eq!(choice.index, 1);
+        assert_eq!(choice.judged, ModelKind::Lstm);
+        assert!((choice.scores[0].0 - 0.75).abs() < 1e-12 && (choice.scores[1].0 - 0.80).abs() < 1e-12);
+        let md = choice.markdown(&arms);
+        assert!(md.contains("arm b's generators") && md.contains("cgan_lstm"), "{md}");
+        assert!(md.contains("| a | 75.0 % | 90.0 % |") && md.contains("| b | 80.0 % | 50.0 % |"), "{md}");
+
+        // Equal branch-following: the higher IoU; equal both: the earlier arm.
+        let same_but_worse_iou: Vec<WorldRow> = rows_a
+            .iter()
+            .map(|r| WorldRow { intention: r.intention.map(|(_, c, d)| (0.1, c, d)), ..r.clone() })
+            .collect();
+        assert_eq!(choose_arm(&[(&a, same_but_worse_iou), (&b, rows_a.clone())]).unwrap().index, 1);
+        assert_eq!(choose_arm(&[(&a, rows_a.clone()), (&b, rows_a.clone())]).unwrap().index, 0);
+
+        // No lstm anywhere: judged by basic; no held-out generator row: no choice.
+        let basic_only: Vec<WorldRow> = rows_a.iter().filter(|r| r.model != lstm).cloned().collect();
+        assert_eq!(choose_arm(&[(&a, basic_only)]).unwrap().judged, ModelKind::Basic);
+        assert_eq!(choose_arm(&[(&a, vec![row("train", false, lstm, 0.9, 0.9)])]), None);
+    }
 }
