@@ -20,8 +20,10 @@ fn instance_norm(x: &Tensor) -> Tensor {
     x.instance_norm::<Tensor>(None, None, None, None, true, 0.1, 1e-5, false)
 }
 
+/// PReLU with a fixed slope: one kernel forward and one back. (tch's `leaky_relu` has no slope;
+/// the maximum of x and slope · x took about ten passes over the tensor in its backward.)
 fn leaky_relu(x: &Tensor) -> Tensor {
-    x.maximum(&(x * f64::from(LEAKY_SLOPE)))
+    x.prelu(&Tensor::full([1], f64::from(LEAKY_SLOPE), (Kind::Float, x.device())))
 }
 
 /// `x` of shape `[n, c, h, w]` → `[b, t, c, h, w]`.
