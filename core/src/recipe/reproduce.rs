@@ -107,9 +107,11 @@ pub fn reproduce(
         })?;
     }
 
+    // A model for every arm before the next model: the arms' basics, which tell most about
+    // them, are done first.
     let mut generators = Vec::new();
-    for arm in &f.arms {
-        for (kind, section) in f.models.given().into_iter().filter(|(k, _)| *k != ModelKind::E2e) {
+    for (kind, section) in f.models.given().into_iter().filter(|(k, _)| *k != ModelKind::E2e) {
+        for arm in &f.arms {
             let model = Model { kind, section, arm, variant: None };
             generators.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
         }
