@@ -186,3 +186,96 @@ fn bad_recipes_and_a_busy_run_folder_are_refused_before_any_work() {
     assert!(err.contains(&format!("process {}", std::process::id())), "{err}");
     assert!(!out.join("stages").exists(), "nothing ran");
 }
+
+/// What a run showed of its progress, an event a line.
+#[derive(Default)]
+struct Shown(std::sync::Mutex<Vec<String>>);
+
+impl Shown {
+    fn push(&self, event: String) {
+        self.0.lock().unwrap().push(event);
+    }
+
+    fn take(&self) -> Vec<String> {
+        std::mem::take(&mut self.0.lock().unwrap())
+    }
+}
+
+impl deepgoal_core::progress::Progress for Shown {
+    fn begin(&self, what: &str, total: u64) {
+        self.push(format!("begin {what} {total}"));
+    }
+    fn advance(&self, n: u64) {
+        self.push(format!("advance {n}"));
+    }
+    fn end(&self) {
+        self.push("end".into());
+    }
+    fn skip(&self, done: u64) {
+        self.push(format!("skip {done}"));
+    }
+    fn status(&self, text: &str) {
+        self.push(format!("status {text}"));
+    }
+}
+
+/// The events of `stage`'s bar, from its begin to its end: (total, skipped, advanced, statuses).
+fn stage_bar(events: &[String], stage: &str) -> (u64, u64, u64, Vec<String>) {
+    let begin = format!("begin {stage} ");
+    let first = events.iter().position(|e| e.starts_with(&begin)).unwrap_or_else(|| panic!("no {begin}in {events:?}"));
+    let total = events[first][begin.len()..].parse().unwrap();
+    let (mut skipped, mut advanced, mut statuses) = (0, 0, Vec::new());
+    for event in events[first + 1..].iter().take_while(|e| *e != "end") {
+        if let Some(n) = event.strip_prefix("skip ") {
+            skipped += n.parse::<u64>().unwrap();
+        } else if let Some(n) = event.strip_prefix("advance ") {
+            advanced += n.parse::<u64>().unwrap();
+        } else if let Some(text) = event.strip_prefix("status ") {
+            statuses.push(text.to_string());
+        }
+    }
+    (total, skipped, advanced, statuses)
+}
+
+#[test]
+fn a_training_stage_shows_one_bar_over_its_budget_with_its_losses_and_resumes_it() {
+    use deepgoal_core::recipe::Recipe;
+    use deepgoal_core::recipe::reproduce::{Machine, reproduce};
+
+    let tmp = tempfile::tempdir().unwrap();
+    smoke_recipe(tmp.path());
+    let recipe_path = tmp.path().join("basic.toml");
+    std::fs::write(
+        &recipe_path,
+        "split = \"worlds.toml\"\n\
+         [simulate]\nworlds = [\"procedural-1\"]\nscenario = \"random\"\ndrives = 2\nframes = 40\nseed = 1\n\
+         [prepare]\noffset_level = \"none\"\nseed = 1\n\
+         [[arm]]\nname = \"demonstrations\"\nbranches = false\n\
+         [models.basic]\nconfig = \"smoke-net.toml\"\nbudget = 400\nbatch_size = 2\nseed = 1\n",
+    )
+    .unwrap();
+    let recipe = Recipe::read(&recipe_path).unwrap();
+    let (out, machine) = (tmp.path().join("run"), Machine { threads: Some(1), ..Machine::default() });
+    let shown = Shown::default();
+
+    // Stopped after its second epoch (a panic where a kill would be) ...
+    let stopped = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        reproduce(&recipe, &out, &machine, &shown, &mut |line| {
+            assert!(!line.contains(": epoch 2:"), "stopped here");
+        })
+    }));
+    assert!(stopped.is_err(), "the run was stopped");
+    let (total, skipped, advanced, statuses) = stage_bar(&shown.take(), "basic-demonstrations");
+    // 400 samples in batches of 2, as whole epochs of at most 50 batches.
+    assert!((200..250).contains(&total) && skipped == 0, "{total} {skipped}");
+    assert!(advanced > 0 && advanced < total, "{advanced}");
+    let planned = total;
+    assert!(statuses.iter().any(|s| s.starts_with("epoch 1/") && s.contains("L1")), "{statuses:?}");
+
+    // ... and resumed: the bar starts where the checkpoint is and ends at the budget.
+    reproduce(&recipe, &out, &machine, &shown, &mut |_| {}).unwrap();
+    let (total, skipped, advanced, statuses) = stage_bar(&shown.take(), "basic-demonstrations");
+    assert_eq!(total, planned);
+    assert!(skipped > 0 && skipped + advanced == total, "skipped {skipped} + advanced {advanced} ≠ {total}");
+    assert!(statuses.iter().all(|s| !s.starts_with("epoch 1/")), "resumed after epoch 2: {statuses:?}");
+}

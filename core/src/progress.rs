@@ -9,6 +9,14 @@ pub trait Progress: Sync {
     fn advance(&self, n: u64);
     /// The current step is over.
     fn end(&self);
+    /// The current step began `done` units in (a resumed run): they count as done, and not
+    /// in its rate.
+    fn skip(&self, done: u64) {
+        self.advance(done);
+    }
+    /// A short status of the current step beside its progress (a training stage's epoch and
+    /// latest losses).
+    fn status(&self, _text: &str) {}
 }
 
 /// No progress shown.

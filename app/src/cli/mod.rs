@@ -144,13 +144,21 @@ impl Bars {
     fn current(&self) -> std::sync::MutexGuard<'_, Option<indicatif::ProgressBar>> {
         self.bar.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
     }
+
+    /// A line on standard error, above the bar while one is drawn.
+    pub(crate) fn println(&self, line: &str) {
+        match self.current().as_ref() {
+            Some(bar) => bar.suspend(|| eprintln!("{line}")),
+            None => eprintln!("{line}"),
+        }
+    }
 }
 
 impl deepgoal_core::progress::Progress for Bars {
     fn begin(&self, what: &str, total: u64) {
         let bar = indicatif::ProgressBar::new(total);
         if let Ok(style) =
-            indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:40}] {pos}/{len} {elapsed} eta {eta}")
+            indicatif::ProgressStyle::with_template("{prefix:>12} [{bar:40}] {pos}/{len} {elapsed} eta {eta} {msg}")
         {
             bar.set_style(style);
         }
@@ -167,6 +175,19 @@ impl deepgoal_core::progress::Progress for Bars {
     fn end(&self) {
         if let Some(bar) = self.current().take() {
             bar.finish_and_clear();
+        }
+    }
+
+    fn skip(&self, done: u64) {
+        if let Some(bar) = self.current().as_ref() {
+            bar.set_position(done);
+            bar.reset_eta();
+        }
+    }
+
+    fn status(&self, text: &str) {
+        if let Some(bar) = self.current().as_ref() {
+            bar.set_message(text.to_string());
         }
     }
 }

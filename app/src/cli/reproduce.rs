@@ -29,7 +29,8 @@ pub fn run(args: &ReproduceArgs) -> anyhow::Result<()> {
     let recipe = Recipe::read(&args.recipe)?;
     let machine = Machine { device: args.device, threads: args.threads };
     let started = std::time::Instant::now();
-    reproduce(&recipe, &args.out, &machine, &super::Bars::default(), &mut |line| eprintln!("{line}"))?;
+    let bars = super::Bars::default();
+    reproduce(&recipe, &args.out, &machine, &bars, &mut |line| bars.println(line))?;
     println!("{}: done in {:.0} s", args.out.display(), started.elapsed().as_secs_f64());
     Ok(())
 }

@@ -248,21 +248,33 @@ fn train(
             };
             (Trainer::new_on(config.clone(), net.clone(), init.as_ref(), device).map_err(failed)?, Vec::new())
         };
+        // One bar over the stage's batches (its ETA the stage's, begun at the first epoch the
+        // run does: the budget becomes epochs once the data is loaded), the losses beside it.
+        let mut epoch_of = String::new();
         let mut on_event = |event: RunEvent<'_>| match event {
             RunEvent::Loaded { samples, frames, .. } => {
                 on_line(&format!("{name}: {samples} training samples ({frames} frames)"));
             }
             RunEvent::EpochStart { epoch, epochs, batches } => {
-                progress.begin(&format!("{name} {epoch}/{epochs}"), batches as u64);
+                if epoch_of.is_empty() {
+                    progress.begin(&name, (epochs * batches) as u64);
+                    progress.skip(((epoch - 1) * batches) as u64);
+                }
+                epoch_of = format!("epoch {epoch}/{epochs}");
+                progress.status(&epoch_of);
             }
-            RunEvent::Batch(_) => progress.advance(1),
+            RunEvent::Batch(losses) => {
+                progress.advance(1);
+                progress.status(&format!("{epoch_of}: {}", loss_text(kind, losses)));
+            }
             RunEvent::EpochDone { epoch, mean, seconds } => {
-                progress.end();
                 on_line(&format!("{name}: epoch {epoch}: {} ({seconds:.0} s)", loss_text(kind, mean)));
             }
         };
-        train_run::train_run(&mut trainer, &mut steps, &dataset, &dir, Some(budget), &provenance, &mut on_event)
-            .map_err(failed)
+        let result =
+            train_run::train_run(&mut trainer, &mut steps, &dataset, &dir, Some(budget), &provenance, &mut on_event);
+        progress.end();
+        result.map_err(failed)
     })?;
     Ok(name)
 }
