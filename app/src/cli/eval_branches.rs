@@ -9,13 +9,13 @@ use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::eval::branches::{
-    CSV_HEADER, branch_trials, breakdown, csv_rows, demonstration_trials, shown_tally, summary, summary_line,
-    trial_panel,
+    BranchTrial, CSV_HEADER, branch_trials, breakdown, by_shape, csv_rows, demonstration_trials, shape_summary,
+    shown_tally, summary, summary_line, trial_panel,
 };
 use deepgoal_core::eval::write_png;
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::label::branch::find_junctions;
-use deepgoal_core::map::load_map;
+use deepgoal_core::map::{junction_shapes, load_map};
 use deepgoal_core::net::{Generator, Weights};
 use deepgoal_core::pipeline::RouteChoice;
 use deepgoal_core::pipeline::frame::{Viewpoint, route_image};
@@ -62,6 +62,9 @@ pub struct EvalBranchesArgs {
 /// Runs `deepgoal eval-branches`: each drive on its own, then (for several) all together.
 pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let map = load_map(&args.map)?;
+    let shapes = junction_shapes(&map);
+    let by_shape_line =
+        |trials: &[BranchTrial]| format!("  followed by junction shape: {}", shape_summary(&by_shape(trials, &shapes)));
     let roads = if args.roads { RoadLayer::new(&map) } else { RoadLayer::empty() };
     let fake = FakeRouteConfig { min_ahead_m: args.min_ahead_m, max_ahead_m: args.max_ahead_m, ..Default::default() };
     let dropout = if args.dropout { "on" } else { "off" };
@@ -127,6 +130,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             bar.inc(1);
             say(summary_line(what, &trials, found.len()));
             say(breakdown(&trials));
+            say(by_shape_line(&trials));
             csv.push_str(&csv_rows(source, &name, &trials));
             all.extend(trials);
         }
@@ -137,7 +141,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         println!("all {} drives:", args.drive.len());
         println!("{}", summary_line("the demonstration's own labels", &all_demonstrated, all_demonstrated.len()));
         for ((_, what, _), trials) in generators.iter().zip(&all_trials) {
-            println!("{}\n{}", summary_line(what, trials, all_frames), shown_tally(trials));
+            println!("{}\n{}\n{}", summary_line(what, trials, all_frames), shown_tally(trials), by_shape_line(trials));
         }
     }
     if let Some(out) = &args.out {

@@ -9,7 +9,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, bail};
 use clap::Args;
-use deepgoal_core::eval::report::worlds::{CSV_HEADER, WorldsEval, csv_rows, markdown_table};
+use deepgoal_core::eval::report::worlds::{CSV_HEADER, WorldsEval, csv_rows, markdown_table, shapes_table};
 use deepgoal_core::fsio::write_atomic;
 use deepgoal_core::sim::split::{Role, WorldEntry, WorldSplit};
 
@@ -73,8 +73,12 @@ pub fn run(args: &EvalWorldsArgs) -> anyhow::Result<()> {
     })?;
     let command: String = std::env::args().skip(1).map(|a| format!(" {a}")).collect();
     let sources: Vec<String> = models.generators.iter().map(|(g, s)| format!("{}: {s}", g.kind())).collect();
-    let md =
-        format!("# Worlds\n\n`deepgoal{command}`\n\nWeights: {}.\n\n{}", sources.join(", "), markdown_table(&rows));
+    let md = format!(
+        "# Worlds\n\n`deepgoal{command}`\n\nWeights: {}.\n\n{}\n## Branch-following by junction shape\n\n{}",
+        sources.join(", "),
+        markdown_table(&rows),
+        shapes_table(&rows)
+    );
     let path = args.out.join("worlds.md");
     write_atomic(&path, md.as_bytes()).with_context(|| format!("writing {}", path.display()))?;
     let csv = format!("{CSV_HEADER}\n{}", csv_rows(&rows));

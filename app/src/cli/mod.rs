@@ -146,6 +146,7 @@ impl Bars {
     }
 
     /// A line on standard error, above the bar while one is drawn.
+    #[cfg(feature = "train")]
     pub(crate) fn println(&self, line: &str) {
         match self.current().as_ref() {
             Some(bar) => bar.suspend(|| eprintln!("{line}")),

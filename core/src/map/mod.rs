@@ -28,7 +28,7 @@ pub use procedural::{CitySpec, city};
 pub use region::{Keep, Region, RegionError};
 pub use routing::{Route, discretize};
 pub use spec::{MapSpec, load_map};
-pub use stats::{MapStats, map_stats};
+pub use stats::{JunctionShape, MapStats, junction_shapes, map_stats};
 
 /// Why a map could not be read or a route not found.
 #[derive(Debug, Error)]

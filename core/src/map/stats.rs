@@ -27,6 +27,40 @@ pub struct JunctionShapes {
     pub five_plus: usize,
 }
 
+/// The shape of one junction (see [`junction_shapes`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub enum JunctionShape {
+    /// Three arms, two of which continue each other.
+    T,
+    /// Three arms, none continuing another.
+    Y,
+    /// Four arms in two straight pairs.
+    X,
+    /// Four arms otherwise.
+    SkewedFour,
+    /// Five arms or more.
+    FivePlus,
+    /// An entry or exit of a roundabout.
+    Roundabout,
+}
+
+impl JunctionShape {
+    /// Every shape, in table order.
+    pub const ALL: [JunctionShape; 6] = [Self::T, Self::Y, Self::X, Self::SkewedFour, Self::FivePlus, Self::Roundabout];
+
+    /// A short name for tables: `T`, `Y`, `X`, `skewed 4`, `5+`, `roundabout`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::T => "T",
+            Self::Y => "Y",
+            Self::X => "X",
+            Self::SkewedFour => "skewed 4",
+            Self::FivePlus => "5+",
+            Self::Roundabout => "roundabout",
+        }
+    }
+}
+
 /// The figures [`map_stats`] reads off a map.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct MapStats {
@@ -62,28 +96,58 @@ pub struct MapStats {
     pub extent_m: [f64; 2],
 }
 
-/// The shape of a junction from the directions of its arms.
-fn shape(directions: &[f64], shapes: &mut JunctionShapes) {
+/// The shape of a junction off roundabouts from the directions of its arms (`None` under three).
+fn shape(directions: &[f64]) -> Option<JunctionShape> {
     let straight = |i: usize, j: usize| wrap_angle(directions[i] - directions[j]).abs() > PI - STRAIGHT_TOLERANCE_RAD;
     match directions.len() {
-        3 => {
-            if (0..3).any(|i| (i + 1..3).any(|j| straight(i, j))) {
-                shapes.t += 1;
-            } else {
-                shapes.y += 1;
-            }
-        }
+        3 if (0..3).any(|i| (i + 1..3).any(|j| straight(i, j))) => Some(JunctionShape::T),
+        3 => Some(JunctionShape::Y),
         4 => {
             let pairings = [[(0, 1), (2, 3)], [(0, 2), (1, 3)], [(0, 3), (1, 2)]];
             if pairings.iter().any(|p| p.iter().all(|&(i, j)| straight(i, j))) {
-                shapes.x += 1;
+                Some(JunctionShape::X)
             } else {
-                shapes.skewed_four += 1;
+                Some(JunctionShape::SkewedFour)
             }
         }
-        n if n >= 5 => shapes.five_plus += 1,
-        _ => {}
+        n if n >= 5 => Some(JunctionShape::FivePlus),
+        _ => None,
     }
+}
+
+/// Which nodes lie on a roundabout's ring (a `junction=roundabout` way).
+fn on_rings(map: &RoadMap) -> Vec<bool> {
+    let mut on_ring = vec![false; map.nodes.len()];
+    for way in map.ways.iter().filter(|w| w.roundabout) {
+        for &n in &way.nodes {
+            on_ring[n] = true;
+        }
+    }
+    on_ring
+}
+
+/// The shape of every junction of `map` (three or more arms), by node; `None` elsewhere.
+/// A junction on a roundabout's ring is [`JunctionShape::Roundabout`], the others are
+/// told by the directions of their arms (to their neighbouring nodes).
+pub fn junction_shapes(map: &RoadMap) -> Vec<Option<JunctionShape>> {
+    let on_ring = on_rings(map);
+    let mut shapes = vec![None; map.nodes.len()];
+    for n in map.junctions() {
+        shapes[n] = if on_ring[n] {
+            Some(JunctionShape::Roundabout)
+        } else {
+            let directions: Vec<f64> = map
+                .neighbours(n)
+                .iter()
+                .map(|&m| {
+                    let d = map.nodes[m] - map.nodes[n];
+                    d.y.atan2(d.x)
+                })
+                .collect();
+            shape(&directions)
+        };
+    }
+    shapes
 }
 
 /// Reads the figures of [`MapStats`] off `map`.
@@ -108,11 +172,9 @@ pub fn map_stats(map: &RoadMap) -> MapStats {
         }
         x
     }
-    let mut on_ring = vec![false; map.nodes.len()];
+    let on_ring = on_rings(map);
     for way in map.ways.iter().filter(|w| w.roundabout) {
         for pair in way.nodes.windows(2) {
-            on_ring[pair[0]] = true;
-            on_ring[pair[1]] = true;
             let (a, b) = (root(&mut parent, pair[0]), root(&mut parent, pair[1]));
             parent[a] = b;
         }
@@ -132,20 +194,17 @@ pub fn map_stats(map: &RoadMap) -> MapStats {
     let mut junctions_by_arms = BTreeMap::new();
     let mut shapes = JunctionShapes::default();
     let junctions = map.junctions();
+    let shape_of = junction_shapes(map);
     for &n in &junctions {
-        let neighbours = map.neighbours(n);
-        *junctions_by_arms.entry(neighbours.len()).or_insert(0) += 1;
-        if on_ring[n] {
-            continue;
+        *junctions_by_arms.entry(map.neighbours(n).len()).or_insert(0) += 1;
+        match shape_of[n] {
+            Some(JunctionShape::T) => shapes.t += 1,
+            Some(JunctionShape::Y) => shapes.y += 1,
+            Some(JunctionShape::X) => shapes.x += 1,
+            Some(JunctionShape::SkewedFour) => shapes.skewed_four += 1,
+            Some(JunctionShape::FivePlus) => shapes.five_plus += 1,
+            Some(JunctionShape::Roundabout) | None => {}
         }
-        let directions: Vec<f64> = neighbours
-            .iter()
-            .map(|&m| {
-                let d = map.nodes[m] - map.nodes[n];
-                d.y.atan2(d.x)
-            })
-            .collect();
-        shape(&directions, &mut shapes);
     }
     let dead_ends = (0..map.nodes.len()).filter(|&n| map.neighbours(n).len() == 1).count();
     let (lo, hi) = map.bounds();
@@ -218,6 +277,27 @@ mod tests {
         assert_eq!(stats.roundabouts, 0);
         assert_eq!(stats.dead_ends, 0);
         assert!(stats.oneway_km > 0.3 && stats.road_km > 2.5, "{stats}");
+    }
+
+    #[test]
+    fn each_junction_has_the_shape_the_stats_count_and_roundabout_entries_their_own() {
+        let map = city(&CitySpec { seed: 7, ..CitySpec::default() }).unwrap();
+        let (stats, shapes) = (map_stats(&map), junction_shapes(&map));
+        let count = |shape| shapes.iter().filter(|&&s| s == Some(shape)).count();
+        let s = &stats.shapes;
+        assert_eq!(
+            [JunctionShape::T, JunctionShape::Y, JunctionShape::X, JunctionShape::SkewedFour, JunctionShape::FivePlus]
+                .map(count),
+            [s.t, s.y, s.x, s.skewed_four, s.five_plus]
+        );
+        let junctions = map.junctions();
+        assert_eq!(shapes.iter().flatten().count(), junctions.len(), "every junction and nothing else has a shape");
+        assert!(junctions.iter().all(|&n| shapes[n].is_some()));
+        let entries = count(JunctionShape::Roundabout);
+        assert!(stats.roundabouts >= 1 && entries >= 3 * stats.roundabouts, "{entries} entries, {stats}");
+        for n in (0..map.nodes.len()).filter(|&n| shapes[n] == Some(JunctionShape::Roundabout)) {
+            assert!(map.ways.iter().any(|w| w.roundabout && w.nodes.contains(&n)), "node {n}");
+        }
     }
 
     #[test]

@@ -10,7 +10,7 @@ use super::run::remove_partials;
 use super::{Arm, Recipe, RecipeError};
 use crate::dataset::{DatasetConfig, DatasetWriter, PrepareOptions, drive_folders};
 use crate::eval::report::paper_name;
-use crate::eval::report::worlds::{CSV_HEADER, WorldRow, WorldsEval, csv_rows, markdown_table};
+use crate::eval::report::worlds::{CSV_HEADER, WorldRow, WorldsEval, csv_rows, markdown_table, shapes_table};
 use crate::fsio::write_atomic;
 use crate::net::{Generator, ModelKind, Weights};
 use crate::progress::Progress;
@@ -195,7 +195,9 @@ fn evaluate_models(
             on_line(&format!("eval {label}: {world} ({seconds:.0} s)"));
         })
         .map_err(|e| RecipeError::new(eval.drives_dir, e))?;
-    Ok(Table { markdown: format!("{budgets}\n{}", markdown_table(&rows)), rows })
+    let markdown =
+        format!("{budgets}\n{}\nBranch-following by junction shape:\n\n{}", markdown_table(&rows), shapes_table(&rows));
+    Ok(Table { markdown, rows })
 }
 
 fn write_csv(path: &Path, rows: &[WorldRow]) -> Result<(), RecipeError> {
@@ -388,6 +390,7 @@ mod tests {
             dropout: false,
             intention: model.map(|_| (iou, 0.9, 5.0)),
             branches: (followed, 0.4, 100),
+            by_shape: Vec::new(),
         }
     }
 

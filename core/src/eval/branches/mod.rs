@@ -8,6 +8,7 @@
 //! [`crate::label::branch`]: what a demonstration of the branch would label.
 
 use crate::label::branch::{Junction, exclusive_cover};
+use crate::map::JunctionShape;
 use crate::route::fake::Branch;
 
 pub mod trials;
@@ -88,6 +89,30 @@ pub fn shown_summary(trials: &[BranchTrial]) -> String {
     let parts: Vec<String> =
         by_shown(trials).iter().map(|(b, t)| format!("{} {}/{}", b.name(), t.followed, t.trials)).collect();
     parts.join(", ")
+}
+
+/// The tally per junction shape (`shapes`: each map node's, [`crate::map::junction_shapes`]),
+/// in [`JunctionShape::ALL`] order, shapes without a trial left out; a trial at a node
+/// without a shape is counted nowhere.
+pub fn by_shape(trials: &[BranchTrial], shapes: &[Option<JunctionShape>]) -> Vec<(JunctionShape, Tally)> {
+    JunctionShape::ALL
+        .iter()
+        .map(|&shape| {
+            let mut tally = Tally::default();
+            trials
+                .iter()
+                .filter(|t| shapes.get(t.junction).copied().flatten() == Some(shape))
+                .for_each(|t| tally.add(t));
+            (shape, tally)
+        })
+        .filter(|(_, tally)| tally.trials > 0)
+        .collect()
+}
+
+/// [`by_shape`] in words: `T 40/52, X 12/30, roundabout 3/18` (followed / trials).
+pub fn shape_summary(tallies: &[(JunctionShape, Tally)]) -> String {
+    let parts: Vec<String> = tallies.iter().map(|(s, t)| format!("{} {}/{}", s.name(), t.followed, t.trials)).collect();
+    if parts.is_empty() { "none".to_owned() } else { parts.join(", ") }
 }
 
 /// One junction's trials: where along the drive it was judged and how it went.
@@ -270,6 +295,24 @@ mod tests {
         let junctions = by_junction(&trials);
         let got: Vec<_> = junctions.iter().map(|j| (j.junction, j.frames, j.tally.missed(), j.tally.trials)).collect();
         assert_eq!(got, [(9, (20, 20), 2, 2), (7, (10, 15), 1, 3), (7, (30, 30), 0, 1)]);
+
+        // Node 7 is a roundabout entry, node 9 a T; a trial at a node without a shape counts nowhere.
+        let mut shapes = vec![None; 10];
+        shapes[7] = Some(JunctionShape::Roundabout);
+        shapes[9] = Some(JunctionShape::T);
+        let mut with_stray = trials.to_vec();
+        with_stray.push(trial(40, 3, Branch::Right, [0.1, 0.9]));
+        with_stray.push(trial(41, 99, Branch::Right, [0.1, 0.9]));
+        let by = by_shape(&with_stray, &shapes);
+        assert_eq!(
+            by,
+            [
+                (JunctionShape::T, Tally { followed: 0, trials: 2 }),
+                (JunctionShape::Roundabout, Tally { followed: 3, trials: 4 })
+            ]
+        );
+        assert_eq!(shape_summary(&by), "T 0/2, roundabout 3/4");
+        assert_eq!(shape_summary(&[]), "none");
     }
 
     #[test]

@@ -8,9 +8,9 @@ use std::path::Path;
 use super::{EvalDrive, load_drives, table_one};
 use crate::drive::Drive;
 use crate::eval::EvalError;
-use crate::eval::branches::{BranchTrial, branch_trials, demonstration_trials, summary};
+use crate::eval::branches::{BranchTrial, Tally, branch_trials, by_shape, demonstration_trials, summary};
 use crate::label::branch::find_junctions;
-use crate::map::RoadMap;
+use crate::map::{JunctionShape, RoadMap, junction_shapes};
 use crate::net::{Generator, ModelKind};
 use crate::progress::Progress;
 use crate::route::fake::FakeRouteConfig;
@@ -33,6 +33,8 @@ pub struct WorldRow {
     pub intention: Option<(f64, f64, f64)>,
     /// Branch-following share, chance, and the number of trials.
     pub branches: (f64, f64, usize),
+    /// The trials by the shape of their junction ([`by_shape`]).
+    pub by_shape: Vec<(JunctionShape, Tally)>,
 }
 
 /// The rows of one world: the demonstration, then each generator with dropout off and on.
@@ -48,6 +50,7 @@ pub fn evaluate_world(
     let fake = FakeRouteConfig { min_ahead_m: 8.0, max_ahead_m: 20.0, ..Default::default() };
     let found: Vec<_> = tests.iter().map(|t| find_junctions(&t.drive, &t.alignment, map, &fake, 2)).collect();
     let demonstrated: Vec<BranchTrial> = found.iter().flat_map(|junctions| demonstration_trials(junctions)).collect();
+    let shapes = junction_shapes(map);
     let row = |model, dropout, intention, trials: &[BranchTrial]| {
         let (followed, chance) = summary(trials);
         WorldRow {
@@ -57,6 +60,7 @@ pub fn evaluate_world(
             dropout,
             intention,
             branches: (followed, chance, trials.len()),
+            by_shape: by_shape(trials, &shapes),
         }
     };
     let mut rows = vec![row(None, false, None, &demonstrated)];
@@ -181,6 +185,39 @@ pub fn markdown_table(rows: &[WorldRow]) -> String {
     out
 }
 
+/// Branch-following by junction shape as a Markdown table: per world and model, followed /
+/// trials at each shape any row has trials at ("–" where a row has none).
+pub fn shapes_table(rows: &[WorldRow]) -> String {
+    let shown: Vec<JunctionShape> = JunctionShape::ALL
+        .into_iter()
+        .filter(|s| rows.iter().any(|r| r.by_shape.iter().any(|(t, _)| t == s)))
+        .collect();
+    let mut out = String::from("| world | model | dropout |");
+    for s in &shown {
+        let _ = write!(out, " {} |", s.name());
+    }
+    out.push_str(&format!("\n|---|---|---|{}\n", "---|".repeat(shown.len())));
+    for r in rows {
+        let model = r.model.map_or("demonstration (ceiling)", |m| super::paper_name(m));
+        let dropout = match r.model {
+            None => "",
+            Some(_) if r.dropout => "on",
+            Some(_) => "off",
+        };
+        let _ = write!(out, "| {} | {model} | {dropout} |", r.world);
+        for s in &shown {
+            match r.by_shape.iter().find(|(t, _)| t == s) {
+                Some((_, tally)) => {
+                    let _ = write!(out, " {}/{} |", tally.followed, tally.trials);
+                }
+                None => out.push_str(" – |"),
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -193,7 +230,21 @@ mod tests {
             dropout,
             intention: model.map(|_| (0.8, 0.95, 3.5)),
             branches: (0.9, 0.5, 40),
+            by_shape: vec![(JunctionShape::T, Tally { followed: 30, trials: 32 })],
         }
+    }
+
+    #[test]
+    fn the_shapes_table_has_a_column_for_each_shape_judged_somewhere() {
+        let mut lstm = row(Some(ModelKind::Lstm), false);
+        lstm.by_shape.push((JunctionShape::Roundabout, Tally { followed: 2, trials: 8 }));
+        let md = shapes_table(&[row(None, false), lstm]);
+        let lines: Vec<&str> = md.lines().collect();
+        assert_eq!(lines[0], "| world | model | dropout | T | roundabout |");
+        assert_eq!(lines[1], "|---|---|---|---|---|");
+        assert_eq!(lines[2], "| procedural:1001 | demonstration (ceiling) |  | 30/32 | – |");
+        assert_eq!(lines[3], "| procedural:1001 | cgan_lstm | off | 30/32 | 2/8 |");
+        assert_eq!(lines.len(), 4);
     }
 
     #[test]
