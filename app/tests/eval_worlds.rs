@@ -23,9 +23,13 @@ fn each_held_out_world_gets_its_rows_and_its_drives_are_reused() {
     let written = std::fs::metadata(&drive).unwrap().modified().unwrap();
     assert!(!out.join("drives/city-a").exists(), "only held-out worlds with --held-out");
     let md = std::fs::read_to_string(out.join("worlds.md")).unwrap();
-    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| city-b |")).collect();
+    let (table, shapes) = md.split_once("## Branch-following by junction shape").expect("a table by junction shape");
+    let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| city-b |")).collect();
     assert_eq!(rows.len(), 3, "the ceiling, lstm with dropout off and on:\n{md}");
     assert!(rows.iter().all(|r| r.contains("held out")), "{md}");
+    let rows: Vec<&str> = shapes.lines().filter(|l| l.starts_with("| city-b |")).collect();
+    assert_eq!(rows.len(), 3, "the same rows by junction shape:\n{md}");
+    assert!(shapes.lines().any(|l| l.starts_with("| world | model | dropout |")), "{md}");
     let csv = std::fs::read_to_string(out.join("worlds.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
     ok(&args);
