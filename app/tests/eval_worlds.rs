@@ -29,7 +29,7 @@ fn each_held_out_world_gets_its_rows_and_its_drives_are_reused() {
     assert!(rows.iter().all(|r| r.contains("held out")), "{md}");
     let rows: Vec<&str> = shapes.lines().filter(|l| l.starts_with("| city-b |")).collect();
     assert_eq!(rows.len(), 3, "the same rows by junction shape:\n{md}");
-    assert!(shapes.lines().any(|l| l.starts_with("| world | model | dropout |")), "{md}");
+    assert!(shapes.lines().any(|l| l.starts_with("| world | | model | dropout |")), "{md}");
     let csv = std::fs::read_to_string(out.join("worlds.csv")).unwrap();
     assert_eq!(csv.lines().count(), 4, "{csv}");
     ok(&args);

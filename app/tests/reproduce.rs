@@ -79,7 +79,7 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     // The better arm's files, as assets/weights keeps them, naming the recipe by its hash.
     let shipped_arm = ["demonstrations", "branches"]
         .into_iter()
-        .find(|arm| report.contains(&format!("`weights/` holds arm {arm}'s generators")))
+        .find(|arm| report.contains(&format!("`weights/` holds arm {arm}'s files")))
         .unwrap_or_else(|| panic!("no shipped arm in\n{report}"));
     let recipe_sha256: String = {
         use sha2::Digest;
@@ -276,6 +276,7 @@ fn a_training_stage_shows_one_bar_over_its_budget_with_its_losses_and_resumes_it
     reproduce(&recipe, &out, &machine, &shown, &mut |_| {}).unwrap();
     let (total, skipped, advanced, statuses) = stage_bar(&shown.take(), "basic-demonstrations");
     assert_eq!(total, planned);
-    assert!(skipped > 0 && skipped + advanced == total, "skipped {skipped} + advanced {advanced} ≠ {total}");
-    assert!(statuses.iter().all(|s| !s.starts_with("epoch 1/")), "resumed after epoch 2: {statuses:?}");
+    let epochs: u64 = statuses[0].strip_prefix("epoch 3/").and_then(|e| e.parse().ok()).expect("resumed at epoch 3");
+    assert_eq!(skipped, 2 * total / epochs, "the two epochs before the checkpoint");
+    assert_eq!(skipped + advanced, total, "skipped {skipped} + advanced {advanced}");
 }

@@ -9,8 +9,9 @@ pub trait Progress: Sync {
     fn advance(&self, n: u64);
     /// The current step is over.
     fn end(&self);
-    /// The current step began `done` units in (a resumed run): they count as done, and not
-    /// in its rate.
+    /// The current step began `done` units in (a resumed run): they count as done. A display
+    /// that estimates the time left should leave them out of its rate (the default only
+    /// advances by them).
     fn skip(&self, done: u64) {
         self.advance(done);
     }

@@ -40,7 +40,7 @@ pub enum JunctionShape {
     SkewedFour,
     /// Five arms or more.
     FivePlus,
-    /// An entry or exit of a roundabout.
+    /// A junction on a roundabout's ring (where a road enters or leaves it).
     Roundabout,
 }
 
@@ -284,12 +284,10 @@ mod tests {
         let map = city(&CitySpec { seed: 7, ..CitySpec::default() }).unwrap();
         let (stats, shapes) = (map_stats(&map), junction_shapes(&map));
         let count = |shape| shapes.iter().filter(|&&s| s == Some(shape)).count();
+        // As `deepgoal map-stats procedural:7` printed them before the shapes were per node.
+        assert_eq!(JunctionShape::ALL.map(count), [22, 16, 7, 12, 6, 9]);
         let s = &stats.shapes;
-        assert_eq!(
-            [JunctionShape::T, JunctionShape::Y, JunctionShape::X, JunctionShape::SkewedFour, JunctionShape::FivePlus]
-                .map(count),
-            [s.t, s.y, s.x, s.skewed_four, s.five_plus]
-        );
+        assert_eq!([s.t, s.y, s.x, s.skewed_four, s.five_plus], [22, 16, 7, 12, 6]);
         let junctions = map.junctions();
         assert_eq!(shapes.iter().flatten().count(), junctions.len(), "every junction and nothing else has a shape");
         assert!(junctions.iter().all(|&n| shapes[n].is_some()));

@@ -1,7 +1,8 @@
 //! The stages of a recipe that need no libtorch: simulating the training worlds' drives,
 //! preparing each arm's dataset, and evaluating each arm's generators on the recipe's worlds
-//! (the code of `deepgoal eval-worlds`) into `report.md`. Where each stage keeps its outputs
-//! in the run folder, and the section of the recipe each depends on.
+//! (the code of `deepgoal eval-worlds`) into `report.md`, then shipping the better arm's files
+//! into `weights/`. Where each stage keeps its outputs in the run folder, and the section of
+//! the recipe each depends on.
 
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
@@ -217,7 +218,9 @@ fn samples_seen(weights: &Weights) -> Option<usize> {
 
 /// Evaluates each arm's generators on `[eval]`'s worlds (their drives simulated once into
 /// `RUN/eval/drives-HASH/WORLD/`, HASH of the drives' settings) and writes `RUN/report.md`
-/// (and `RUN/eval/ARM.csv`): per arm its models' budgets and the worlds table.
+/// (and `RUN/eval/ARM.csv`): per arm its models' budgets and the worlds table. Then the arm
+/// [`choose_arm`] picks ships: its files go into [`shipped_dir`] (which is emptied when no arm
+/// can be judged, and the report says so).
 pub fn eval(
     recipe: &Recipe,
     run: &Path,
@@ -278,10 +281,19 @@ pub fn eval(
             write_csv(&run.join("eval").join(format!("{}-{}.csv", arm.name, variant.name)), &table.rows)?;
         }
     }
-    if let Some(choice) = choose_arm(&arm_rows) {
-        let arm = arm_rows[choice.index].0;
-        ship(recipe, run, arm)?;
-        md.push_str(&choice.markdown(&arm_rows));
+    match choose_arm(&arm_rows) {
+        Some(choice) => {
+            let arm = arm_rows[choice.index].0;
+            ship(recipe, run, arm)?;
+            let kinds: Vec<ModelKind> = recipe.file.models.given().iter().map(|(kind, _)| *kind).collect();
+            md.push_str(&choice.markdown(&kinds, &arm_rows));
+        }
+        None => {
+            super::run::remove(&shipped_dir(run))?;
+            md.push_str(
+                "\n## Shipped\n\nNothing: no held-out world has a cgan_lstm or cgan_basic row to choose an arm by.\n",
+            );
+        }
     }
     let path = run.join("report.md");
     write_atomic(&path, md.as_bytes()).map_err(|e| RecipeError::new(&path, e))
@@ -305,12 +317,15 @@ struct Choice {
 }
 
 impl Choice {
-    fn markdown(&self, arms: &[(&Arm, Vec<WorldRow>)]) -> String {
+    /// The report's section: which arm ships its files of `kinds`, and both arms' scores.
+    fn markdown(&self, kinds: &[ModelKind], arms: &[(&Arm, Vec<WorldRow>)]) -> String {
+        let files: Vec<String> = kinds.iter().map(|kind| format!("`{kind}`")).collect();
         let mut md = format!(
-            "\n## Shipped\n\n`weights/` holds arm {}'s generators and e2e, with their logs: its {} \
+            "\n## Shipped\n\n`weights/` holds arm {}'s files ({}), with their logs: its {} \
              follows the route shown most often on the held-out worlds (mean over worlds, dropout off \
              and on; IoU breaks a tie).\n\n| arm | branch-following | IoU |\n|---|---|---|\n",
             arms[self.index].0.name,
+            files.join(", "),
             paper_name(self.judged)
         );
         for ((arm, _), (followed, iou)) in arms.iter().zip(&self.scores) {
@@ -419,8 +434,8 @@ mod tests {
         assert_eq!(choice.index, 1);
         assert_eq!(choice.judged, ModelKind::Lstm);
         assert!((choice.scores[0].0 - 0.75).abs() < 1e-12 && (choice.scores[1].0 - 0.80).abs() < 1e-12);
-        let md = choice.markdown(&arms);
-        assert!(md.contains("arm b's generators") && md.contains("cgan_lstm"), "{md}");
+        let md = choice.markdown(&[ModelKind::Basic, ModelKind::Lstm], &arms);
+        assert!(md.contains("arm b's files (`basic`, `lstm`)") && md.contains("its cgan_lstm follows"), "{md}");
         assert!(md.contains("| a | 75.0 % | 90.0 % |") && md.contains("| b | 80.0 % | 50.0 % |"), "{md}");
 
         // Equal branch-following: the higher IoU; equal both: the earlier arm.

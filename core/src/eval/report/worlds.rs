@@ -192,11 +192,11 @@ pub fn shapes_table(rows: &[WorldRow]) -> String {
         .into_iter()
         .filter(|s| rows.iter().any(|r| r.by_shape.iter().any(|(t, _)| t == s)))
         .collect();
-    let mut out = String::from("| world | model | dropout |");
+    let mut out = String::from("| world | | model | dropout |");
     for s in &shown {
         let _ = write!(out, " {} |", s.name());
     }
-    out.push_str(&format!("\n|---|---|---|{}\n", "---|".repeat(shown.len())));
+    out.push_str(&format!("\n|---|---|---|---|{}\n", "---|".repeat(shown.len())));
     for r in rows {
         let model = r.model.map_or("demonstration (ceiling)", |m| super::paper_name(m));
         let dropout = match r.model {
@@ -204,7 +204,8 @@ pub fn shapes_table(rows: &[WorldRow]) -> String {
             Some(_) if r.dropout => "on",
             Some(_) => "off",
         };
-        let _ = write!(out, "| {} | {model} | {dropout} |", r.world);
+        let role = if r.held_out { "held out" } else { "trained on" };
+        let _ = write!(out, "| {} | {role} | {model} | {dropout} |", r.world);
         for s in &shown {
             match r.by_shape.iter().find(|(t, _)| t == s) {
                 Some((_, tally)) => {
@@ -240,10 +241,10 @@ mod tests {
         lstm.by_shape.push((JunctionShape::Roundabout, Tally { followed: 2, trials: 8 }));
         let md = shapes_table(&[row(None, false), lstm]);
         let lines: Vec<&str> = md.lines().collect();
-        assert_eq!(lines[0], "| world | model | dropout | T | roundabout |");
-        assert_eq!(lines[1], "|---|---|---|---|---|");
-        assert_eq!(lines[2], "| procedural:1001 | demonstration (ceiling) |  | 30/32 | – |");
-        assert_eq!(lines[3], "| procedural:1001 | cgan_lstm | off | 30/32 | 2/8 |");
+        assert_eq!(lines[0], "| world | | model | dropout | T | roundabout |");
+        assert_eq!(lines[1], "|---|---|---|---|---|---|");
+        assert_eq!(lines[2], "| procedural:1001 | held out | demonstration (ceiling) |  | 30/32 | – |");
+        assert_eq!(lines[3], "| procedural:1001 | held out | cgan_lstm | off | 30/32 | 2/8 |");
         assert_eq!(lines.len(), 4);
     }
 
