@@ -87,7 +87,8 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     };
     for kind in ["basic", "lstm", "pix2pix", "e2e"] {
         let shipped = Weights::read(&straight.join(format!("weights/{kind}.safetensors"))).unwrap();
-        let dir = if kind == "e2e" { "e2e".to_string() } else { format!("{shipped_arm}/{kind}") };
+        let once = ["pix2pix", "e2e"].contains(&kind);
+        let dir = if once { kind.to_string() } else { format!("{shipped_arm}/{kind}") };
         let trained = Weights::read(&straight.join(format!("models/{dir}/weights.safetensors"))).unwrap();
         assert!(shipped.sorted() == trained.sorted() && shipped.extra == trained.extra, "{kind}");
         assert_eq!(shipped.extra.get("deepgoal.recipe_sha256"), Some(&recipe_sha256), "{kind}");
@@ -96,20 +97,28 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     let weights = all_weights(&straight);
     assert_eq!(
         weights.len(),
-        3 * 2 + 1 + 1,
-        "basic, lstm, pix2pix per arm, one e2e and the vanilla basic: {:?}",
+        2 * 2 + 2 + 1,
+        "basic and lstm per arm, one pix2pix and one e2e (they never see the route), the vanilla basic: {:?}",
         weights.iter().map(|w| &w.0).collect::<Vec<_>>()
     );
     let run_log = std::fs::read_to_string(straight.join("run.log")).unwrap();
-    assert_eq!(run_log.lines().count(), 1 + 2 + 6 + 1 + 1 + 1, "{run_log}");
+    assert_eq!(run_log.lines().count(), 1 + 2 + 4 + 2 + 1 + 1, "{run_log}");
     assert!(straight.join("stages/basic-branches.toml").is_file());
+    assert!(straight.join("models/pix2pix/weights.safetensors").is_file());
     assert!(straight.join("models/demonstrations/basic-vanilla/weights.safetensors").is_file());
+    // The arms' tables share the one pix2pix: the same rows in both.
+    let pix2pix_rows = |arm: &str| -> Vec<String> {
+        let csv = std::fs::read_to_string(straight.join(format!("eval/{arm}.csv"))).unwrap();
+        csv.lines().filter(|l| l.contains(",pix2pix,")).map(String::from).collect()
+    };
+    assert!(!pix2pix_rows("demonstrations").is_empty());
+    assert_eq!(pix2pix_rows("demonstrations"), pix2pix_rows("branches"));
     assert!(!straight.join("lock").exists(), "the lock is released");
 
     // Again: every stage is up to date.
     let log = reproduce(&recipe, &straight);
     assert!(!log.contains("starting"), "{log}");
-    assert_eq!(log.matches("up to date").count(), 12, "{log}");
+    assert_eq!(log.matches("up to date").count(), 11, "{log}");
 
     // Killed at random moments, restarted with the same command: the same weights.
     use rand::{Rng, SeedableRng};
@@ -134,7 +143,7 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     assert!(kills >= 1, "no attempt was killed");
     assert!(all_weights(&killed) == weights, "resumed after {kills} kills ≠ the uninterrupted run\n{log}");
 
-    // A changed pix2pix budget re-runs the pix2pix stages and the evaluation only.
+    // A changed pix2pix budget re-runs the pix2pix stage and the evaluation only.
     let text = std::fs::read_to_string(&recipe).unwrap();
     let changed = text.replacen(
         "[models.pix2pix]\nconfig = \"smoke-net.toml\"\nbudget = 16",
@@ -145,7 +154,7 @@ fn the_smoke_recipe_runs_resumes_after_kills_and_reruns_only_what_changed() {
     std::fs::write(&recipe, changed).unwrap();
     let log = reproduce(&recipe, &straight);
     let started: Vec<&str> = log.lines().filter(|l| l.ends_with(": starting")).collect();
-    assert_eq!(started, ["pix2pix-demonstrations: starting", "pix2pix-branches: starting", "eval: starting"], "{log}");
+    assert_eq!(started, ["pix2pix: starting", "eval: starting"], "{log}");
 }
 
 #[test]

@@ -498,9 +498,9 @@ impl Recipe {
         Some(drives)
     }
 
-    /// The arm e2e trains on: the first without branch samples (e2e skips them, so every arm
-    /// gives it the same samples), else the first.
-    pub fn e2e_arm(&self) -> &Arm {
+    /// The arm the models that train once (pix2pix and e2e, [`stages::trains_once`]) train on:
+    /// the first without branch samples, else the first.
+    pub fn shared_arm(&self) -> &Arm {
         self.file.arms.iter().find(|a| !a.branches).unwrap_or(&self.file.arms[0])
     }
 }
@@ -552,7 +552,7 @@ mod tests {
         assert_eq!(recipe.generators(), vec![ModelKind::Basic]);
         assert_eq!(recipe.input_size(), (128, 256));
         assert_eq!(recipe.eval_drives().map(|d| d.frames), Some(20));
-        assert_eq!(recipe.e2e_arm().name, "demo");
+        assert_eq!(recipe.shared_arm().name, "demo");
         // What `sha256sum` prints for the two files; a comment changes the recipe's.
         assert_eq!(sha256_hex(b"abc"), "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad");
         assert_eq!(recipe.sha256, (sha256_hex(RECIPE.as_bytes()), sha256_hex(SPLIT.as_bytes())));

@@ -1,5 +1,5 @@
 //! The whole chain of a recipe (feature `train`): simulate → prepare (per arm) → basic → lstm
-//! (from that arm's basic, encoder frozen) → pix2pix → e2e (once) → eval, each stage skipped
+//! (from that arm's basic, encoder frozen) → pix2pix and e2e (once each) → eval, each stage skipped
 //! when its record matches, resumed when it was interrupted (training from its last epoch
 //! checkpoint), run afresh when its section or an input changed.
 
@@ -108,31 +108,25 @@ pub fn reproduce(
     }
 
     // A model for every arm before the next model: the arms' basics, which tell most about
-    // them, are done first.
-    let mut generators = Vec::new();
-    for (kind, section) in f.models.given().into_iter().filter(|(k, _)| *k != ModelKind::E2e) {
-        for arm in &f.arms {
+    // them, are done first. pix2pix and e2e train once.
+    let mut trained = Vec::new();
+    for (kind, section) in f.models.given() {
+        let arms: Vec<&Arm> =
+            if stages::trains_once(kind) { vec![recipe.shared_arm()] } else { f.arms.iter().collect() };
+        for arm in arms {
             let model = Model { kind, section, arm, variant: None };
-            generators.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
+            trained.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
         }
-    }
-    if let Some(section) = &f.models.e2e {
-        let model = Model { kind: ModelKind::E2e, section, arm: recipe.e2e_arm(), variant: None };
-        train(recipe, &run, &model, device, machine, progress, on_line)?;
     }
     for arm in &f.arms {
         for (variant, kind, section) in recipe.variants_of(arm) {
             let model = Model { kind, section: &section, arm, variant: Some(&variant.name) };
-            generators.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
+            trained.push(train(recipe, &run, &model, device, machine, progress, on_line)?);
         }
     }
 
     if f.eval.is_some() {
-        let mut inputs = generators;
-        if f.models.e2e.is_some() {
-            inputs.push(ModelKind::E2e.to_string());
-        }
-        let record = run.expected(EVAL, &recipe.eval_section(), &inputs)?;
+        let record = run.expected(EVAL, &recipe.eval_section(), &trained)?;
         stage(&run, EVAL, &record, on_line, |_, on_line| stages::eval(recipe, out, progress, on_line))?;
     }
     Ok(())

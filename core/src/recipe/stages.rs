@@ -30,15 +30,25 @@ pub fn prepare_stage(arm: &Arm) -> String {
     format!("prepare-{}", arm.name)
 }
 
-/// The name of a model's training stage: per arm, but e2e once (see [`Recipe::e2e_arm`]).
-pub fn train_stage(kind: ModelKind, arm: &Arm) -> String {
-    if kind == ModelKind::E2e { kind.to_string() } else { format!("{kind}-{}", arm.name) }
+/// Whether a model trains once for all arms, on [`Recipe::shared_arm`]: pix2pix and e2e never
+/// see the route, so what tells the arms apart (branch samples: one camera frame with each
+/// branch's route and label) would only show them one image with several labels. The arms'
+/// tables then share them.
+pub fn trains_once(kind: ModelKind) -> bool {
+    matches!(kind, ModelKind::Pix2pix | ModelKind::E2e)
 }
 
-/// The name of a model's training stage, or of its variant's: `KIND-ARM-VARIANT`.
+/// The name of a model's training stage: `KIND-ARM`, or `KIND` for one that
+/// [`trains_once`].
+pub fn train_stage(kind: ModelKind, arm: &Arm) -> String {
+    if trains_once(kind) { kind.to_string() } else { format!("{kind}-{}", arm.name) }
+}
+
+/// The name of a model's training stage, or of its variant's: `KIND-ARM-VARIANT` (a variant
+/// trains on its own arm).
 pub fn variant_stage(kind: ModelKind, arm: &Arm, variant: Option<&str>) -> String {
     match variant {
-        Some(variant) => format!("{}-{variant}", train_stage(kind, arm)),
+        Some(variant) => format!("{kind}-{}-{variant}", arm.name),
         None => train_stage(kind, arm),
     }
 }
@@ -61,10 +71,11 @@ pub fn dataset_dir(run: &Path, arm: &Arm) -> PathBuf {
     run.join("datasets").join(&arm.name)
 }
 
-/// `RUN/models/ARM/KIND` (`RUN/models/e2e`): a model's training run folder.
+/// `RUN/models/ARM/KIND` (`RUN/models/KIND` for one that [`trains_once`]): a model's
+/// training run folder.
 pub fn model_dir(run: &Path, kind: ModelKind, arm: &Arm) -> PathBuf {
-    if kind == ModelKind::E2e {
-        run.join("models").join("e2e")
+    if trains_once(kind) {
+        run.join("models").join(kind.name())
     } else {
         run.join("models").join(&arm.name).join(kind.name())
     }
