@@ -230,7 +230,7 @@ fn samples_seen(weights: &Weights) -> Option<usize> {
 /// Evaluates each arm's generators on `[eval]`'s worlds (their drives simulated once into
 /// `RUN/eval/drives-HASH/WORLD/`, HASH of the drives' settings) and writes `RUN/report.md`
 /// (and `RUN/eval/ARM.csv`): per arm its models' budgets and the worlds table. Then the arm
-/// [`choose_arm`] picks ships: its files go into [`shipped_dir`] (which is emptied when no arm
+/// `choose_arm` picks ships: its files go into [`shipped_dir`] (which is emptied when no arm
 /// can be judged, and the report says so).
 pub fn eval(
     recipe: &Recipe,
