@@ -130,7 +130,11 @@ fn on_rings(map: &RoadMap) -> Vec<bool> {
 /// A junction on a roundabout's ring is [`JunctionShape::Roundabout`], the others are
 /// told by the directions of their arms (to their neighbouring nodes).
 pub fn junction_shapes(map: &RoadMap) -> Vec<Option<JunctionShape>> {
-    let on_ring = on_rings(map);
+    shapes_with_rings(map, &on_rings(map))
+}
+
+/// [`junction_shapes`] with the ring nodes known ([`on_rings`]).
+fn shapes_with_rings(map: &RoadMap, on_ring: &[bool]) -> Vec<Option<JunctionShape>> {
     let mut shapes = vec![None; map.nodes.len()];
     for n in map.junctions() {
         shapes[n] = if on_ring[n] {
@@ -194,7 +198,7 @@ pub fn map_stats(map: &RoadMap) -> MapStats {
     let mut junctions_by_arms = BTreeMap::new();
     let mut shapes = JunctionShapes::default();
     let junctions = map.junctions();
-    let shape_of = junction_shapes(map);
+    let shape_of = shapes_with_rings(map, &on_ring);
     for &n in &junctions {
         *junctions_by_arms.entry(map.neighbours(n).len()).or_insert(0) += 1;
         match shape_of[n] {

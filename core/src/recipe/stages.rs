@@ -373,7 +373,7 @@ fn choose_arm(arms: &[(&Arm, Vec<WorldRow>)]) -> Option<Choice> {
     Some(Choice { index, judged, scores })
 }
 
-/// Writes `arm`'s weight files (e2e's, which trains once) into [`shipped_dir`] as
+/// Writes `arm`'s weight files (and those of the models that [`trains_once`]) into [`shipped_dir`] as
 /// `KIND.safetensors`, and each run's `log.csv` and `losses.png` as `logs/KIND.log.csv` and
 /// `logs/KIND.losses.png`; what the folder held before goes.
 fn ship(recipe: &Recipe, run: &Path, arm: &Arm) -> Result<(), RecipeError> {

@@ -155,6 +155,18 @@ pub fn csv_rows(rows: &[WorldRow]) -> String {
     out
 }
 
+/// A row's role, model and dropout as the Markdown tables name them.
+fn labels(r: &WorldRow) -> (&'static str, &'static str, &'static str) {
+    let role = if r.held_out { "held out" } else { "trained on" };
+    let model = r.model.map_or("demonstration (ceiling)", super::paper_name);
+    let dropout = match r.model {
+        None => "",
+        Some(_) if r.dropout => "on",
+        Some(_) => "off",
+    };
+    (role, model, dropout)
+}
+
 /// The rows as a Markdown table: per world, trained on or held out, each model's IoU, cover,
 /// Δyaw and branch-following, the demonstration's ceiling first.
 pub fn markdown_table(rows: &[WorldRow]) -> String {
@@ -162,13 +174,7 @@ pub fn markdown_table(rows: &[WorldRow]) -> String {
         "| world | | model | dropout | IoU | cover | Δyaw | branch-following (chance, trials) |\n|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
-        let role = if r.held_out { "held out" } else { "trained on" };
-        let model = r.model.map_or("demonstration (ceiling)", |m| super::paper_name(m));
-        let dropout = match r.model {
-            None => "",
-            Some(_) if r.dropout => "on",
-            Some(_) => "off",
-        };
+        let (role, model, dropout) = labels(r);
         let intention = match r.intention {
             Some((iou, cover, dyaw)) => format!("{:.1} % | {:.1} % | {dyaw:.1}° |", iou * 100.0, cover * 100.0),
             None => "– | – | – |".to_owned(),
@@ -198,13 +204,7 @@ pub fn shapes_table(rows: &[WorldRow]) -> String {
     }
     out.push_str(&format!("\n|---|---|---|---|{}\n", "---|".repeat(shown.len())));
     for r in rows {
-        let model = r.model.map_or("demonstration (ceiling)", |m| super::paper_name(m));
-        let dropout = match r.model {
-            None => "",
-            Some(_) if r.dropout => "on",
-            Some(_) => "off",
-        };
-        let role = if r.held_out { "held out" } else { "trained on" };
+        let (role, model, dropout) = labels(r);
         let _ = write!(out, "| {} | {role} | {model} | {dropout} |", r.world);
         for s in &shown {
             match r.by_shape.iter().find(|(t, _)| t == s) {
