@@ -37,9 +37,23 @@ fn the_demonstrations_branch_is_the_one_the_drive_took() {
     let demonstrated: Vec<&Vec<String>> = rows.iter().filter(|r| r[0] == "demonstration").collect();
     let network = rows.len() - demonstrated.len();
     assert!(
-        rows.iter().all(|r| r.len() == 8 && r[6].parse::<usize>().is_ok() && r[7] == "../assets/demo"),
+        rows.iter().all(|r| r.len() == 9 && r[6].parse::<usize>().is_ok() && r[7] == "../assets/demo"),
         "a junction node and the drive per row"
     );
+    // A route response per network trial (none for the demonstration's single prediction),
+    // their mean printed under the network's lines beside the branch regions' own.
+    assert!(demonstrated.iter().all(|r| r[8].is_empty()), "{demonstrated:?}");
+    let responses: Vec<f64> =
+        rows.iter().filter(|r| r[0] != "demonstration").map(|r| r[8].parse::<f64>().unwrap()).collect();
+    assert!(responses.iter().all(|r| (0.0..=1.0).contains(r)), "{responses:?}");
+    let mean = responses.iter().sum::<f64>() / responses.len() as f64;
+    let line = text.lines().find(|l| l.trim_start().starts_with("route response")).unwrap();
+    let figures: Vec<f64> =
+        line.split(|c: char| !(c.is_ascii_digit() || c == '.')).filter_map(|w| w.parse::<f64>().ok()).collect();
+    let (printed, possible) = (figures[0], figures[1]);
+    assert!((printed - mean).abs() < 0.006, "{line}: the CSV's mean is {mean:.3}");
+    // The shipped basic follows routes here, so what it predicts changes with the route shown.
+    assert!(printed > 0.1 && possible > printed / 2.0, "{line}");
     // The tally printed under the network's line is the CSV's, per branch shown.
     let mut tally = Vec::new();
     for branch in ["left", "straight", "right"] {
@@ -106,6 +120,10 @@ fn several_drives_are_scored_together() {
     };
     let (a, b) = (numbers(&single), numbers(&network_line(&twice, 2)));
     assert!(twice.contains("all 2 drives:"), "{twice}");
+    let response =
+        |text: &str, nth: usize| text.lines().filter(|l| l.contains("route response")).nth(nth).map(str::to_owned);
+    assert!(response(&once, 0).is_some(), "{once}");
+    assert_eq!(response(&twice, 2), response(&once, 0), "the same drive twice keeps its route response");
     assert_eq!(network_line(&twice, 0), single, "each drive on its own as before");
     let n = a.len();
     assert!(n >= 4, "{single}");

@@ -27,6 +27,10 @@ fn each_held_out_world_gets_its_rows_and_its_drives_are_reused() {
     let rows: Vec<&str> = table.lines().filter(|l| l.starts_with("| city-b |")).collect();
     assert_eq!(rows.len(), 3, "the ceiling, lstm with dropout off and on:\n{md}");
     assert!(rows.iter().all(|r| r.contains("held out")), "{md}");
+    // The last column: each row's route response ("–" here: this small world has no junction
+    // frame to try branches at).
+    assert!(table.contains("| route response |"), "{md}");
+    assert!(rows.iter().all(|r| r.ends_with("| – |")), "{md}");
     let rows: Vec<&str> = shapes.lines().filter(|l| l.starts_with("| city-b |")).collect();
     assert_eq!(rows.len(), 3, "the same rows by junction shape:\n{md}");
     assert!(shapes.lines().any(|l| l.starts_with("| world | | model | dropout |")), "{md}");

@@ -9,8 +9,8 @@ use anyhow::Context;
 use clap::Args;
 use deepgoal_core::drive::Drive;
 use deepgoal_core::eval::branches::{
-    BranchTrial, CSV_HEADER, branch_trials, breakdown, by_shape, csv_rows, demonstration_trials, shape_summary,
-    shown_tally, summary, summary_line, trial_panel,
+    BranchTrial, CSV_HEADER, branch_trials, breakdown, by_shape, csv_rows, demonstration_trials, regions_response,
+    response_line, shape_summary, shown_tally, summary, summary_line, trial_panel,
 };
 use deepgoal_core::eval::write_png;
 use deepgoal_core::fsio::write_atomic;
@@ -84,7 +84,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
     let say = |line: String| bar.suspend(|| println!("{line}"));
     let mut csv = String::from(CSV_HEADER);
     let (mut all_demonstrated, mut all_trials) = (Vec::new(), vec![Vec::new(); generators.len()]);
-    let mut all_frames = 0;
+    let mut all_found = Vec::new();
     for drive_path in &args.drive {
         let name = drive_path.display().to_string();
         bar.set_message(format!("{name}: junction frames"));
@@ -92,7 +92,7 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
         let alignment =
             align_drive(&drive, Source::Poses, Window::Full, 1.0).with_context(|| format!("aligning {name}"))?;
         let found = find_junctions(&drive, &alignment, &map, &fake, args.every);
-        all_frames += found.len();
+        let possible = regions_response(&found);
         say(format!("{name}: {} junction frames with 2+ branches on the road", found.len()));
         let demonstrated = demonstration_trials(&found);
         say(format!(
@@ -131,17 +131,22 @@ pub fn run(args: &EvalBranchesArgs) -> anyhow::Result<()> {
             say(summary_line(what, &trials, found.len()));
             say(breakdown(&trials));
             say(by_shape_line(&trials));
+            say(response_line(&trials, possible));
             csv.push_str(&csv_rows(source, &name, &trials));
             all.extend(trials);
         }
+        all_found.push(found);
     }
     bar.finish_and_clear();
     if args.drive.len() > 1 {
         // Junction approaches are per drive (frames restart), so only the tally by branch here.
         println!("all {} drives:", args.drive.len());
         println!("{}", summary_line("the demonstration's own labels", &all_demonstrated, all_demonstrated.len()));
+        let all_frames = all_found.iter().map(Vec::len).sum();
+        let possible = regions_response(all_found.iter().flatten());
         for ((_, what, _), trials) in generators.iter().zip(&all_trials) {
-            println!("{}\n{}\n{}", summary_line(what, trials, all_frames), shown_tally(trials), by_shape_line(trials));
+            println!("{}\n{}", summary_line(what, trials, all_frames), shown_tally(trials));
+            println!("{}\n{}", by_shape_line(trials), response_line(trials, possible));
         }
     }
     if let Some(out) = &args.out {

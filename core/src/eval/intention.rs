@@ -51,18 +51,24 @@ pub fn direction_deg(points: &[(f64, f64)]) -> Option<f64> {
     Some((1.0f64).atan2(-slope).to_degrees().rem_euclid(180.0))
 }
 
-/// The metrics of a predicted mask against the demonstrated one (same size, 0 / non-zero).
-pub fn score(prediction: &GrayImage, demonstrated: &GrayImage) -> IntentionScores {
-    let (w, h) = prediction.dimensions();
+/// Intersection over union of two masks (same size, 0 / non-zero) inside the border; 1 when
+/// both are empty.
+pub fn iou(a: &GrayImage, b: &GrayImage) -> f64 {
+    let (w, h) = a.dimensions();
     let (mut inter, mut union) = (0usize, 0usize);
     for y in BORDER_PX..h.saturating_sub(BORDER_PX) {
         for x in BORDER_PX..w.saturating_sub(BORDER_PX) {
-            let (p, d) = (prediction.get_pixel(x, y).0[0] != 0, demonstrated.get_pixel(x, y).0[0] != 0);
+            let (p, d) = (a.get_pixel(x, y).0[0] != 0, b.get_pixel(x, y).0[0] != 0);
             inter += usize::from(p && d);
             union += usize::from(p || d);
         }
     }
-    let iou = if union == 0 { 1.0 } else { inter as f64 / union as f64 };
+    if union == 0 { 1.0 } else { inter as f64 / union as f64 }
+}
+
+/// The metrics of a predicted mask against the demonstrated one (same size, 0 / non-zero).
+pub fn score(prediction: &GrayImage, demonstrated: &GrayImage) -> IntentionScores {
+    let iou = iou(prediction, demonstrated);
     let predicted_line = centre_line(prediction);
     let cover_rate = (!predicted_line.is_empty()).then(|| {
         let inside = predicted_line

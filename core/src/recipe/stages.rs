@@ -417,6 +417,7 @@ mod tests {
             intention: model.map(|_| (iou, 0.9, 5.0)),
             branches: (followed, 0.4, 100),
             by_shape: Vec::new(),
+            response: None,
         }
     }
 

@@ -7,6 +7,9 @@
 //! The junction frames and each branch's intention region come from
 //! [`crate::label::branch`]: what a demonstration of the branch would label.
 
+use image::GrayImage;
+
+use crate::eval::intention::iou;
 use crate::label::branch::{Junction, exclusive_cover};
 use crate::map::JunctionShape;
 use crate::route::fake::Branch;
@@ -28,6 +31,9 @@ pub struct BranchTrial {
     pub shown: Branch,
     /// Each branch's exclusive cover, in `branches` order.
     pub scores: Vec<Option<f64>>,
+    /// How much the prediction for the shown branch differs from those for the frame's other
+    /// branches ([`responses`]); `None` for a lone prediction (the demonstration's).
+    pub response: Option<f64>,
 }
 
 impl BranchTrial {
@@ -37,6 +43,48 @@ impl BranchTrial {
         let Some(mine) = self.scores[k] else { return false };
         self.scores.iter().enumerate().all(|(b, s)| b == k || s.is_none_or(|s| s < mine))
     }
+}
+
+/// How much each of one frame's masks (one per branch) differs from the frame's others: 1 −
+/// its mean IoU with them (inside the metrics' border). 0 where the route shown changed
+/// nothing; `None` for a lone mask.
+pub fn responses(masks: &[&GrayImage]) -> Vec<Option<f64>> {
+    let n = masks.len();
+    (0..n)
+        .map(|i| {
+            (n > 1).then(|| {
+                let sum: f64 = (0..n).filter(|&j| j != i).map(|j| iou(masks[i], masks[j])).sum();
+                1.0 - sum / (n - 1) as f64
+            })
+        })
+        .collect()
+}
+
+/// The mean response of `trials` that have one: how much the prediction changes with the
+/// route shown.
+pub fn mean_response(trials: &[BranchTrial]) -> Option<f64> {
+    mean(trials.iter().filter_map(|t| t.response))
+}
+
+/// The mean response of the junction frames' own intention regions, one term per branch as in
+/// [`mean_response`]: what a network that followed every route shown exactly would score.
+pub fn regions_response<'a>(found: impl IntoIterator<Item = &'a Junction>) -> Option<f64> {
+    mean(found.into_iter().flat_map(|j| responses(&j.regions.iter().collect::<Vec<_>>())).flatten())
+}
+
+fn mean(values: impl Iterator<Item = f64>) -> Option<f64> {
+    let (sum, n) = values.fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// The line under a source's summary: its route response beside the regions' (`possible`).
+pub fn response_line(trials: &[BranchTrial], possible: Option<f64>) -> String {
+    let fmt = |r: Option<f64>| r.map_or("–".to_owned(), |r| format!("{r:.2}"));
+    format!(
+        "  route response {} (the branches' own regions: {}): 1 − mean IoU of the predictions for a frame's branches",
+        fmt(mean_response(trials)),
+        fmt(possible)
+    )
 }
 
 /// Branch-following share and chance over trials: (followed share, mean of 1 / branches).
@@ -163,6 +211,7 @@ pub fn demonstration_trials(found: &[Junction]) -> Vec<BranchTrial> {
                 branches: j.routes.iter().map(|r| r.branch).collect(),
                 shown: j.routes[j.taken?].branch,
                 scores: exclusive_cover(j.demonstrated.as_ref()?, &j.regions),
+                response: None,
             })
         })
         .collect()
@@ -193,7 +242,7 @@ pub fn breakdown(trials: &[BranchTrial]) -> String {
 }
 
 /// The header of [`csv_rows`].
-pub const CSV_HEADER: &str = "weights,frame,branches,shown,scores,followed,junction,drive\n";
+pub const CSV_HEADER: &str = "weights,frame,branches,shown,scores,followed,junction,drive,response\n";
 
 /// The trials as CSV rows under the name `source`, of the drive named `drive`.
 pub fn csv_rows(source: &str, drive: &str, trials: &[BranchTrial]) -> String {
@@ -201,8 +250,9 @@ pub fn csv_rows(source: &str, drive: &str, trials: &[BranchTrial]) -> String {
     for t in trials {
         let names: Vec<&str> = t.branches.iter().map(|b| b.name()).collect();
         let scores: Vec<String> = t.scores.iter().map(|s| s.map_or(String::new(), |s| format!("{s:.3}"))).collect();
+        let response = t.response.map_or(String::new(), |r| format!("{r:.3}"));
         rows.push_str(&format!(
-            "{source},{},{},{},{},{},{},{drive}\n",
+            "{source},{},{},{},{},{},{},{drive},{response}\n",
             t.frame,
             names.join(";"),
             t.shown.name(),
@@ -247,11 +297,36 @@ mod tests {
             branches: vec![Branch::Left, Branch::Right],
             shown,
             scores: scores.clone(),
+            response: None,
         };
         assert!(trial(Branch::Right).followed());
         assert!(!trial(Branch::Left).followed());
         let (share, chance) = summary(&[trial(Branch::Right), trial(Branch::Left)]);
         assert_eq!((share, chance), (0.5, 0.5));
+    }
+
+    #[test]
+    fn a_response_is_one_minus_the_mean_iou_with_the_frame_s_other_masks() {
+        // 20 × 8: a and b alike, c apart from both (the 2 px border is left out).
+        let cols = |range: std::ops::Range<u32>| GrayImage::from_fn(20, 8, |x, _| Luma([u8::from(range.contains(&x))]));
+        let (a, b, c) = (cols(2..10), cols(2..10), cols(10..18));
+        assert_eq!(responses(&[&a, &b, &c]), [Some(0.5), Some(0.5), Some(1.0)]);
+        assert_eq!(responses(&[&a, &b]), [Some(0.0), Some(0.0)]);
+        assert_eq!(responses(&[&a]), [None]);
+        // Half overlap: columns 2..10 against 6..14 share 4 of 12.
+        let d = cols(6..14);
+        let r = responses(&[&a, &d]);
+        assert!((r[0].unwrap() - 2.0 / 3.0).abs() < 1e-12, "{r:?}");
+        let trial = |response| BranchTrial {
+            frame: 0,
+            junction: 0,
+            branches: vec![Branch::Left, Branch::Right],
+            shown: Branch::Left,
+            scores: vec![Some(1.0), Some(0.0)],
+            response,
+        };
+        assert_eq!(mean_response(&[trial(Some(0.2)), trial(None), trial(Some(0.6))]), Some(0.4));
+        assert_eq!(mean_response(&[trial(None)]), None);
     }
 
     #[test]
@@ -262,6 +337,7 @@ mod tests {
             branches: vec![Branch::Left, Branch::Straight],
             shown: Branch::Left,
             scores: vec![Some(0.5), Some(0.5)],
+            response: None,
         };
         assert!(!tie.followed());
         let empty = BranchTrial { scores: vec![None, Some(0.1)], ..tie };
@@ -276,6 +352,7 @@ mod tests {
             branches: vec![Branch::Straight, Branch::Right],
             shown,
             scores: scores.map(Some).to_vec(),
+            response: None,
         };
         // Node 7 at frames 10–15 (one miss), node 9 at 20 (two misses), node 7 again at 30.
         let trials = [
@@ -323,8 +400,15 @@ mod tests {
             branches: vec![Branch::Left, Branch::Right],
             shown,
             scores: scores.map(Some).to_vec(),
+            response: None,
         };
-        let trials = [trial(3, Branch::Left, [0.9, 0.1]), trial(3, Branch::Right, [0.9, 0.2])];
+        let mut trials = [trial(3, Branch::Left, [0.9, 0.1]), trial(3, Branch::Right, [0.9, 0.2])];
+        trials[1].response = Some(0.25);
+        assert_eq!(
+            response_line(&trials, Some(0.5)),
+            "  route response 0.25 (the branches' own regions: 0.50): 1 − mean IoU of the predictions for a frame's branches"
+        );
+        assert!(response_line(&trials[..1], None).starts_with("  route response – (the branches' own regions: –)"));
         assert_eq!(
             summary_line("m", &trials, 1),
             "m: branch-following 50.0 % over 2 trials at 1 junction frames (chance 50.0 %)"
@@ -336,7 +420,7 @@ mod tests {
         assert_eq!(breakdown(&trials[..1]).lines().last(), Some("  most missed junction approaches: none"));
         assert_eq!(
             csv_rows("w", "d", &trials),
-            "w,3,left;right,left,0.900;0.100,true,4,d\nw,3,left;right,right,0.900;0.200,false,4,d\n"
+            "w,3,left;right,left,0.900;0.100,true,4,d,\nw,3,left;right,right,0.900;0.200,false,4,d,0.250\n"
         );
         assert_eq!(CSV_HEADER.split(',').count(), csv_rows("w", "d", &trials[..1]).split(',').count());
     }

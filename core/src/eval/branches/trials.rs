@@ -8,7 +8,7 @@ use image::{GrayImage, Rgb, RgbImage};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
-use super::BranchTrial;
+use super::{BranchTrial, responses};
 use crate::drive::Drive;
 use crate::eval::{EvalError, write_png};
 use crate::geometry::Pose2;
@@ -79,7 +79,7 @@ fn junction_trials(
     let window = j.frame.saturating_sub(generator.window() - 1)..=j.frame;
     let cameras = window.clone().map(|f| drive.frame_image(f)).collect::<Result<Vec<_>, _>>()?;
     let camera_planes: Vec<_> = cameras.iter().map(|c| planes(c, config.input_height, config.input_width)).collect();
-    let mut out = Vec::new();
+    let mut masks = Vec::new();
     for (route, centre) in j.routes.iter().zip(&j.centre_lines) {
         // As in training: the aligned route's last metres behind, then the branch.
         let points = branch_route_points(alignment, j.frame, centre, &route_config);
@@ -96,21 +96,27 @@ fn junction_trials(
         let mut rng = ChaCha8Rng::seed_from_u64(j.frame as u64 ^ ((route.branch as u64) << 32));
         let probability = generator.predict(&inputs, dropout.then_some(&mut rng));
         let mask = intention_mask(&probability, drive.camera().width(), drive.camera().height());
-        let scores = exclusive_cover(&mask, &j.regions);
         // The window always holds the junction frame itself, last.
         if let (Some(dir), Some(camera), Some(route_image)) = (panels, cameras.last(), route_images.last()) {
             let panel = trial_panel(camera, j, &mask, route_image);
             write_png(&dir.join(format!("{:06}_{}.png", j.frame, route.branch.name())), &panel)?;
         }
-        out.push(BranchTrial {
+        masks.push(mask);
+    }
+    let response = responses(&masks.iter().collect::<Vec<_>>());
+    Ok(j.routes
+        .iter()
+        .zip(&masks)
+        .zip(response)
+        .map(|((route, mask), response)| BranchTrial {
             frame: j.frame,
             junction: j.node,
             branches: branches.clone(),
             shown: route.branch,
-            scores,
-        });
-    }
-    Ok(out)
+            scores: exclusive_cover(mask, &j.regions),
+            response,
+        })
+        .collect())
 }
 
 /// Every branch of every junction shown to `generator` in turn: one trial each. With `panels`,

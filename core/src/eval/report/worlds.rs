@@ -8,7 +8,9 @@ use std::path::Path;
 use super::{EvalDrive, load_drives, table_one};
 use crate::drive::Drive;
 use crate::eval::EvalError;
-use crate::eval::branches::{BranchTrial, Tally, branch_trials, by_shape, demonstration_trials, summary};
+use crate::eval::branches::{
+    BranchTrial, Tally, branch_trials, by_shape, demonstration_trials, mean_response, regions_response, summary,
+};
 use crate::label::branch::find_junctions;
 use crate::map::{JunctionShape, RoadMap, junction_shapes};
 use crate::net::{Generator, ModelKind};
@@ -35,6 +37,10 @@ pub struct WorldRow {
     pub branches: (f64, f64, usize),
     /// The trials by the shape of their junction ([`by_shape`]).
     pub by_shape: Vec<(JunctionShape, Tally)>,
+    /// Route response: how much a model's prediction changes with the route shown
+    /// ([`mean_response`]); for the demonstration, the branches' own regions'
+    /// ([`regions_response`]), what following every route exactly gives.
+    pub response: Option<f64>,
 }
 
 /// The rows of one world: the demonstration, then each generator with dropout off and on.
@@ -51,8 +57,12 @@ pub fn evaluate_world(
     let found: Vec<_> = tests.iter().map(|t| find_junctions(&t.drive, &t.alignment, map, &fake, 2)).collect();
     let demonstrated: Vec<BranchTrial> = found.iter().flat_map(|junctions| demonstration_trials(junctions)).collect();
     let shapes = junction_shapes(map);
-    let row = |model, dropout, intention, trials: &[BranchTrial]| {
+    let row = |model: Option<ModelKind>, dropout, intention, trials: &[BranchTrial]| {
         let (followed, chance) = summary(trials);
+        let response = match model {
+            None => regions_response(found.iter().flatten()),
+            Some(_) => mean_response(trials),
+        };
         WorldRow {
             world: world.to_owned(),
             held_out,
@@ -61,6 +71,7 @@ pub fn evaluate_world(
             intention,
             branches: (followed, chance, trials.len()),
             by_shape: by_shape(trials, &shapes),
+            response,
         }
     };
     let mut rows = vec![row(None, false, None, &demonstrated)];
@@ -135,7 +146,8 @@ impl WorldsEval<'_> {
 }
 
 /// The header of [`csv_rows`].
-pub const CSV_HEADER: &str = "world,held_out,model,dropout,iou,cover_rate,dyaw_deg,branch_following,chance,trials";
+pub const CSV_HEADER: &str =
+    "world,held_out,model,dropout,iou,cover_rate,dyaw_deg,branch_following,chance,trials,route_response";
 
 /// The rows as CSV lines (no header).
 pub fn csv_rows(rows: &[WorldRow]) -> String {
@@ -146,9 +158,10 @@ pub fn csv_rows(rows: &[WorldRow]) -> String {
             (format!("{a:.4}"), format!("{b:.4}"), format!("{c:.3}"))
         });
         let (followed, chance, trials) = r.branches;
+        let response = r.response.map_or(String::new(), |v| format!("{v:.4}"));
         let _ = writeln!(
             out,
-            "{},{},{model},{},{iou},{cover},{dyaw},{followed:.4},{chance:.4},{trials}",
+            "{},{},{model},{},{iou},{cover},{dyaw},{followed:.4},{chance:.4},{trials},{response}",
             r.world, r.held_out, r.dropout
         );
     }
@@ -168,10 +181,10 @@ fn labels(r: &WorldRow) -> (&'static str, &'static str, &'static str) {
 }
 
 /// The rows as a Markdown table: per world, trained on or held out, each model's IoU, cover,
-/// Δyaw and branch-following, the demonstration's ceiling first.
+/// Δyaw, branch-following and route response, the demonstration's ceiling first.
 pub fn markdown_table(rows: &[WorldRow]) -> String {
     let mut out = String::from(
-        "| world | | model | dropout | IoU | cover | Δyaw | branch-following (chance, trials) |\n|---|---|---|---|---|---|---|---|\n",
+        "| world | | model | dropout | IoU | cover | Δyaw | branch-following (chance, trials) | route response |\n|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let (role, model, dropout) = labels(r);
@@ -180,9 +193,10 @@ pub fn markdown_table(rows: &[WorldRow]) -> String {
             None => "– | – | – |".to_owned(),
         };
         let (followed, chance, trials) = r.branches;
+        let response = r.response.map_or("–".to_owned(), |v| format!("{v:.2}"));
         let _ = writeln!(
             out,
-            "| {} | {role} | {model} | {dropout} | {intention} {:.1} % ({:.1} %, {trials}) |",
+            "| {} | {role} | {model} | {dropout} | {intention} {:.1} % ({:.1} %, {trials}) | {response} |",
             r.world,
             followed * 100.0,
             chance * 100.0
@@ -232,6 +246,7 @@ mod tests {
             intention: model.map(|_| (0.8, 0.95, 3.5)),
             branches: (0.9, 0.5, 40),
             by_shape: vec![(JunctionShape::T, Tally { followed: 30, trials: 32 })],
+            response: Some(if model.is_some() { 0.25 } else { 0.5 }),
         }
     }
 
@@ -255,15 +270,15 @@ mod tests {
         assert_eq!(md.lines().count(), 2 + 3);
         assert!(
             md.contains(
-                "| procedural:1001 | held out | demonstration (ceiling) |  | – | – | – | 90.0 % (50.0 %, 40) |"
+                "| procedural:1001 | held out | demonstration (ceiling) |  | – | – | – | 90.0 % (50.0 %, 40) | 0.50 |"
             ),
             "{md}"
         );
-        assert!(md.contains("| off | 80.0 % | 95.0 % | 3.5° | 90.0 %"), "{md}");
+        assert!(md.contains("| off | 80.0 % | 95.0 % | 3.5° | 90.0 % (50.0 %, 40) | 0.25 |"), "{md}");
         assert!(md.contains("| on | 80.0 %"), "{md}");
         let csv = csv_rows(&rows);
         assert_eq!(csv.lines().count(), 3);
-        assert_eq!(csv.lines().next(), Some("procedural:1001,true,demonstration,false,,,,0.9000,0.5000,40"));
+        assert_eq!(csv.lines().next(), Some("procedural:1001,true,demonstration,false,,,,0.9000,0.5000,40,0.5000"));
         assert_eq!(CSV_HEADER.split(',').count(), csv.lines().nth(1).map_or(0, |l| l.split(',').count()));
     }
 }
