@@ -34,6 +34,16 @@ fn two_seeds_give_measurably_different_cities() {
     assert!(text.contains("junctions") && text.contains("roundabouts"), "{text}");
 }
 
+/// A drawn city prints the procedural name of what was drawn, and that name is the same city.
+#[test]
+fn a_drawn_city_names_what_was_drawn() {
+    let text = ok(&["map-stats", "random:3"]);
+    let drawn = text.lines().find_map(|l| l.strip_prefix("drawn")).map(str::trim).expect("a drawn line");
+    assert!(drawn.starts_with("procedural:3,"), "{text}");
+    assert_eq!(ok(&["map-stats", drawn, "--json"]), ok(&["map-stats", "random:3", "--json"]));
+    assert!(!ok(&["map-stats", "procedural:3"]).contains("drawn"));
+}
+
 #[test]
 fn an_exported_city_reads_back_with_the_same_figures() {
     let tmp = tempfile::tempdir().unwrap();

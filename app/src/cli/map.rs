@@ -2,14 +2,14 @@
 
 use anyhow::{Context, bail};
 use clap::Args;
-use deepgoal_core::map::{load_map, map_stats, write_osm_xml};
+use deepgoal_core::map::{MapSpec, load_map, map_stats, write_osm_xml};
 use std::path::PathBuf;
 
 /// Arguments of `deepgoal map-stats`.
 #[derive(Debug, Args)]
 pub struct MapStatsArgs {
-    /// The map: an OSM extract (.osm, .osm.pbf), a city spec (.toml), `builtin:grid` or
-    /// `procedural:SEED[,FIELD=VALUE…]`.
+    /// The map: an OSM extract (.osm, .osm.pbf), a city spec (.toml), `builtin:grid`,
+    /// `procedural:SEED[,FIELD=VALUE…]` or `random:SEED[,FIELD=VALUE…]`.
     pub map: String,
     /// Print JSON instead of text.
     #[arg(long)]
@@ -34,6 +34,11 @@ pub fn stats(args: &MapStatsArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
         println!("map          {}", args.map);
+        // A drawn city: the name of what was drawn.
+        let canonical = args.map.parse::<MapSpec>()?.to_string();
+        if canonical != args.map && args.map.starts_with("random:") {
+            println!("drawn        {canonical}");
+        }
         println!("{stats}");
     }
     Ok(())

@@ -1,7 +1,9 @@
 //! What a user names a map by on the command line or in a drive's settings: a file (`.osm`
 //! XML or `.osm.pbf`, or a `.toml` procedural city spec), a built-in generated layout
-//! (`builtin:grid`) or a procedural city (`procedural:SEED[,FIELD=VALUE…]`, the fields of
-//! [`CitySpec`]).
+//! (`builtin:grid`), a procedural city (`procedural:SEED[,FIELD=VALUE…]`, the fields of
+//! [`CitySpec`]) or one whose fields are drawn from its seed (`random:SEED[,FIELD=VALUE…]`,
+//! [`CitySpec::drawn`]; the fields given replace the drawn ones). A drawn city prints as the
+//! `procedural:` name of what was drawn.
 
 use std::fmt;
 use std::path::{Path, PathBuf};
@@ -16,7 +18,8 @@ pub enum MapSpec {
     File(PathBuf),
     /// The generated grid layout with its default parameters (`builtin:grid`).
     BuiltinGrid,
-    /// A procedural city (`procedural:SEED[,FIELD=VALUE…]`).
+    /// A procedural city (`procedural:SEED[,FIELD=VALUE…]`, or `random:SEED[,FIELD=VALUE…]`
+    /// with the fields drawn).
     Procedural(Box<CitySpec>),
 }
 
@@ -24,18 +27,21 @@ pub enum MapSpec {
 const BUILTIN: &str = "builtin:";
 /// The prefix of procedural cities' names.
 const PROCEDURAL: &str = "procedural:";
+/// The prefix of drawn procedural cities' names.
+const RANDOM: &str = "random:";
 
-/// Parses `SEED[,FIELD=VALUE…]`: each value is read as in a TOML file of [`CitySpec`]'s fields.
-fn parse_procedural(text: &str) -> Result<CitySpec, MapError> {
+/// Splits `SEED[,FIELD=VALUE…]` (after the prefix `kind`) into the seed and each field's
+/// name and TOML line.
+fn seed_and_fields(kind: &str, text: &str) -> Result<(u64, Vec<(String, String)>), MapError> {
     let mut parts = text.split(',');
     let seed_text = parts.next().unwrap_or_default().trim();
     let seed: u64 = seed_text
         .parse()
-        .map_err(|_| MapError::Spec(format!("procedural:{text}: the seed {seed_text:?} is not a whole number ≥ 0")))?;
-    let mut lines = vec![format!("seed = {seed}")];
+        .map_err(|_| MapError::Spec(format!("{kind}{text}: the seed {seed_text:?} is not a whole number ≥ 0")))?;
+    let mut fields = Vec::new();
     for field in parts {
         let Some((key, value)) = field.split_once('=') else {
-            return Err(MapError::Spec(format!("procedural:{text}: {field:?} is not FIELD=VALUE")));
+            return Err(MapError::Spec(format!("{kind}{text}: {field:?} is not FIELD=VALUE")));
         };
         let value = value.trim();
         // Ranges may be written low..high (a comma would end the field).
@@ -43,9 +49,28 @@ fn parse_procedural(text: &str) -> Result<CitySpec, MapError> {
             Some((lo, hi)) => format!("[{lo}, {hi}]"),
             None => value.to_owned(),
         };
-        lines.push(format!("{} = {value}", key.trim()));
+        fields.push((key.trim().to_owned(), format!("{} = {value}", key.trim())));
     }
-    city_spec_from_toml(&lines.join("\n"), &format!("procedural:{text}"))
+    Ok((seed, fields))
+}
+
+/// Parses `SEED[,FIELD=VALUE…]`: each value is read as in a TOML file of [`CitySpec`]'s fields.
+fn parse_procedural(text: &str) -> Result<CitySpec, MapError> {
+    let (seed, fields) = seed_and_fields(PROCEDURAL, text)?;
+    let mut lines = vec![format!("seed = {seed}")];
+    lines.extend(fields.into_iter().map(|(_, line)| line));
+    city_spec_from_toml(&lines.join("\n"), &format!("{PROCEDURAL}{text}"))
+}
+
+/// Parses `SEED[,FIELD=VALUE…]` of a drawn city ([`CitySpec::drawn`]): the fields given
+/// replace the drawn ones.
+fn parse_random(text: &str) -> Result<CitySpec, MapError> {
+    let (seed, fields) = seed_and_fields(RANDOM, text)?;
+    let drawn = toml::to_string(&CitySpec::drawn(seed)).map_err(|e| MapError::Spec(format!("{RANDOM}{text}: {e}")))?;
+    let given = |line: &str| fields.iter().any(|(key, _)| line.split('=').next().map(str::trim) == Some(key.as_str()));
+    let mut lines: Vec<String> = drawn.lines().filter(|l| !given(l)).map(str::to_owned).collect();
+    lines.extend(fields.into_iter().map(|(_, line)| line));
+    city_spec_from_toml(&lines.join("\n"), &format!("{RANDOM}{text}"))
 }
 
 /// A [`CitySpec`] from TOML text, refused with the unknown or ill-typed field named.
@@ -62,6 +87,9 @@ impl FromStr for MapSpec {
     fn from_str(spec: &str) -> Result<Self, MapError> {
         if let Some(rest) = spec.strip_prefix(PROCEDURAL) {
             return Ok(MapSpec::Procedural(Box::new(parse_procedural(rest)?)));
+        }
+        if let Some(rest) = spec.strip_prefix(RANDOM) {
+            return Ok(MapSpec::Procedural(Box::new(parse_random(rest)?)));
         }
         match spec.strip_prefix(BUILTIN) {
             Some("grid") => Ok(MapSpec::BuiltinGrid),
@@ -174,6 +202,25 @@ mod tests {
         std::fs::write(&path, "seed = 4\nblock_m = 80.0\n").unwrap();
         let from_file = load_map(path.to_str().unwrap()).unwrap();
         assert_eq!(from_file, load_map("procedural:4,block_m=80").unwrap());
+    }
+
+    #[test]
+    fn a_drawn_city_is_its_seed_s_own_prints_as_its_procedural_name_and_takes_fields_given() {
+        let MapSpec::Procedural(five) = "random:5".parse::<MapSpec>().unwrap() else { panic!("not procedural") };
+        assert_eq!(*five, CitySpec::drawn(5));
+        let again: MapSpec = MapSpec::Procedural(five.clone()).to_string().parse().unwrap();
+        assert_eq!(again, MapSpec::Procedural(five.clone()), "its procedural: name gives the same city");
+        let MapSpec::Procedural(given) = "random:5,block_m=70,roundabouts=0".parse::<MapSpec>().unwrap() else {
+            panic!("not procedural")
+        };
+        assert_eq!(*given, CitySpec { block_m: 70.0, roundabouts: 0, ..CitySpec::drawn(5) });
+        for (name, field) in
+            [("random:x", "seed"), ("random:5,no_such_field=1", "no_such_field"), ("random:5,block_m=10", "block_m")]
+        {
+            let err = name.parse::<MapSpec>().unwrap_err().to_string();
+            let whole = name.split(',').next().unwrap_or_default();
+            assert!(err.contains(field) && err.contains(whole), "{name}: {err}");
+        }
     }
 
     #[test]

@@ -153,6 +153,67 @@ impl CitySpec {
     }
 }
 
+/// Of a value drawn by [`CitySpec::drawn`]: rounded to a multiple of `step`.
+fn stepped(value: f64, step: f64) -> f64 {
+    ((value / step).round() * step * 1e6).round() / 1e6
+}
+
+impl CitySpec {
+    /// A city of its own for `seed` (`random:SEED`): every field drawn from a range wider than
+    /// any one town's, so a set of seeds spans small and large blocks, regular and organic
+    /// districts, few and many roundabouts, one-way streets and dual carriageways, dense and
+    /// sparse buildings. The ranges (blocks 50–160 m, log-uniform; irregularity 0.1–0.95; up to
+    /// 6 districts, 3 arterials, 2 dual carriageways, 5 roundabouts, 12 dead ends; one-way share
+    /// up to 0.35) are pinned by a test, so a change to them is a deliberate one. The values are
+    /// rounded (blocks to 1 m, shares to 0.05), so the city's `procedural:` name stays short.
+    pub fn drawn(seed: u64) -> CitySpec {
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x0d1c_e5ee_d0f0_c175);
+        let rng = &mut rng;
+        let uniform = |rng: &mut ChaCha8Rng, lo: f64, hi: f64, step: f64| stepped(rng.random_range(lo..=hi), step);
+        let block_m = stepped(rng.random_range(50f64.ln()..=160f64.ln()).exp(), 1.0);
+        let size_m = uniform(rng, 700.0, 1000.0, 50.0).max(3.0 * block_m);
+        let irregularity = uniform(rng, 0.1, 0.95, 0.05);
+        let districts = rng.random_range(1..=6);
+        let street_removal = uniform(rng, 0.0, 0.35, 0.05);
+        let curved_share = uniform(rng, 0.0, 0.5, 0.05);
+        let arterials = rng.random_range(0..=3);
+        let dual_carriageways = rng.random_range(0..=arterials.min(2));
+        let roundabouts = rng.random_range(0..=5);
+        let lane_lo = uniform(rng, 2.7, 3.2, 0.05);
+        let lane_width_m = [lane_lo, stepped(lane_lo + uniform(rng, 0.1, 0.5, 0.05), 0.05)];
+        // A ring's island keeps a radius of its own (above two of the widest lanes), and a
+        // ring fits its block (at most 0.4 × block_m).
+        let radius_lo = stepped((2.0 * lane_width_m[1] + 0.5).max(uniform(rng, 8.0, 14.0, 0.5)), 0.5);
+        let radius_hi = ((radius_lo + uniform(rng, 2.0, 10.0, 0.5)).min(0.4 * block_m) * 2.0).floor() / 2.0;
+        let radius_hi = radius_hi.max(radius_lo);
+        let dead_ends = rng.random_range(0..=12);
+        let oneway_share = uniform(rng, 0.0, 0.35, 0.05);
+        let centre_share = uniform(rng, 0.2, 0.8, 0.05);
+        let building_density = uniform(rng, 0.3, 1.0, 0.05);
+        let building_height_m = [uniform(rng, 3.0, 8.0, 1.0), uniform(rng, 12.0, 50.0, 1.0)];
+        CitySpec {
+            seed,
+            size_m,
+            block_m,
+            irregularity,
+            districts,
+            street_removal,
+            curved_share,
+            arterials,
+            dual_carriageways,
+            roundabouts,
+            roundabout_radius_m: [radius_lo, radius_hi],
+            dead_ends,
+            oneway_share,
+            lane_width_m,
+            centre_share,
+            building_density,
+            building_height_m,
+        }
+    }
+}
+
 impl Default for CitySpec {
     fn default() -> Self {
         CitySpec {
@@ -212,6 +273,40 @@ mod tests {
     use crate::map::{Oneway, RoadClass};
     use nalgebra::Point2;
     use std::collections::{BTreeSet, HashMap};
+
+    #[test]
+    fn drawn_cities_are_valid_their_seed_s_own_and_span_their_ranges() {
+        let specs: Vec<CitySpec> = (0..300).map(CitySpec::drawn).collect();
+        for spec in &specs {
+            spec.validate().unwrap_or_else(|e| panic!("seed {}: {e}", spec.seed));
+            assert!((50.0..=160.0).contains(&spec.block_m), "{spec:?}");
+            assert!((0.1..=0.95).contains(&spec.irregularity) && (1..=6).contains(&spec.districts), "{spec:?}");
+            assert!(spec.arterials <= 3 && spec.dual_carriageways <= 2 && spec.roundabouts <= 5, "{spec:?}");
+            assert!(spec.oneway_share <= 0.35 && spec.dead_ends <= 12, "{spec:?}");
+        }
+        assert_eq!(CitySpec::drawn(7), CitySpec::drawn(7));
+        assert_ne!(CitySpec::drawn(7), CitySpec::drawn(8));
+        // The draws reach both ends of the ranges that tell cities apart.
+        let blocks: Vec<f64> = specs.iter().map(|s| s.block_m).collect();
+        assert!(blocks.iter().any(|&b| b < 60.0) && blocks.iter().any(|&b| b > 140.0), "{blocks:?}");
+        assert!(specs.iter().any(|s| s.roundabouts == 0) && specs.iter().any(|s| s.roundabouts == 5));
+        assert!(specs.iter().any(|s| s.dual_carriageways == 2) && specs.iter().any(|s| s.arterials == 0));
+        // Pinned: a change to the draw changes every split that names a drawn city.
+        assert_eq!(
+            crate::map::MapSpec::Procedural(Box::new(CitySpec::drawn(1))).to_string(),
+            "procedural:1,arterials=0,block_m=58.0,building_density=0.4,building_height_m=5.0..30.0,\
+             centre_share=0.4,curved_share=0.2,dead_ends=7,districts=6,dual_carriageways=0,irregularity=0.4,\
+             lane_width_m=2.9..3.1,roundabout_radius_m=10.5..12.5,roundabouts=4,size_m=850.0,street_removal=0.3"
+        );
+    }
+
+    #[test]
+    fn a_drawn_city_builds() {
+        for seed in [1, 2] {
+            let map = city(&CitySpec::drawn(seed)).unwrap();
+            assert!(map.nodes.len() > 20, "seed {seed}: {} nodes", map.nodes.len());
+        }
+    }
 
     fn arms(map: &RoadMap) -> HashMap<usize, usize> {
         map.junctions().into_iter().map(|n| (n, map.neighbours(n).len())).collect()
