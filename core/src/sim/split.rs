@@ -252,6 +252,20 @@ mod tests {
     }
 
     #[test]
+    fn the_drawn_towns_are_held_out_and_no_training_world_is_one_of_them() {
+        let recipes = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/../recipes"));
+        let towns = WorldSplit::read(&recipes.join("drawn-towns.toml")).unwrap();
+        assert!(towns.worlds.len() >= 3 && towns.worlds.iter().all(|w| w.role == Role::HeldOut));
+        let split = WorldSplit::read(&recipes.join("worlds.toml")).unwrap();
+        let trained: Vec<MapSpec> = split.of_role(Role::Train).map(|w| split.map_spec(w).unwrap()).collect();
+        for town in &towns.worlds {
+            let spec = towns.map_spec(town).unwrap();
+            assert!(matches!(spec, MapSpec::Procedural(_)), "{}", town.map);
+            assert!(!trained.contains(&spec), "{} is trained on in recipes/worlds.toml", town.map);
+        }
+    }
+
+    #[test]
     fn a_split_with_a_bad_field_or_world_is_refused_saying_which() {
         let dir = tempfile::tempdir().unwrap();
         for (worlds, expected) in [
