@@ -28,16 +28,15 @@ pub struct MapExportArgs {
 
 /// Runs `deepgoal map-stats`.
 pub fn stats(args: &MapStatsArgs) -> anyhow::Result<()> {
-    let map = load_map(&args.map)?;
-    let stats = map_stats(&map);
+    let spec: MapSpec = args.map.parse()?;
+    let stats = map_stats(&spec.load()?);
     if args.json {
         println!("{}", serde_json::to_string_pretty(&stats)?);
     } else {
         println!("map          {}", args.map);
-        // A drawn city: the name of what was drawn.
-        let canonical = args.map.parse::<MapSpec>()?.to_string();
-        if canonical != args.map && args.map.starts_with("random:") {
-            println!("drawn        {canonical}");
+        // A drawn city: the procedural name of what was drawn.
+        if args.map.starts_with("random:") {
+            println!("drawn        {spec}");
         }
         println!("{stats}");
     }

@@ -151,14 +151,7 @@ impl CitySpec {
         }
         Ok(())
     }
-}
 
-/// Of a value drawn by [`CitySpec::drawn`]: rounded to a multiple of `step`.
-fn stepped(value: f64, step: f64) -> f64 {
-    ((value / step).round() * step * 1e6).round() / 1e6
-}
-
-impl CitySpec {
     /// A city of its own for `seed` (`random:SEED`): every field drawn from a range wider than
     /// any one town's, so a set of seeds spans small and large blocks, regular and organic
     /// districts, few and many roundabouts, one-way streets and dual carriageways, dense and
@@ -212,6 +205,11 @@ impl CitySpec {
             building_height_m,
         }
     }
+}
+
+/// Of a value drawn by [`CitySpec::drawn`]: rounded to a multiple of `step`.
+fn stepped(value: f64, step: f64) -> f64 {
+    ((value / step).round() * step * 1e6).round() / 1e6
 }
 
 impl Default for CitySpec {
